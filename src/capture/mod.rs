@@ -1,0 +1,5 @@
+//! Cameras and multi-view captures.
+
+mod camera;
+
+pub use camera::Camera;

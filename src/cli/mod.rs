@@ -1,0 +1,44 @@
+//! clap subcommands. Each submodule owns one command group and stays thin.
+
+mod body;
+
+use clap::{Parser, Subcommand};
+
+/// PICA: physics-integrated clothed avatars — reconstruct, simulate, render.
+#[derive(Debug, Parser)]
+#[command(name = "pica", version, about)]
+pub struct Cli {
+    /// More log output (-v info, -vv debug, -vvv trace); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Body models: inspect, pose, import the CC0 MakeHuman body.
+    #[command(subcommand)]
+    Body(body::BodyCommand),
+}
+
+pub fn init_logging(verbose: u8) {
+    let level = match verbose {
+        0 => "warn",
+        1 => "info",
+        2 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("pica={level}")));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Body(cmd) => body::run(cmd),
+    }
+}
