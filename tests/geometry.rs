@@ -1,0 +1,560 @@
+//! Geometry core: normals, topology, closest point, kd-tree, OBJ io, frames, Laplacians,
+//! barycentric sampling and BFS-parity coarsening, checked against closed forms, brute force and
+//! invariants.
+
+use glam::Vec3;
+use pica::geometry::*;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use std::path::Path;
+
+// ---------------------------------------------------------------- shapes
+
+/// A planar `nx × ny`-vertex grid in the z = 0 plane with spacing `h`, two CCW triangles per cell.
+fn grid(nx: usize, ny: usize, h: f32) -> Mesh {
+    let mut pos = Vec::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            pos.push(Vec3::new(i as f32 * h, j as f32 * h, 0.0));
+        }
+    }
+    let mut faces = Vec::new();
+    let id = |i: usize, j: usize| (j * nx + i) as u32;
+    for j in 0..ny - 1 {
+        for i in 0..nx - 1 {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh::new(pos, faces).unwrap()
+}
+
+/// A closed latitude–longitude sphere of radius `r` with outward CCW faces.
+fn uv_sphere(n_lat: usize, n_lon: usize, r: f32) -> Mesh {
+    let mut pos = vec![Vec3::new(0.0, r, 0.0)];
+    for i in 1..n_lat {
+        let th = std::f32::consts::PI * i as f32 / n_lat as f32;
+        for j in 0..n_lon {
+            let ph = 2.0 * std::f32::consts::PI * j as f32 / n_lon as f32;
+            pos.push(r * Vec3::new(th.sin() * ph.cos(), th.cos(), -th.sin() * ph.sin()));
+        }
+    }
+    pos.push(Vec3::new(0.0, -r, 0.0));
+    let south = (pos.len() - 1) as u32;
+    let ring = |i: usize, j: usize| (1 + (i - 1) * n_lon + j % n_lon) as u32;
+    let mut faces = Vec::new();
+    for j in 0..n_lon {
+        faces.push([0, ring(1, j), ring(1, j + 1)]);
+    }
+    for i in 1..n_lat - 1 {
+        for j in 0..n_lon {
+            faces.push([ring(i, j), ring(i + 1, j), ring(i + 1, j + 1)]);
+            faces.push([ring(i, j), ring(i + 1, j + 1), ring(i, j + 1)]);
+        }
+    }
+    for j in 0..n_lon {
+        faces.push([south, ring(n_lat - 1, j + 1), ring(n_lat - 1, j)]);
+    }
+    Mesh::new(pos, faces).unwrap()
+}
+
+fn random_mesh(rng: &mut StdRng, n_faces: usize) -> Mesh {
+    // A jittered grid folded into 3D plus a cloud of loose triangles.
+    let g = grid(12, 12, 0.1);
+    let mut pos: Vec<Vec3> = g
+        .positions
+        .iter()
+        .map(|p| {
+            Vec3::new(
+                p.x,
+                p.y,
+                0.3 * (p.x * 7.0).sin() * (p.y * 5.0).cos() + 0.01 * rng.random::<f32>(),
+            )
+        })
+        .collect();
+    let mut faces = g.faces.clone();
+    while faces.len() < n_faces {
+        let c = Vec3::new(rng.random(), rng.random(), rng.random()) * 2.0 - 1.0;
+        let base = pos.len() as u32;
+        for _ in 0..3 {
+            pos.push(c + 0.2 * (Vec3::new(rng.random(), rng.random(), rng.random()) - 0.5));
+        }
+        faces.push([base, base + 1, base + 2]);
+    }
+    Mesh::new(pos, faces).unwrap()
+}
+
+// ---------------------------------------------------------------- normals and areas
+
+#[test]
+fn face_normals_and_areas_match_closed_forms() {
+    let m = Mesh::new(
+        vec![
+            Vec3::ZERO,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 3.0, 0.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 1]],
+    )
+    .unwrap();
+    let n = face_normals(&m);
+    assert!((n[0] - Vec3::Z).length() < 1e-6);
+    assert!((n[1] + Vec3::Z).length() < 1e-6);
+    let a = face_areas(&m);
+    assert!((a[0] - 3.0).abs() < 1e-6 && (a[1] - 3.0).abs() < 1e-6);
+}
+
+#[test]
+fn sphere_vertex_normals_are_radial_and_area_converges() {
+    let r = 1.7;
+    let m = uv_sphere(48, 96, r);
+    let n = vertex_normals(&m);
+    for (p, n) in m.positions.iter().zip(&n) {
+        assert!(n.dot(*p / r) > 0.999, "normal {n} at {p}");
+    }
+    let area = surface_area(&m);
+    let exact = 4.0 * std::f32::consts::PI * r * r;
+    assert!(
+        (area - exact).abs() / exact < 2e-3,
+        "area {area} vs {exact}"
+    );
+}
+
+#[test]
+fn vertex_normals_weight_faces_by_area() {
+    // Vertex 0 touches a big face in the z = 0 plane and a small face in the x = 0 plane.
+    let m = Mesh::new(
+        vec![
+            Vec3::ZERO,
+            Vec3::new(4.0, 0.0, 0.0),
+            Vec3::new(0.0, 4.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+    .unwrap();
+    // Big face normal +z (area 8), small face normal +x·… : (0,4,0)×(0,0,1) = (4,0,0), area 2.
+    let expected = (Vec3::new(0.0, 0.0, 16.0) + Vec3::new(4.0, 0.0, 0.0)).normalize();
+    let n = vertex_normals(&m);
+    assert!((n[0] - expected).length() < 1e-6, "{} vs {expected}", n[0]);
+}
+
+// ---------------------------------------------------------------- topology
+
+#[test]
+fn closed_sphere_satisfies_euler_and_every_edge_is_a_hinge() {
+    let m = uv_sphere(6, 10, 1.0);
+    let e = unique_edges(&m);
+    let v = m.vertex_count() as i64;
+    let f = m.face_count() as i64;
+    assert_eq!(v - e.len() as i64 + f, 2);
+    assert_eq!(2 * e.len(), 3 * m.face_count());
+    assert!(e.windows(2).all(|w| w[0] < w[1]) && e.iter().all(|[a, b]| a < b));
+    let h = hinges(&m);
+    assert_eq!(h.len(), e.len());
+    assert!(boundary_edges(&m).is_empty() && boundary_loops(&m).is_empty());
+    for hg in &h {
+        for k in 0..2 {
+            let face = m.faces[hg.faces[k] as usize];
+            assert!(face.contains(&hg.edge[0]) && face.contains(&hg.edge[1]));
+            assert!(face.contains(&hg.opposite[k]) && !hg.edge.contains(&hg.opposite[k]));
+        }
+        assert_ne!(hg.faces[0], hg.faces[1]);
+    }
+}
+
+#[test]
+fn quad_has_one_hinge_with_its_opposite_vertices() {
+    let m = Mesh::new(
+        vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+    .unwrap();
+    assert_eq!(
+        hinges(&m),
+        vec![Hinge {
+            edge: [0, 2],
+            faces: [0, 1],
+            opposite: [1, 3]
+        }]
+    );
+    assert_eq!(
+        unique_edges(&m),
+        vec![[0, 1], [0, 2], [0, 3], [1, 2], [2, 3]]
+    );
+    assert_eq!(boundary_loops(&m), vec![vec![0, 1, 2, 3]]);
+    let fa = face_adjacency(&m);
+    assert_eq!(fa.row(0), &[1]);
+    assert_eq!(fa.row(1), &[0]);
+}
+
+#[test]
+fn non_manifold_edge_keeps_first_two_faces() {
+    // Three fins on edge (0, 1).
+    let m = Mesh::new(
+        vec![
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::Y,
+            Vec3::Z,
+            Vec3::new(0.0, -1.0, 0.0),
+        ],
+        vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+    )
+    .unwrap();
+    let h = hinges(&m);
+    assert_eq!(h.len(), 1);
+    assert_eq!(h[0].faces, [0, 1]);
+    assert_eq!(h[0].opposite, [2, 3]);
+    let fa = face_adjacency(&m);
+    assert_eq!(fa.row(2), &[0, 1]);
+}
+
+#[test]
+fn grid_adjacency_and_boundary() {
+    let (nx, ny) = (5, 4);
+    let m = grid(nx, ny, 1.0);
+    let vv = vertex_vertex_adjacency(&m);
+    // Interior vertices of this triangulation have 6 neighbours, corners 2 or 3.
+    assert_eq!(vv.degree(nx + 1), 6);
+    assert_eq!(vv.degree(0), 3);
+    assert_eq!(vv.degree(nx - 1), 2);
+    for v in 0..m.vertex_count() {
+        for &w in vv.row(v) {
+            assert!(vv.row(w as usize).contains(&(v as u32)), "symmetric");
+        }
+    }
+    let vf = vertex_face_adjacency(&m);
+    let total: usize = (0..m.vertex_count()).map(|v| vf.degree(v)).sum();
+    assert_eq!(total, 3 * m.face_count());
+    for v in 0..m.vertex_count() {
+        for &f in vf.row(v) {
+            assert!(m.faces[f as usize].contains(&(v as u32)));
+        }
+    }
+    let loops = boundary_loops(&m);
+    assert_eq!(loops.len(), 1);
+    assert_eq!(loops[0].len(), 2 * (nx - 1) + 2 * (ny - 1));
+    // The loop follows the CCW face orientation: 0 → 1 → … along the bottom row.
+    assert_eq!(&loops[0][..3], &[0, 1, 2]);
+    assert_eq!(boundary_edges(&m).len(), loops[0].len());
+    let h = hinges(&m);
+    assert_eq!(h.len(), unique_edges(&m).len() - loops[0].len());
+}
+
+#[test]
+fn annulus_has_two_boundary_loops_and_components_are_found() {
+    // A 4×4 grid with the centre cell removed, plus a separate triangle.
+    let g = grid(4, 4, 1.0);
+    let centre = [5u32, 6, 10, 9];
+    let mut faces: Vec<[u32; 3]> = g
+        .faces
+        .iter()
+        .copied()
+        .filter(|f| !f.iter().all(|v| centre.contains(v)))
+        .collect();
+    let mut pos = g.positions.clone();
+    pos.extend([
+        Vec3::new(9.0, 0.0, 0.0),
+        Vec3::new(10.0, 0.0, 0.0),
+        Vec3::new(9.0, 1.0, 0.0),
+    ]);
+    faces.push([16, 17, 18]);
+    let m = Mesh::new(pos, faces).unwrap();
+    let loops = boundary_loops(&m);
+    assert_eq!(loops.len(), 3);
+    let lens: Vec<usize> = loops.iter().map(Vec::len).collect();
+    assert_eq!(lens, vec![12, 4, 3]);
+    // The hole loop runs opposite to the outer loop (clockwise seen from +z).
+    let hole = &loops[1];
+    let signed: f32 = (0..4)
+        .map(|i| {
+            let a = m.positions[hole[i] as usize];
+            let b = m.positions[hole[(i + 1) % 4] as usize];
+            a.x * b.y - b.x * a.y
+        })
+        .sum();
+    assert!(signed < 0.0);
+    let (comp, n) = connected_components(&vertex_vertex_adjacency(&m));
+    assert_eq!(n, 2);
+    assert!(comp[..16].iter().all(|&c| c == 0) && comp[16..].iter().all(|&c| c == 1));
+}
+
+// ---------------------------------------------------------------- closest point
+
+#[test]
+fn closest_point_on_triangle_regions() {
+    let (a, b, c) = (Vec3::ZERO, Vec3::X, Vec3::Y);
+    let cases = [
+        (Vec3::new(0.25, 0.25, 2.0), Vec3::new(0.25, 0.25, 0.0)), // face
+        (Vec3::new(-1.0, -1.0, 0.5), a),                          // vertex a
+        (Vec3::new(3.0, -0.5, 0.0), b),                           // vertex b
+        (Vec3::new(-0.2, 4.0, 0.0), c),                           // vertex c
+        (Vec3::new(0.5, -1.0, 0.0), Vec3::new(0.5, 0.0, 0.0)),    // edge ab
+        (Vec3::new(-1.0, 0.5, 1.0), Vec3::new(0.0, 0.5, 0.0)),    // edge ca
+        (Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.5, 0.5, 0.0)),     // edge bc
+    ];
+    for (p, want) in cases {
+        let (q, bary) = closest_point_on_triangle(p, a, b, c);
+        assert!((q - want).length() < 1e-6, "{p}: {q} vs {want}");
+        let rebuilt = bary[0] * a + bary[1] * b + bary[2] * c;
+        assert!((rebuilt - q).length() < 1e-6);
+        assert!(bary.iter().all(|&w| w >= -1e-6) && (bary.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
+    // A degenerate (collinear) triangle still gives the closest point on its segment.
+    let (q, _) = closest_point_on_triangle(Vec3::new(0.5, 1.0, 0.0), a, b, 2.0 * b);
+    assert!((q - Vec3::new(0.5, 0.0, 0.0)).length() < 1e-6);
+}
+
+#[test]
+fn bvh_matches_brute_force_on_random_meshes() {
+    let mut rng = StdRng::seed_from_u64(7);
+    for n_faces in [1, 5, 300, 2000] {
+        let m = if n_faces < 242 {
+            // Small meshes: loose random triangles only.
+            let pos: Vec<Vec3> = (0..3 * n_faces)
+                .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()))
+                .collect();
+            let faces = (0..n_faces as u32)
+                .map(|f| [3 * f, 3 * f + 1, 3 * f + 2])
+                .collect();
+            Mesh::new(pos, faces).unwrap()
+        } else {
+            random_mesh(&mut rng, n_faces)
+        };
+        let bvh = TriangleBvh::new(&m).unwrap();
+        let queries: Vec<Vec3> = (0..400)
+            .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()) * 3.0 - 1.5)
+            .collect();
+        let got = bvh.closest_points(&queries);
+        for (q, g) in queries.iter().zip(&got) {
+            let want = closest_point_brute_force(&m, *q).unwrap();
+            assert!(
+                (g.distance - want.distance).abs() < 1e-5,
+                "{q}: {g:?} vs {want:?}"
+            );
+            let [a, b, c] = m.triangle(g.face as usize);
+            let rebuilt = g.bary[0] * a + g.bary[1] * b + g.bary[2] * c;
+            assert!((rebuilt - g.point).length() < 1e-5);
+            assert!((g.point.distance(*q) - g.distance).abs() < 1e-5);
+        }
+        // Within-radius queries agree with the unbounded answer.
+        for (q, g) in queries.iter().zip(&got) {
+            let r = bvh.closest_point_within(*q, 0.2);
+            assert_eq!(r.is_some(), g.distance <= 0.2, "{q}");
+            if let Some(r) = r {
+                assert!((r.distance - g.distance).abs() < 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn bvh_refit_tracks_moved_vertices() {
+    let mut rng = StdRng::seed_from_u64(3);
+    let m = uv_sphere(12, 24, 1.0);
+    let mut bvh = TriangleBvh::new(&m).unwrap();
+    let moved: Vec<Vec3> = m
+        .positions
+        .iter()
+        .map(|p| *p * Vec3::new(1.5, 0.7, 1.0) + Vec3::new(0.3, 0.0, -0.2))
+        .collect();
+    bvh.refit(&moved).unwrap();
+    let m2 = m.with_positions(moved).unwrap();
+    for _ in 0..300 {
+        let q = Vec3::new(rng.random(), rng.random(), rng.random()) * 4.0 - 2.0;
+        let want = closest_point_brute_force(&m2, q).unwrap();
+        assert!((bvh.closest_point(q).distance - want.distance).abs() < 1e-5);
+    }
+    assert!(bvh.refit(&m2.positions[1..]).is_err());
+    assert!(TriangleBvh::new(&Mesh::new(vec![Vec3::ZERO], vec![]).unwrap()).is_err());
+}
+
+// ---------------------------------------------------------------- kd-tree
+
+#[test]
+fn kd_tree_matches_brute_force() {
+    let mut rng = StdRng::seed_from_u64(11);
+    let pts: Vec<Vec3> = (0..3000)
+        .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()))
+        .collect();
+    let tree = PointTree::new(&pts).unwrap();
+    assert_eq!(tree.len(), pts.len());
+    let queries: Vec<Vec3> = (0..200)
+        .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()) * 1.2 - 0.1)
+        .collect();
+    let batch = tree.nearest_batch(&queries);
+    for (q, got) in queries.iter().zip(&batch) {
+        let mut d: Vec<(f32, u32)> = pts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.distance(*q), i as u32))
+            .collect();
+        d.sort_by(|a, b| a.0.total_cmp(&b.0));
+        assert!((got.distance - d[0].0).abs() < 1e-6);
+        assert_eq!(*got, tree.nearest(*q));
+        let k = tree.nearest_k(*q, 5);
+        assert_eq!(k.len(), 5);
+        for (n, want) in k.iter().zip(&d) {
+            assert!((n.distance - want.0).abs() < 1e-6);
+        }
+        let r = 0.08;
+        let mut within: Vec<u32> = tree.within(*q, r).iter().map(|n| n.index).collect();
+        within.sort_unstable();
+        let mut want: Vec<u32> = d.iter().filter(|x| x.0 <= r).map(|x| x.1).collect();
+        want.sort_unstable();
+        assert_eq!(within, want);
+    }
+    assert!(PointTree::new(&[]).is_err());
+    assert!(PointTree::new(&[Vec3::NAN]).is_err());
+}
+
+// ---------------------------------------------------------------- OBJ
+
+const SAMPLE_OBJ: &str = "\
+# a quad, a pentagon and a triangle in two groups, with UVs
+v 0 0 0
+v 1 0 0
+v 1 1 0
+v 0 1 0
+v 2 0 0
+v 2 1 0.5
+vt 0 0
+vt 1 0
+vt 1 1
+vt 0 1
+vt 0.5 0.5
+g front
+f 1/1 2/2 3/3 4/4
+g side
+f 2/2 5/5 6/3 3/3 -3/5
+g front
+f 1/1 3/3 4/4
+";
+
+#[test]
+fn obj_reads_quads_ngons_groups_and_uvs() {
+    let o = parse_obj(SAMPLE_OBJ, Path::new("sample.obj")).unwrap();
+    assert_eq!(o.mesh.vertex_count(), 6);
+    assert_eq!(o.mesh.face_count(), 2 + 3 + 1);
+    assert_eq!(o.mesh.faces[0], [0, 1, 2]);
+    assert_eq!(o.mesh.faces[1], [0, 2, 3]);
+    assert_eq!(o.mesh.faces[4], [1, 2, 3]); // fan of the pentagon, relative index -3 = vertex 4
+    assert_eq!(o.groups, vec!["front".to_string(), "side".to_string()]);
+    assert_eq!(o.face_groups, vec![0, 0, 1, 1, 1, 0]);
+    assert_eq!(o.faces_in_group("front"), vec![0, 1, 5]);
+    let uv = o.uvs.as_ref().unwrap();
+    assert_eq!(uv.faces[2], [1, 4, 2]);
+    let (side, kept) = o.group_mesh("side").unwrap();
+    assert_eq!(kept, vec![1, 2, 3, 4, 5]);
+    assert_eq!(side.face_count(), 3);
+}
+
+#[test]
+fn obj_round_trip_is_exact_and_agrees_with_tobj() {
+    let o = parse_obj(SAMPLE_OBJ, Path::new("sample.obj")).unwrap();
+    let dir = std::env::temp_dir().join(format!("pica-geometry-{}", std::process::id()));
+    let path = dir.join("round.obj");
+    write_obj(&path, &o).unwrap();
+    let back = read_obj(&path).unwrap();
+    assert_eq!(back, o);
+
+    // Irrational coordinates survive bit-exactly.
+    let m = uv_sphere(5, 7, 0.123_456_79);
+    write_mesh_obj(&path, &m).unwrap();
+    assert_eq!(read_obj(&path).unwrap().mesh, m);
+
+    // tobj (independent parser) sees the same triangles, as position triples, per group.
+    let (models, _) = tobj::load_obj_buf(
+        &mut SAMPLE_OBJ.as_bytes(),
+        &tobj::LoadOptions {
+            triangulate: true,
+            single_index: false,
+            ..Default::default()
+        },
+        |_| Ok(Default::default()),
+    )
+    .unwrap();
+    let mut ours: Vec<(String, [[i64; 3]; 3])> = Vec::new();
+    for (f, face) in o.mesh.faces.iter().enumerate() {
+        let key = face.map(|v| {
+            (o.mesh.positions[v as usize] * 1000.0)
+                .round()
+                .as_i64vec3()
+                .to_array()
+        });
+        ours.push((o.groups[o.face_groups[f] as usize].clone(), key));
+    }
+    let mut theirs = Vec::new();
+    for model in &models {
+        let p = &model.mesh.positions;
+        for t in model.mesh.indices.chunks(3) {
+            let key = [0, 1, 2].map(|k| {
+                let i = t[k] as usize * 3;
+                Vec3::new(p[i], p[i + 1], p[i + 2])
+            });
+            let key = key.map(|v| (v * 1000.0).round().as_i64vec3().to_array());
+            theirs.push((model.name.clone(), key));
+        }
+    }
+    ours.sort();
+    theirs.sort();
+    assert_eq!(ours, theirs);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn obj_errors_name_file_and_line() {
+    let cases = [
+        ("v 0 0 0\nv 1 0\n", "line 2"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", "line 4"),
+        ("v 0 0 0\nv 1 0 0\nf 1 2\n", "at least 3"),
+        (
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1\nf 1 2 3\n",
+            "line 6",
+        ),
+        ("v 0 0 nan\n", "line 1"),
+        ("v 0 0 0\nf 0 1 1\n", "line 2"),
+    ];
+    for (text, needle) in cases {
+        let e = parse_obj(text, Path::new("bad/file.obj"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("bad/file.obj") && e.contains(needle),
+            "{e:?} lacks {needle:?}"
+        );
+    }
+    let e = read_obj(Path::new("/nonexistent/x.obj"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("/nonexistent/x.obj"));
+}
+
+// ---------------------------------------------------------------- CSR
+
+#[test]
+fn csr_matrix_assembles_and_applies() {
+    let a = CsrMatrix::from_triplets(
+        3,
+        3,
+        [
+            (0, 0, 2.0),
+            (0, 2, 1.0),
+            (1, 1, 3.0),
+            (0, 0, 1.0),
+            (2, 0, -1.0),
+        ],
+    )
+    .unwrap();
+    assert_eq!(a.get(0, 0), 3.0);
+    assert_eq!(a.nnz(), 4);
+    assert_eq!(a.apply(&[1.0, 2.0, 3.0]).unwrap(), vec![6.0, 6.0, -1.0]);
+    assert!(a.apply(&[1.0]).is_err());
+    assert!(CsrMatrix::from_triplets(2, 2, [(2, 0, 1.0)]).is_err());
+    let c = Csr::from_pairs(3, [(2, 5), (0, 1), (2, 4)]);
+    assert_eq!(c.row(0), &[1]);
+    assert!(c.row(1).is_empty());
+    assert_eq!(c.row(2), &[5, 4]);
+    assert!(Csr::from_parts(vec![0, 2, 1], vec![0, 0]).is_err());
+}
