@@ -558,3 +558,419 @@ fn csr_matrix_assembles_and_applies() {
     assert_eq!(c.row(2), &[5, 4]);
     assert!(Csr::from_parts(vec![0, 2, 1], vec![0, 0]).is_err());
 }
+
+// ---------------------------------------------------------------- GaMeS frames
+
+#[test]
+fn face_frame_matches_closed_form() {
+    let f = face_frame(
+        Vec3::ZERO,
+        Vec3::new(3.0, 0.0, 0.0),
+        Vec3::new(0.0, 3.0, 0.0),
+    );
+    let s = std::f32::consts::FRAC_1_SQRT_2;
+    assert!((f.centre - Vec3::new(1.0, 1.0, 0.0)).length() < 1e-6);
+    assert!((f.rotation.x_axis - Vec3::Z).length() < 1e-6);
+    assert!((f.rotation.y_axis - Vec3::new(-s, -s, 0.0)).length() < 1e-6);
+    assert!((f.rotation.z_axis - Vec3::new(s, -s, 0.0)).length() < 1e-6);
+    assert!((f.lengths[0] - 2f32.sqrt()).abs() < 1e-6);
+    assert!((f.lengths[1] - 5f32.sqrt()).abs() < 1e-6);
+}
+
+#[test]
+fn face_frames_are_rotations_and_rotate_with_the_mesh() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let q = glam::Quat::from_axis_angle(Vec3::new(1.0, 2.0, -0.5).normalize(), 0.7);
+    for _ in 0..200 {
+        let p: [Vec3; 3] =
+            std::array::from_fn(|_| Vec3::new(rng.random(), rng.random(), rng.random()));
+        let f = face_frame(p[0], p[1], p[2]);
+        let r = f.rotation;
+        assert!((r.transpose() * r - glam::Mat3::IDENTITY).abs_diff_eq(glam::Mat3::ZERO, 1e-5));
+        assert!((r.determinant() - 1.0).abs() < 1e-5);
+        let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize();
+        assert!(r.x_axis.dot(n) > 1.0 - 1e-5);
+        assert!(r.y_axis.dot((p[0] - f.centre).normalize()) > 1.0 - 1e-5);
+        let g = face_frame(q * p[0], q * p[1], q * p[2]);
+        assert!((g.rotation - glam::Mat3::from_quat(q) * r).abs_diff_eq(glam::Mat3::ZERO, 1e-5));
+        assert!((g.lengths[0] - f.lengths[0]).abs() < 1e-5);
+    }
+    // Degenerate faces still get an orthonormal frame.
+    for tri in [[Vec3::ZERO; 3], [Vec3::ZERO, Vec3::X, 2.0 * Vec3::X]] {
+        let r = face_frame(tri[0], tri[1], tri[2]).rotation;
+        assert!((r.determinant() - 1.0).abs() < 1e-5);
+    }
+    let m = uv_sphere(4, 6, 1.0);
+    assert_eq!(face_frames(&m).len(), m.face_count());
+}
+
+// ---------------------------------------------------------------- Laplacians
+
+/// Subdivided icosahedron projected to radius `r`.
+fn icosphere(subdivisions: usize, r: f32) -> Mesh {
+    let t = (1.0 + 5f32.sqrt()) / 2.0;
+    let mut pos: Vec<Vec3> = [
+        (-1.0, t, 0.0),
+        (1.0, t, 0.0),
+        (-1.0, -t, 0.0),
+        (1.0, -t, 0.0),
+        (0.0, -1.0, t),
+        (0.0, 1.0, t),
+        (0.0, -1.0, -t),
+        (0.0, 1.0, -t),
+        (t, 0.0, -1.0),
+        (t, 0.0, 1.0),
+        (-t, 0.0, -1.0),
+        (-t, 0.0, 1.0),
+    ]
+    .iter()
+    .map(|&(x, y, z)| Vec3::new(x, y, z).normalize())
+    .collect();
+    let mut faces: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..subdivisions {
+        let mut mid = std::collections::HashMap::new();
+        let mut midpoint = |a: u32, b: u32, pos: &mut Vec<Vec3>| {
+            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                pos.push(((pos[a as usize] + pos[b as usize]) / 2.0).normalize());
+                (pos.len() - 1) as u32
+            })
+        };
+        let mut next = Vec::new();
+        for [a, b, c] in faces {
+            let ab = midpoint(a, b, &mut pos);
+            let bc = midpoint(b, c, &mut pos);
+            let ca = midpoint(c, a, &mut pos);
+            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        faces = next;
+    }
+    Mesh::new(pos.into_iter().map(|p| p * r).collect(), faces).unwrap()
+}
+
+fn jittered_grid(n: usize, seed: u64) -> Mesh {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let g = grid(n, n, 1.0);
+    let pos = g
+        .positions
+        .iter()
+        .map(|p| {
+            let interior = p.x > 0.0 && p.y > 0.0 && p.x < (n - 1) as f32 && p.y < (n - 1) as f32;
+            if interior {
+                *p + 0.3 * Vec3::new(rng.random::<f32>() - 0.5, rng.random::<f32>() - 0.5, 0.0)
+            } else {
+                *p
+            }
+        })
+        .collect();
+    g.with_positions(pos).unwrap()
+}
+
+fn is_interior(m: &Mesh) -> Vec<bool> {
+    let mut b = vec![true; m.vertex_count()];
+    for [x, y] in boundary_edges(m) {
+        b[x as usize] = false;
+        b[y as usize] = false;
+    }
+    b
+}
+
+#[test]
+fn cotangent_laplacian_vanishes_on_linear_functions_of_a_planar_mesh() {
+    let m = jittered_grid(9, 1);
+    let l = cotangent_laplacian(&m).unwrap();
+    let f: Vec<f32> = m
+        .positions
+        .iter()
+        .map(|p| 2.0 * p.x - 3.0 * p.y + 1.0)
+        .collect();
+    let lf = l.apply(&f).unwrap();
+    let interior = is_interior(&m);
+    for (v, &y) in lf.iter().enumerate() {
+        if interior[v] {
+            assert!(y.abs() < 1e-4, "vertex {v}: {y}");
+        }
+    }
+    // Rows sum to zero and the matrix is symmetric.
+    let ones = vec![1.0; m.vertex_count()];
+    assert!(l.apply(&ones).unwrap().iter().all(|y| y.abs() < 1e-5));
+    for i in 0..m.vertex_count() {
+        let (cols, vals) = l.row(i);
+        for (&j, &w) in cols.iter().zip(vals) {
+            assert!((l.get(j as usize, i) - w).abs() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn laplacians_of_a_quadratic_on_the_regular_grid() {
+    // Cotangent weights on this grid: 1 on axis edges, 0 on diagonals (opposite right angles),
+    // so L(x² + y²) = 4h² and the vertex area is h²: Δf = 4 exactly.
+    let h = 0.5;
+    let m = grid(6, 6, h);
+    let f: Vec<f32> = m.positions.iter().map(|p| p.x * p.x + p.y * p.y).collect();
+    let lc = cotangent_laplacian(&m).unwrap().apply(&f).unwrap();
+    let area = vertex_areas(&m);
+    // Uniform: the 6 neighbours (±x, ±y, ±(x + y)) give Σ (f_j − f_i) = 8h², divided by 6.
+    let lu = uniform_laplacian(&m).unwrap().apply(&f).unwrap();
+    let interior = is_interior(&m);
+    for v in 0..m.vertex_count() {
+        if interior[v] {
+            assert!(
+                (lc[v] / area[v] - 4.0).abs() < 1e-4,
+                "{v}: {}",
+                lc[v] / area[v]
+            );
+            assert!((lu[v] - 8.0 * h * h / 6.0).abs() < 1e-5, "{v}: {}", lu[v]);
+        }
+    }
+    let lin: Vec<f32> = m.positions.iter().map(|p| p.x - 2.0 * p.y).collect();
+    let lu = uniform_laplacian(&m).unwrap().apply(&lin).unwrap();
+    assert!((0..m.vertex_count()).all(|v| !interior[v] || lu[v].abs() < 1e-5));
+    // Graph Laplacian rows: degree on the diagonal.
+    let gl = graph_laplacian(&m).unwrap();
+    assert_eq!(gl.get(7, 7), -6.0);
+}
+
+#[test]
+fn sphere_mean_curvature_normal_points_inward_with_magnitude_two_over_r() {
+    let r = 2.0;
+    let m = icosphere(3, r);
+    let lp = cotangent_laplacian(&m)
+        .unwrap()
+        .apply_vec3(&m.positions)
+        .unwrap();
+    let area = vertex_areas_mixed(&m);
+    let total: f32 = area.iter().sum();
+    assert!((total - surface_area(&m)).abs() < 1e-3 * total);
+    let mut worst = 0.0f32;
+    for v in 0..m.vertex_count() {
+        let hn = lp[v] / area[v];
+        let inward = -m.positions[v] / r;
+        assert!(hn.normalize().dot(inward) > 0.999, "direction at {v}");
+        worst = worst.max((hn.length() * r / 2.0 - 1.0).abs());
+    }
+    assert!(worst < 1e-3, "worst relative error of |H n| {worst}");
+}
+
+#[test]
+fn cotangent_laplacian_is_minus_the_area_gradient() {
+    // ∇_{x_i} Area = Σ_j w_ij (x_i − x_j) = −(L x)_i holds exactly on any mesh.
+    let mut rng = StdRng::seed_from_u64(9);
+    let m = icosphere(1, 1.0);
+    let pos: Vec<Vec3> = m
+        .positions
+        .iter()
+        .map(|p| *p * (1.0 + 0.2 * rng.random::<f32>()))
+        .collect();
+    let m = m.with_positions(pos).unwrap();
+    let area64 = |pos: &[[f64; 3]]| -> f64 {
+        m.faces
+            .iter()
+            .map(|f| {
+                let [a, b, c] = f.map(|v| pos[v as usize]);
+                let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+                let x = [
+                    u[1] * w[2] - u[2] * w[1],
+                    u[2] * w[0] - u[0] * w[2],
+                    u[0] * w[1] - u[1] * w[0],
+                ];
+                0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
+            })
+            .sum()
+    };
+    let lp = cotangent_laplacian(&m)
+        .unwrap()
+        .apply_vec3(&m.positions)
+        .unwrap();
+    let base: Vec<[f64; 3]> = m
+        .positions
+        .iter()
+        .map(|p| p.as_dvec3().to_array())
+        .collect();
+    let eps = 1e-6;
+    for v in [0usize, 5, 17, 33] {
+        for k in 0..3 {
+            let mut plus = base.clone();
+            let mut minus = base.clone();
+            plus[v][k] += eps;
+            minus[v][k] -= eps;
+            let fd = (area64(&plus) - area64(&minus)) / (2.0 * eps);
+            assert!(
+                (fd + lp[v][k] as f64).abs() < 1e-4,
+                "v{v} k{k}: fd {fd} vs {}",
+                -lp[v][k]
+            );
+        }
+    }
+}
+
+// ---------------------------------------------------------------- barycentric sampling
+
+#[test]
+fn spread_layouts_are_inside_and_deterministic() {
+    for k in 1..=MAX_LAYOUT_POINTS {
+        let l = spread_layout(k).unwrap();
+        assert_eq!(l.len(), k);
+        assert_eq!(l, spread_layout(k).unwrap());
+        for b in &l {
+            assert!(b.iter().all(|&w| w > 0.0 && w < 1.0), "k={k}: {b:?}");
+            assert!((b.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        }
+    }
+    let c = spread_layout(1).unwrap()[0];
+    assert!(c.iter().all(|&w| (w - 1.0 / 3.0).abs() < 1e-3), "{c:?}");
+    assert!(spread_layout(0).is_err() && spread_layout(17).is_err());
+}
+
+#[test]
+fn default_layout_of_13_points_covers_the_triangle() {
+    // Work in the equilateral triangle of side 1 (area √3/4).
+    let to2 = |b: [f32; 3]| glam::Vec2::new(b[1] + 0.5 * b[2], 0.866_025_4 * b[2]);
+    let l = spread_layout(DEFAULT_POINTS_PER_FACE).unwrap();
+    let pts: Vec<glam::Vec2> = l.iter().map(|&b| to2(b)).collect();
+    // Hexagonal packing of k points in area A has spacing sqrt(2A / (√3 k)).
+    let spacing = (2.0 * 0.433_012_7 / (3f32.sqrt() * 13.0)).sqrt();
+    let min_pair = (0..13)
+        .flat_map(|i| (i + 1..13).map(move |j| (i, j)))
+        .map(|(i, j)| pts[i].distance(pts[j]))
+        .fold(f32::INFINITY, f32::min);
+    assert!(
+        min_pair > 0.6 * spacing,
+        "min pair {min_pair} vs spacing {spacing}"
+    );
+    // Covering radius: every point of the triangle is near a sample.
+    let mut worst = 0.0f32;
+    for i in 0..=40 {
+        for j in 0..=40 - i {
+            let b = [
+                1.0 - (i + j) as f32 / 40.0,
+                i as f32 / 40.0,
+                j as f32 / 40.0,
+            ];
+            let q = to2(b);
+            let d = pts
+                .iter()
+                .map(|p| p.distance(q))
+                .fold(f32::INFINITY, f32::min);
+            worst = worst.max(d);
+        }
+    }
+    assert!(
+        worst < 1.1 * spacing,
+        "covering radius {worst} vs spacing {spacing}"
+    );
+    let mean = pts.iter().copied().sum::<glam::Vec2>() / 13.0;
+    assert!(
+        mean.distance(glam::Vec2::new(0.5, 0.288_675_1)) < 0.03,
+        "{mean}"
+    );
+}
+
+#[test]
+fn face_samples_lie_on_their_faces() {
+    let m = uv_sphere(5, 8, 1.0);
+    let bvh = TriangleBvh::new(&m).unwrap();
+    for layout in [
+        BaryLayout::default(),
+        BaryLayout::Spread(3),
+        BaryLayout::Random {
+            per_face: 4,
+            seed: 2,
+        },
+    ] {
+        let s = sample_faces(m.face_count(), layout).unwrap();
+        let k = match layout {
+            BaryLayout::Spread(k) => k,
+            BaryLayout::Random { per_face, .. } => per_face,
+        };
+        assert_eq!(s.len(), k * m.face_count());
+        let pos = s.positions(&m).unwrap();
+        for (i, p) in pos.iter().enumerate() {
+            let [a, b, c] = m.triangle(s.face[i] as usize);
+            let (q, _) = closest_point_on_triangle(*p, a, b, c);
+            assert!(q.distance(*p) < 1e-5);
+            assert!(bvh.closest_point(*p).distance < 1e-5);
+        }
+    }
+    let s = sample_faces(2, BaryLayout::Spread(2)).unwrap();
+    assert!(
+        s.positions(&Mesh::new(vec![Vec3::ZERO; 3], vec![[0, 1, 2]]).unwrap())
+            .is_err()
+    );
+}
+
+#[test]
+fn random_barycentrics_are_seeded_and_uniform() {
+    let a = sample_faces(
+        3000,
+        BaryLayout::Random {
+            per_face: 10,
+            seed: 1,
+        },
+    )
+    .unwrap();
+    let b = sample_faces(
+        3000,
+        BaryLayout::Random {
+            per_face: 10,
+            seed: 1,
+        },
+    )
+    .unwrap();
+    let c = sample_faces(
+        3000,
+        BaryLayout::Random {
+            per_face: 10,
+            seed: 2,
+        },
+    )
+    .unwrap();
+    assert_eq!(a, b);
+    assert_ne!(a.bary, c.bary);
+    let n = a.len() as f32;
+    let mean: [f32; 3] = std::array::from_fn(|k| a.bary.iter().map(|b| b[k]).sum::<f32>() / n);
+    assert!(
+        mean.iter().all(|&m| (m - 1.0 / 3.0).abs() < 0.01),
+        "{mean:?}"
+    );
+    // The corner sub-triangle b0 > 1/2 holds a quarter of the area.
+    let corner = a.bary.iter().filter(|b| b[0] > 0.5).count() as f32 / n;
+    assert!((corner - 0.25).abs() < 0.01, "{corner}");
+    assert!(
+        a.bary
+            .iter()
+            .all(|b| b.iter().all(|&w| (0.0..=1.0).contains(&w)))
+    );
+    assert!(
+        sample_faces(
+            3,
+            BaryLayout::Random {
+                per_face: 0,
+                seed: 0
+            }
+        )
+        .is_err()
+    );
+}

@@ -65,4 +65,39 @@ impl Mesh {
         }
         Mesh::new(positions, self.faces.clone())
     }
+
+    /// Unit face normals (see [`super::face_normals`]).
+    pub fn face_normals(&self) -> Vec<Vec3> {
+        super::face_normals(self)
+    }
+
+    /// Face areas (see [`super::face_areas`]).
+    pub fn face_areas(&self) -> Vec<f32> {
+        super::face_areas(self)
+    }
+
+    /// Area-weighted vertex normals (see [`super::vertex_normals`]).
+    pub fn vertex_normals(&self) -> Vec<Vec3> {
+        super::vertex_normals(self)
+    }
+
+    /// Unique undirected edges (see [`super::unique_edges`]).
+    pub fn edges(&self) -> Vec<[u32; 2]> {
+        super::unique_edges(self)
+    }
+
+    /// Interior edges with their two faces (see [`super::hinges`]).
+    pub fn hinges(&self) -> Vec<super::Hinge> {
+        super::hinges(self)
+    }
+
+    /// Axis-aligned bounds `(min, max)`; `None` for a mesh without vertices.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        let first = *self.positions.first()?;
+        Some(
+            self.positions
+                .iter()
+                .fold((first, first), |(lo, hi), &p| (lo.min(p), hi.max(p))),
+        )
+    }
 }

@@ -1,21 +1,36 @@
 //! Triangle meshes and the geometric queries every other layer needs.
 
 mod closest;
+mod coarsen;
 mod csr;
+mod frames;
+mod laplacian;
 mod mesh;
 mod nearest;
 mod normals;
 mod obj;
+mod sampling;
 mod topology;
 
 pub use closest::{
     ClosestPoint, TriangleBvh, closest_point_brute_force, closest_point_on_triangle,
 };
+pub use coarsen::{
+    CoarseHierarchy, CoarseLevel, bfs_distances, coarsen, default_centres, graph_centers,
+};
 pub use csr::{Csr, CsrMatrix};
+pub use frames::{FaceFrame, face_frame, face_frames};
+pub use laplacian::{
+    cotangent_laplacian, graph_laplacian, uniform_laplacian, vertex_areas, vertex_areas_mixed,
+};
 pub use mesh::Mesh;
 pub use nearest::{Neighbour, PointTree};
 pub use normals::{face_areas, face_cross, face_normals, surface_area, vertex_normals};
 pub use obj::{ObjMesh, ObjUvs, obj_string, parse_obj, read_obj, write_mesh_obj, write_obj};
+pub use sampling::{
+    BaryLayout, DEFAULT_POINTS_PER_FACE, FaceSamples, MAX_LAYOUT_POINTS, sample_faces,
+    spread_layout, uniform_barycentric,
+};
 pub use topology::{
     Edge, EdgeFaces, Hinge, boundary_edges, boundary_loops, connected_components,
     edges_to_adjacency, face_adjacency, hinges, unique_edges, vertex_face_adjacency,
