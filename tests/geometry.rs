@@ -974,3 +974,143 @@ fn random_barycentrics_are_seeded_and_uniform() {
         .is_err()
     );
 }
+
+// ---------------------------------------------------------------- BFS-parity coarsening
+
+#[test]
+fn coarsening_matches_the_networkx_reference() {
+    // tests/fixtures/coarse_reference.json is written by scripts/coarse_reference.py, which runs
+    // HOOD's construction with networkx shortest paths per pair.
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/coarse_reference.json"),
+    )
+    .unwrap();
+    let fx: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let n = fx["vertex_count"].as_u64().unwrap() as usize;
+    let faces: Vec<[u32; 3]> = serde_json::from_value(fx["faces"].clone()).unwrap();
+    let m = Mesh::new(vec![Vec3::ZERO; n], faces).unwrap();
+    let adj = vertex_vertex_adjacency(&m);
+    let centers: Vec<Vec<u32>> = serde_json::from_value(fx["centers"].clone()).unwrap();
+    assert_eq!(graph_centers(&adj), centers);
+    let centres = default_centres(&adj);
+    let h = coarsen(&adj, &centres, 3).unwrap();
+    let levels = fx["levels"].as_array().unwrap();
+    assert_eq!(h.levels.len(), levels.len());
+    for (got, want) in h.levels.iter().zip(levels) {
+        let edges: Vec<[u32; 2]> = serde_json::from_value(want["edges"].clone()).unwrap();
+        let nodes: Vec<u32> = serde_json::from_value(want["nodes"].clone()).unwrap();
+        assert_eq!(got.edges, edges);
+        assert_eq!(got.nodes, nodes);
+    }
+    // Centres may be given in any order.
+    let mut rev = centres.clone();
+    rev.reverse();
+    assert_eq!(coarsen(&adj, &rev, 3).unwrap(), h);
+}
+
+fn hop_distances(adj: &Csr, from: u32) -> Vec<u32> {
+    bfs_distances(adj, &[from])
+}
+
+#[test]
+fn coarsening_properties_on_a_grid() {
+    let m = grid(24, 20, 1.0);
+    let adj = vertex_vertex_adjacency(&m);
+    let centres = default_centres(&adj);
+    assert_eq!(centres.len(), 1);
+    let h = coarsen(&adj, &centres, 3).unwrap();
+    let mut prev_nodes: Vec<u32> = (0..m.vertex_count() as u32).collect();
+    let mut prev_adj = adj.clone();
+    for (li, level) in h.levels.iter().enumerate() {
+        let kept: std::collections::HashSet<u32> = level.nodes.iter().copied().collect();
+        // Kept nodes are a subset of the previous level's, roughly half of them.
+        assert!(
+            level
+                .nodes
+                .iter()
+                .all(|v| prev_nodes.binary_search(v).is_ok())
+        );
+        let ratio = level.nodes.len() as f32 / prev_nodes.len() as f32;
+        assert!((0.35..0.65).contains(&ratio), "level {li}: ratio {ratio}");
+        // Every previous-level node is within one hop (in the previous graph) of a kept node.
+        for &v in &prev_nodes {
+            let near =
+                kept.contains(&v) || prev_adj.row(v as usize).iter().any(|w| kept.contains(w));
+            assert!(near, "level {li}: node {v} has no kept neighbour");
+        }
+        // Edges join kept nodes 1 or 2 hops apart in the previous graph, mostly 2.
+        let mut two = 0;
+        for &[a, b] in &level.edges {
+            assert!(kept.contains(&a) && kept.contains(&b));
+            let d = hop_distances(&prev_adj, a)[b as usize];
+            assert!(d == 1 || d == 2, "level {li}: edge {a}-{b} spans {d}");
+            two += (d == 2) as usize;
+        }
+        assert!(
+            two * 2 > level.edges.len(),
+            "level {li}: {two} of {}",
+            level.edges.len()
+        );
+        // The coarse graph stays connected over its kept nodes, and spans 2^(l+1) fine hops at most.
+        let cadj = edges_to_adjacency(m.vertex_count(), &level.edges);
+        let d = hop_distances(&cadj, centres[0]);
+        assert!(
+            level.nodes.iter().all(|&v| d[v as usize] != u32::MAX),
+            "level {li} connected"
+        );
+        for &[a, b] in &level.edges {
+            assert!(hop_distances(&adj, a)[b as usize] <= 2 << li);
+        }
+        prev_nodes = level.nodes.clone();
+        prev_adj = cadj;
+    }
+    // vertex_level is the deepest level touching each vertex.
+    for v in 0..m.vertex_count() as u32 {
+        let deepest = h
+            .levels
+            .iter()
+            .rposition(|l| l.edges.iter().any(|e| e.contains(&v)))
+            .map_or(0, |i| i + 1);
+        assert_eq!(h.vertex_level[v as usize] as usize, deepest);
+    }
+    assert_eq!(h.directed_edges(0).len(), 2 * h.levels[0].edges.len());
+}
+
+#[test]
+fn coarsening_handles_components_independently() {
+    let a = grid(9, 7, 1.0);
+    let b = grid(6, 6, 1.0);
+    let off = a.vertex_count() as u32;
+    let mut pos = a.positions.clone();
+    pos.extend(b.positions.iter().map(|p| *p + Vec3::new(20.0, 0.0, 0.0)));
+    let mut faces = a.faces.clone();
+    faces.extend(b.faces.iter().map(|f| f.map(|v| v + off)));
+    let both = Mesh::new(pos, faces).unwrap();
+    let adj = vertex_vertex_adjacency(&both);
+    let centres = default_centres(&adj);
+    assert_eq!(centres.len(), 2);
+    let h = coarsen(&adj, &centres, 2).unwrap();
+    let ha = coarsen(&vertex_vertex_adjacency(&a), &[centres[0]], 2).unwrap();
+    let hb = coarsen(&vertex_vertex_adjacency(&b), &[centres[1] - off], 2).unwrap();
+    for l in 0..2 {
+        let mut want = ha.levels[l].edges.clone();
+        want.extend(hb.levels[l].edges.iter().map(|e| e.map(|v| v + off)));
+        want.sort_unstable();
+        assert_eq!(h.levels[l].edges, want);
+    }
+    // Wrong centre sets are rejected with a reason.
+    let e = coarsen(&adj, &centres[..1], 2).unwrap_err().to_string();
+    assert!(e.contains("component"), "{e}");
+    assert!(coarsen(&adj, &[centres[0], centres[0] + 1], 2).is_err());
+    assert!(coarsen(&adj, &[centres[0], 10_000], 2).is_err());
+}
+
+#[test]
+fn graph_centres_of_paths() {
+    let path = |n: u32| {
+        let edges: Vec<[u32; 2]> = (0..n - 1).map(|i| [i, i + 1]).collect();
+        edges_to_adjacency(n as usize, &edges)
+    };
+    assert_eq!(graph_centers(&path(5)), vec![vec![2]]);
+    assert_eq!(graph_centers(&path(4)), vec![vec![1, 2]]);
+}
