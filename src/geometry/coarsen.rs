@@ -76,15 +76,34 @@ pub fn bfs_distances(adjacency: &Csr, sources: &[u32]) -> Vec<u32> {
 /// [`connected_components`]). Exact: one BFS per vertex, in parallel.
 pub fn graph_centers(adjacency: &Csr) -> Vec<Vec<u32>> {
     let (comp, n_comp) = connected_components(adjacency);
-    let ecc: Vec<u32> = (0..adjacency.rows() as u32)
+    let n = adjacency.rows();
+    // One BFS per vertex with per-thread buffers: `mark[v] == stamp` means visited.
+    let ecc: Vec<u32> = (0..n as u32)
         .into_par_iter()
-        .map(|v| {
-            bfs_distances(adjacency, &[v])
-                .into_iter()
-                .filter(|&d| d != u32::MAX)
-                .max()
-                .unwrap_or(0)
-        })
+        .with_min_len(32)
+        .map_init(
+            || (vec![0u32; n], Vec::with_capacity(n), 0u32),
+            |(mark, queue, stamp), v| {
+                *stamp += 1;
+                queue.clear();
+                queue.push((v, 0u32));
+                mark[v as usize] = *stamp;
+                let mut head = 0;
+                let mut ecc = 0;
+                while head < queue.len() {
+                    let (u, d) = queue[head];
+                    head += 1;
+                    ecc = d;
+                    for &w in adjacency.row(u as usize) {
+                        if mark[w as usize] != *stamp {
+                            mark[w as usize] = *stamp;
+                            queue.push((w, d + 1));
+                        }
+                    }
+                }
+                ecc
+            },
+        )
         .collect();
     let mut best = vec![u32::MAX; n_comp];
     for (v, &e) in ecc.iter().enumerate() {
