@@ -1114,3 +1114,38 @@ fn graph_centres_of_paths() {
     assert_eq!(graph_centers(&path(5)), vec![vec![2]]);
     assert_eq!(graph_centers(&path(4)), vec![vec![1, 2]]);
 }
+
+#[test]
+fn sweep_centres_are_near_the_exact_centre() {
+    let path = |n: u32| {
+        let edges: Vec<[u32; 2]> = (0..n - 1).map(|i| [i, i + 1]).collect();
+        edges_to_adjacency(n as usize, &edges)
+    };
+    assert_eq!(sweep_centres(&path(7)), vec![3]);
+    let m = grid(15, 11, 1.0);
+    let adj = vertex_vertex_adjacency(&m);
+    let ecc = |v: u32| bfs_distances(&adj, &[v]).into_iter().max().unwrap();
+    let exact = ecc(default_centres(&adj)[0]);
+    let c = sweep_centres(&adj);
+    assert_eq!(c.len(), 1);
+    assert!(ecc(c[0]) <= exact + 1, "{} vs {exact}", ecc(c[0]));
+}
+
+#[test]
+fn signed_distance_uses_the_interpolated_normal() {
+    let m = uv_sphere(16, 32, 1.0);
+    let bvh = TriangleBvh::new(&m).unwrap();
+    let normals = vertex_normals(&m);
+    for q in [
+        Vec3::new(0.3, 0.2, 0.1),
+        Vec3::new(0.0, 1.3, 0.2),
+        Vec3::new(-0.7, 0.1, 0.75),
+    ] {
+        let cp = bvh.closest_point(q);
+        let sd = cp.signed_distance(q, &m.faces, &normals);
+        assert_eq!(sd.signum(), (q.length() - 1.0).signum(), "{q}: {sd}");
+        assert!((sd.abs() - cp.distance).abs() < 1e-7);
+        let n = cp.interpolate(&m.faces, &normals);
+        assert!(n.normalize().dot(cp.point.normalize()) > 0.99);
+    }
+}

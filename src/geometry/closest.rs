@@ -17,6 +17,29 @@ pub struct ClosestPoint {
     pub distance: f32,
 }
 
+impl ClosestPoint {
+    /// Interpolates per-vertex values at the closest point, `Σ_k bary[k] · values[faces[face][k]]`
+    /// (e.g. vertex normals for a smooth collision normal, or skinning data). `faces` must be the
+    /// mesh the point was found on.
+    pub fn interpolate(&self, faces: &[[u32; 3]], values: &[Vec3]) -> Vec3 {
+        let f = faces[self.face as usize];
+        (0..3).fold(Vec3::ZERO, |acc, k| {
+            acc + self.bary[k] * values[f[k] as usize]
+        })
+    }
+
+    /// Signed distance of `query` to the surface, positive on the side the interpolated normal
+    /// points to: `sign((query − point) · n(bary)) · distance` with `n` from `vertex_normals`.
+    pub fn signed_distance(&self, query: Vec3, faces: &[[u32; 3]], vertex_normals: &[Vec3]) -> f32 {
+        let n = self.interpolate(faces, vertex_normals);
+        if (query - self.point).dot(n) < 0.0 {
+            -self.distance
+        } else {
+            self.distance
+        }
+    }
+}
+
 /// Closest point to `p` on triangle `(a, b, c)` and its barycentrics `(u, v, w)`,
 /// `q = u a + v b + w c`. Classifies `p` against the triangle's vertex, edge and face Voronoi
 /// regions with the dot products `d1 … d6` of Ericson §5.1.5; degenerate triangles fall back to

@@ -148,6 +148,42 @@ fn level_distances(g: &Csr, centres: &[u32], member: &[bool]) -> Vec<u32> {
     }
 }
 
+/// An approximate centre per connected component (component order) from three BFS sweeps:
+/// `a` = farthest from the component's smallest vertex, `b` = farthest from `a`, and the centre
+/// minimises `max(d_a, d_b)` (ties: smallest index). Its eccentricity is within a hop or so of the
+/// true minimum on mesh graphs, at O(E) cost instead of [`graph_centers`]' O(V·E).
+pub fn sweep_centres(adjacency: &Csr) -> Vec<u32> {
+    let (comp, n_comp) = connected_components(adjacency);
+    let mut first = vec![u32::MAX; n_comp];
+    for (v, &c) in comp.iter().enumerate().rev() {
+        first[c as usize] = v as u32;
+    }
+    // Farthest vertex of each component from the given sources (ties: smallest index).
+    let farthest = |d: &[u32]| {
+        let mut best = vec![(0u32, u32::MAX); n_comp];
+        for (v, &dv) in d.iter().enumerate() {
+            let b = &mut best[comp[v] as usize];
+            if dv != u32::MAX && (b.1 == u32::MAX || dv > b.0) {
+                *b = (dv, v as u32);
+            }
+        }
+        best.into_iter().map(|(_, v)| v).collect::<Vec<u32>>()
+    };
+    let a = farthest(&bfs_distances(adjacency, &first));
+    let da = bfs_distances(adjacency, &a);
+    let b = farthest(&da);
+    let db = bfs_distances(adjacency, &b);
+    let mut best = vec![(u32::MAX, u32::MAX); n_comp];
+    for v in 0..adjacency.rows() {
+        let score = da[v].max(db[v]);
+        let slot = &mut best[comp[v] as usize];
+        if score < slot.0 {
+            *slot = (score, v as u32);
+        }
+    }
+    best.into_iter().map(|(_, v)| v).collect()
+}
+
 /// A mutable undirected graph with sorted neighbour lists.
 struct Graph {
     adj: Vec<Vec<u32>>,

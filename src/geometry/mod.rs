@@ -17,6 +17,7 @@ pub use closest::{
 };
 pub use coarsen::{
     CoarseHierarchy, CoarseLevel, bfs_distances, coarsen, default_centres, graph_centers,
+    sweep_centres,
 };
 pub use csr::{Csr, CsrMatrix};
 pub use frames::{FaceFrame, face_frame, face_frames};
