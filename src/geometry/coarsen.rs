@@ -314,7 +314,7 @@ fn subsample(g: &Csr, d: &[u32]) -> Graph {
         }
         for &a in g.row(i as usize) {
             let da = d[a as usize];
-            if da != u32::MAX && da % 2 == 0 && g3.farther_than_two(a, i) {
+            if da != u32::MAX && da.is_multiple_of(2) && g3.farther_than_two(a, i) {
                 g3.add_edge(a, i);
             }
         }
@@ -367,7 +367,7 @@ pub fn coarsen(adjacency: &Csr, centres: &[u32], n_levels: usize) -> Result<Coar
         let d = level_distances(&g, centres, &member);
         let next = subsample(&g, &d);
         let nodes: Vec<u32> = (0..n as u32)
-            .filter(|&v| d[v as usize] != u32::MAX && d[v as usize] % 2 == 0)
+            .filter(|&v| d[v as usize] != u32::MAX && d[v as usize].is_multiple_of(2))
             .collect();
         member = vec![false; n];
         for &v in &nodes {
