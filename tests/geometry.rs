@@ -1149,3 +1149,129 @@ fn signed_distance_uses_the_interpolated_normal() {
         assert!(n.normalize().dot(cp.point.normalize()) > 0.99);
     }
 }
+
+// ---------------------------------------------------------------- tensor versions
+
+#[allow(deprecated)]
+fn cpu() -> burn::tensor::Device {
+    burn::tensor::Device::ndarray()
+}
+
+fn tensor_vec(t: burn::tensor::Tensor<3>) -> Vec<f32> {
+    t.into_data().try_into_vec_as::<f32>().unwrap()
+}
+
+fn bumpy_mesh() -> Mesh {
+    let m = icosphere(1, 1.0);
+    let pos = m
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| *p * (1.0 + 0.15 * ((i * 7919) % 13) as f32 / 13.0))
+        .collect();
+    m.with_positions(pos).unwrap()
+}
+
+#[test]
+fn tensor_frames_and_normals_match_host() {
+    let m = bumpy_mesh();
+    let dev = cpu();
+    let idx = FaceIndex::new(&m.faces, &dev);
+    let pos = points_tensor(&m.positions, &dev);
+    let host = face_frames(&m);
+    let t = face_frames_tensor(&pos, &idx);
+    let rot = tensor_vec(t.rotation);
+    let len = t.lengths.into_data().try_into_vec_as::<f32>().unwrap();
+    let centre = tensor_points(t.centre).unwrap();
+    for (f, h) in host.iter().enumerate() {
+        let cols = h.rotation.to_cols_array_2d();
+        for (k, col) in cols.iter().enumerate() {
+            for (i, &x) in col.iter().enumerate() {
+                assert!(
+                    (rot[f * 9 + i * 3 + k] - x).abs() < 1e-5,
+                    "face {f} r{} [{i}]",
+                    k + 1
+                );
+            }
+        }
+        assert!((len[2 * f] - h.lengths[0]).abs() < 1e-6);
+        assert!((len[2 * f + 1] - h.lengths[1]).abs() < 1e-6);
+        assert!((centre[f] - h.centre).length() < 1e-6);
+    }
+    let n = tensor_points(face_normals_tensor(&pos, &idx)).unwrap();
+    for (a, b) in n.iter().zip(face_normals(&m)) {
+        assert!((*a - b).length() < 1e-5);
+    }
+    // Anchored points: barycentric interpolation plus the normal offset.
+    let s = sample_faces(m.face_count(), BaryLayout::Spread(4)).unwrap();
+    let faces = burn::tensor::Tensor::<1, burn::tensor::Int>::from_data(
+        burn::tensor::TensorData::new(
+            s.face.iter().map(|&f| f as i64).collect::<Vec<_>>(),
+            [s.len()],
+        ),
+        &dev,
+    );
+    let bary = burn::tensor::Tensor::<2>::from_data(
+        burn::tensor::TensorData::new(
+            s.bary.iter().flatten().copied().collect::<Vec<f32>>(),
+            [s.len(), 3],
+        ),
+        &dev,
+    );
+    let delta = burn::tensor::Tensor::<2>::full([s.len(), 1], 0.01, &dev);
+    let x = tensor_points(anchored_points_tensor(&pos, &idx, faces, bary, Some(delta))).unwrap();
+    let host_x = s.positions(&m).unwrap();
+    let normals = face_normals(&m);
+    for i in 0..s.len() {
+        let want = host_x[i] + 0.01 * normals[s.face[i] as usize];
+        assert!((x[i] - want).length() < 1e-5);
+    }
+}
+
+#[test]
+fn tensor_frames_gradients_match_finite_differences() {
+    use burn::tensor::{Tensor, TensorData};
+    let m = bumpy_mesh();
+    let dev = cpu().autodiff();
+    let idx = FaceIndex::new(&m.faces, &dev);
+    let f = m.face_count();
+    // Fixed random weights make a scalar loss of every output.
+    let mut rng = StdRng::seed_from_u64(21);
+    let w_rot: Vec<f32> = (0..f * 9).map(|_| rng.random::<f32>() - 0.5).collect();
+    let w_len: Vec<f32> = (0..f * 2).map(|_| rng.random::<f32>() - 0.5).collect();
+    let w_rot = Tensor::<3>::from_data(TensorData::new(w_rot, [f, 3, 3]), &dev);
+    let w_len = Tensor::<2>::from_data(TensorData::new(w_len, [f, 2]), &dev);
+    let loss = |pos: &Tensor<2>| {
+        let t = face_frames_tensor(pos, &idx);
+        (t.rotation * w_rot.clone()).sum() + (t.lengths * w_len.clone()).sum()
+    };
+    let pos = points_tensor(&m.positions, &dev).require_grad();
+    let grads = loss(&pos).backward();
+    let g = pos
+        .grad(&grads)
+        .unwrap()
+        .into_data()
+        .try_into_vec_as::<f32>()
+        .unwrap();
+    let scalar = |p: &[Vec3]| -> f64 {
+        loss(&points_tensor(p, &dev))
+            .into_data()
+            .try_into_vec_as::<f32>()
+            .unwrap()[0] as f64
+    };
+    let h = 1e-3;
+    for v in [0usize, 7, 20, 41] {
+        for k in 0..3 {
+            let mut plus = m.positions.clone();
+            let mut minus = m.positions.clone();
+            plus[v][k] += h;
+            minus[v][k] -= h;
+            let fd = (scalar(&plus) - scalar(&minus)) / (2.0 * h as f64);
+            let an = g[v * 3 + k] as f64;
+            assert!(
+                (fd - an).abs() < 2e-2 * an.abs().max(1.0),
+                "v{v} k{k}: fd {fd} vs {an}"
+            );
+        }
+    }
+}

@@ -10,6 +10,7 @@ mod nearest;
 mod normals;
 mod obj;
 mod sampling;
+mod tensor;
 mod topology;
 
 pub use closest::{
@@ -31,6 +32,10 @@ pub use obj::{ObjMesh, ObjUvs, obj_string, parse_obj, read_obj, write_mesh_obj, 
 pub use sampling::{
     BaryLayout, DEFAULT_POINTS_PER_FACE, FaceSamples, MAX_LAYOUT_POINTS, sample_faces,
     spread_layout, uniform_barycentric,
+};
+pub use tensor::{
+    FaceIndex, FrameTensors, anchored_points_tensor, face_frames_tensor, face_normals_tensor,
+    points_tensor, tensor_points,
 };
 pub use topology::{
     Edge, EdgeFaces, Hinge, boundary_edges, boundary_loops, connected_components,
