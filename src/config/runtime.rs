@@ -15,7 +15,7 @@ pub enum BackendKind {
 }
 
 /// The `[runtime]` table shared by every stage's config.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RuntimeConfig {
     pub backend: BackendKind,
