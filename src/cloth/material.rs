@@ -27,7 +27,7 @@ impl Default for Material {
             density: 0.20022,
             lame_mu: 23600.0,
             lame_lambda: 44400.0,
-            bending: 3.962_577_8e-5,
+            bending: 3.962_578e-5,
         }
     }
 }
@@ -35,8 +35,8 @@ impl Default for Material {
 /// HOOD's training ranges (inclusive) for each parameter, in the order of [`Material::to_array`].
 pub const MATERIAL_RANGES: [(f32, f32); 4] = [
     (0.0434, 0.7),
-    (15909.0, 63636.0),
-    (3535.414_4, 93333.734),
+    (15_909.0, 63_636.0),
+    (3_535.414_4, 93_333.734),
     (6.370_782e-8, 1.313_974e-3),
 ];
 

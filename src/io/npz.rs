@@ -111,10 +111,10 @@ impl NpzArchive {
             };
         }
         try_int!(i64, i32, u32, u64, i16, u16, i8, u8);
-        if let Ok(a) = self.reader.by_name::<ndarray::OwnedRepr<f64>, IxDyn>(name) {
-            if a.iter().all(|v| v.fract() == 0.0 && v.is_finite()) {
-                return Ok(a.mapv(|v| v as i64));
-            }
+        if let Ok(a) = self.reader.by_name::<ndarray::OwnedRepr<f64>, IxDyn>(name)
+            && a.iter().all(|v| v.fract() == 0.0 && v.is_finite())
+        {
+            return Ok(a.mapv(|v| v as i64));
         }
         Err(Error::format(
             &self.path,
