@@ -66,19 +66,6 @@ impl RenderedFrame {
     }
 }
 
-/// Area-weighted vertex normals (Σ over incident faces of the unnormalised face normal).
-fn vertex_normals(mesh: &Mesh) -> Vec<Vec3> {
-    let mut n = vec![Vec3::ZERO; mesh.vertex_count()];
-    for (f, face) in mesh.faces.iter().enumerate() {
-        let [a, b, c] = mesh.triangle(f);
-        let fnrm = (b - a).cross(c - a);
-        for &v in face {
-            n[v as usize] += fnrm;
-        }
-    }
-    n.iter().map(|v| v.normalize_or_zero()).collect()
-}
-
 /// Per-sample state of the supersampled z-buffer.
 struct SampleBuffer {
     width: usize,
@@ -107,7 +94,7 @@ pub fn render(
     let light = shading.light_dir.normalize_or_zero();
     let eye = camera.center();
     for surface in surfaces {
-        let normals = vertex_normals(surface.mesh);
+        let normals = surface.mesh.vertex_normals();
         let cam_pts: Vec<Vec3> = surface
             .mesh
             .positions
