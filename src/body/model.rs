@@ -269,6 +269,31 @@ impl BodyModel {
         self.j_regressor.dot(&self.v_template)
     }
 
+    /// Rest position of joint `k` for shape `betas` and expression `expression` (host, f64):
+    /// `J_k = Σ_v 𝒥_kv (T̄_v + Σ_s β_s S_vs + Σ_e ψ_e E_ve)`. Coefficients beyond the model's
+    /// spaces are ignored, missing ones are zero.
+    pub fn shaped_joint(&self, k: usize, betas: &[f32], expression: &[f32]) -> [f64; 3] {
+        let mut out = [0.0f64; 3];
+        let nb = betas.len().min(self.num_betas());
+        let ne = expression.len().min(self.num_expressions());
+        for (vi, &w) in self.j_regressor.row(k).iter().enumerate() {
+            if w == 0.0 {
+                continue;
+            }
+            for (c, o) in out.iter_mut().enumerate() {
+                let mut p = self.v_template[[vi, c]] as f64;
+                for (s, &b) in betas[..nb].iter().enumerate() {
+                    p += b as f64 * self.shapedirs[[vi, c, s]] as f64;
+                }
+                for (e, &x) in expression[..ne].iter().enumerate() {
+                    p += x as f64 * self.exprdirs[[vi, c, e]] as f64;
+                }
+                *o += w as f64 * p;
+            }
+        }
+        out
+    }
+
     /// The template as a [`crate::geometry::Mesh`].
     pub fn template_mesh(&self) -> crate::geometry::Mesh {
         let positions = self

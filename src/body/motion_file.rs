@@ -1,0 +1,48 @@
+//! One entry point for "a file of body parameters": detects the layout from the array names.
+
+use super::amass::{AmassMotion, TARGET_FPS};
+use super::model::BodyModel;
+use super::params::BodySequence;
+use super::smpl_params::load_smpl_params;
+use crate::io::npz::NpzArchive;
+use crate::{Error, Result};
+use std::path::Path;
+
+/// The parameter-file layouts pica reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MotionFormat {
+    /// AMASS (`poses`, `trans`, ...), Z-up, resampled to 30 fps on load.
+    Amass,
+    /// Animatable Gaussians' `smpl_params.npz` (`global_orient`, `body_pose`, ...), Y-up.
+    SmplParams,
+}
+
+/// Which layout `path` holds.
+pub fn detect_format(path: &Path) -> Result<MotionFormat> {
+    let npz = NpzArchive::open(path)?;
+    if npz.has("poses") {
+        Ok(MotionFormat::Amass)
+    } else if npz.has("body_pose") || npz.has("global_orient") {
+        Ok(MotionFormat::SmplParams)
+    } else {
+        Err(Error::format(
+            path,
+            "archive",
+            format!(
+                "AMASS arrays (poses, trans, mocap_framerate) or smpl_params arrays \
+                 (global_orient, body_pose, transl, betas); found: {}",
+                npz.names().join(", ")
+            ),
+        ))
+    }
+}
+
+/// Loads body parameters for `model` from an AMASS file (→ Y-up, 30 fps) or an
+/// Animatable-Gaussians `smpl_params.npz`, adapted to the model's joints and shape spaces.
+pub fn load_motion(path: impl AsRef<Path>, model: &BodyModel) -> Result<BodySequence> {
+    let path = path.as_ref();
+    match detect_format(path)? {
+        MotionFormat::Amass => AmassMotion::load(path)?.to_sequence(model, TARGET_FPS),
+        MotionFormat::SmplParams => load_smpl_params(path)?.for_model(model),
+    }
+}
