@@ -291,3 +291,29 @@ pub fn lbs(body: &BodyTensors, input: &PoseBatch) -> Result<LbsOutput> {
         transl: input.transl.clone(),
     })
 }
+
+/// The (B, N, 3) tensor's frame `b` as points.
+pub fn tensor_points(t: &Tensor<3>, b: usize) -> Result<Vec<glam::Vec3>> {
+    let [_, n, _] = t.dims();
+    let flat: Vec<f32> = t
+        .clone()
+        .narrow(0, b, 1)
+        .into_data()
+        .try_into_vec_as()
+        .map_err(|e| Error::invalid("tensor readback", format!("{e:?}")))?;
+    Ok((0..n)
+        .map(|i| glam::Vec3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]))
+        .collect())
+}
+
+/// Poses `model` with `params` and returns the posed surface (one-frame [`lbs`]).
+pub fn posed_mesh(
+    model: &BodyModel,
+    params: &BodyParams,
+    device: &Device,
+) -> Result<crate::geometry::Mesh> {
+    let body = BodyTensors::new(model, device);
+    let batch = PoseBatch::from_params(std::slice::from_ref(params), &body)?;
+    let out = lbs(&body, &batch)?;
+    crate::geometry::Mesh::new(tensor_points(&out.vertices, 0)?, model.faces.clone())
+}

@@ -15,7 +15,7 @@ pub mod smpl_params;
 
 pub use amass::{AmassMotion, TARGET_FPS};
 pub use kinematics::{JointTransforms, rigid_transforms};
-pub use lbs::{BodyTensors, LbsOutput, PoseBatch, lbs};
+pub use lbs::{BodyTensors, LbsOutput, PoseBatch, lbs, posed_mesh};
 pub use model::BodyModel;
 pub use motion::Resampling;
 pub use motion_file::{MotionFormat, detect_format, load_motion};

@@ -2,7 +2,8 @@
 
 use anyhow::Context;
 use clap::Subcommand;
-use pica::body::BodyModel;
+use pica::body::{BodyModel, BodyParams, load_motion, posed_mesh};
+use pica::config::BackendKind;
 use std::path::PathBuf;
 
 #[derive(Debug, Subcommand)]
@@ -12,6 +13,22 @@ pub enum BodyCommand {
         /// Model file in the SMPL-X .npz layout.
         #[arg(long)]
         model: PathBuf,
+    },
+    /// Pose a body model (rest pose without --params) and write the posed mesh as OBJ.
+    Pose {
+        /// Model file in the SMPL-X .npz layout (a shipped pica body or an SMPL-X file).
+        #[arg(long)]
+        model: PathBuf,
+        /// Body parameters: Animatable-Gaussians smpl_params.npz or an AMASS .npz (SMPL-H or
+        /// SMPL-X; rotated to Y-up and resampled to 30 fps).
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Frame of --params to pose (after resampling, for AMASS).
+        #[arg(long, default_value_t = 0)]
+        frame: usize,
+        /// Output OBJ file.
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -29,6 +46,46 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
             println!(
                 "posedirs   {}",
                 if m.posedirs.is_some() { "yes" } else { "no" }
+            );
+            Ok(())
+        }
+        BodyCommand::Pose {
+            model,
+            params,
+            frame,
+            out,
+        } => {
+            let m = BodyModel::load_npz(&model)
+                .with_context(|| format!("loading body model {}", model.display()))?;
+            let (p, what) = match &params {
+                Some(file) => {
+                    let seq = load_motion(file, &m)
+                        .with_context(|| format!("loading body parameters {}", file.display()))?;
+                    let p = seq.frame(frame)?;
+                    (
+                        p,
+                        format!(
+                            "frame {frame} of {} ({} frames)",
+                            file.display(),
+                            seq.frame_count()
+                        ),
+                    )
+                }
+                None => {
+                    if frame != 0 {
+                        anyhow::bail!("--frame {frame} needs --params (the rest pose has one frame)");
+                    }
+                    (BodyParams::rest(m.joint_count()), "rest pose".to_string())
+                }
+            };
+            let device = pica::backend::device(BackendKind::Ndarray)?;
+            let mesh = posed_mesh(&m, &p, &device)?;
+            pica::body::obj::write_obj(&out, &mesh)?;
+            println!(
+                "wrote {} ({} vertices, {} faces): {what}",
+                out.display(),
+                mesh.vertex_count(),
+                mesh.face_count()
             );
             Ok(())
         }
