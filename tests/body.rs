@@ -10,7 +10,7 @@ use glam::DVec3;
 use ndarray::{Array2, ArrayD, s};
 use pica::body::{
     AmassMotion, BodyModel, BodyParams, BodySequence, BodyTensors, JointLayout, PoseBatch,
-    Resampling, load_motion, load_smpl_params, rigid_transforms, rodrigues, lbs,
+    Resampling, lbs, load_motion, load_smpl_params, rigid_transforms, rodrigues,
 };
 use pica::io::npz::{NpzArchive, NpzOut};
 use std::path::{Path, PathBuf};
@@ -97,9 +97,15 @@ fn check_parity(model_file: &str, cases_file: &str) {
         &vec_of(out.transforms.skinning.clone()),
         c.rel_transforms.iter().copied(),
     );
-    assert!(dv < 1e-5, "{model_file}: vertices differ from smplx by {dv}");
+    assert!(
+        dv < 1e-5,
+        "{model_file}: vertices differ from smplx by {dv}"
+    );
     assert!(dj < 1e-5, "{model_file}: joints differ from smplx by {dj}");
-    assert!(da < 1e-5, "{model_file}: skinning transforms differ by {da}");
+    assert!(
+        da < 1e-5,
+        "{model_file}: skinning transforms differ by {da}"
+    );
 
     // The same frames through the typed parameters give the same result.
     let params: Vec<BodyParams> = (0..c.pose.shape()[0])
@@ -156,7 +162,13 @@ fn rodrigues_matches_fixture_rotations_and_closed_forms() {
 
     let h = std::f32::consts::FRAC_PI_2;
     let input = Tensor::<2>::from_floats(
-        [[h, 0.0, 0.0], [0.0, h, 0.0], [0.0, 0.0, h], [0.0, 0.0, 0.0], [1e-4, 0.0, 0.0]],
+        [
+            [h, 0.0, 0.0],
+            [0.0, h, 0.0],
+            [0.0, 0.0, h],
+            [0.0, 0.0, 0.0],
+            [1e-4, 0.0, 0.0],
+        ],
         &device,
     );
     let r = vec_of(rodrigues(input));
@@ -214,7 +226,14 @@ fn kinematic_chain_matches_hand_computed_transforms() {
     // R2 = Ry·Rz, R2·(0,0,1) = (1,0,0); posed J2 = (0,1,−1) → (1,1,−1).
     assert!(max_abs_diff(&mapped, [1.0, 1.0, -1.0]) < 1e-6, "{mapped:?}");
     // Root skinning transform with J0 = 0 is just [Ry | 0].
-    assert!(max_abs_diff(&a[0..16], [0., 0., 1., 0., 0., 1., 0., 0., -1., 0., 0., 0., 0., 0., 0., 1.]) < 1e-6);
+    assert!(
+        max_abs_diff(
+            &a[0..16],
+            [
+                0., 0., 1., 0., 0., 1., 0., 0., -1., 0., 0., 0., 0., 0., 0., 1.
+            ]
+        ) < 1e-6
+    );
 }
 
 #[test]
@@ -238,8 +257,12 @@ fn scalar_of(body: &BodyTensors, batch: &PoseBatch) -> Tensor<1> {
     let [b, v, _] = out.vertices.dims();
     let [_, j, _] = out.joints.dims();
     let device = body.device();
-    let cw: Vec<f32> = (0..b * v * 3).map(|i| ((i * 37 % 11) as f32 - 5.0) / 5.0).collect();
-    let dw: Vec<f32> = (0..b * j * 3).map(|i| ((i * 13 % 7) as f32 - 3.0) / 3.0).collect();
+    let cw: Vec<f32> = (0..b * v * 3)
+        .map(|i| ((i * 37 % 11) as f32 - 5.0) / 5.0)
+        .collect();
+    let dw: Vec<f32> = (0..b * j * 3)
+        .map(|i| ((i * 13 % 7) as f32 - 3.0) / 3.0)
+        .collect();
     let cw = Tensor::<3>::from_data(TensorData::new(cw, [b, v, 3]), &device);
     let dw = Tensor::<3>::from_data(TensorData::new(dw, [b, j, 3]), &device);
     (out.vertices * cw).sum() + (out.joints * dw).sum()
@@ -271,7 +294,12 @@ fn lbs_gradients_match_finite_differences() {
     let c = load_cases("tiny_smplx_cases.npz");
     // Frame 2 (typical angles) and frame 4 only, to keep it quick.
     let pick = |a: &ArrayD<f32>| a.select(ndarray::Axis(0), &[2, 4]);
-    let (pose, betas, expr, transl) = (pick(&c.pose), pick(&c.betas), pick(&c.expression), pick(&c.transl));
+    let (pose, betas, expr, transl) = (
+        pick(&c.pose),
+        pick(&c.betas),
+        pick(&c.expression),
+        pick(&c.transl),
+    );
     let ad = dev().autodiff();
     let mut body = BodyTensors::new(&model, &ad);
     body.weights = body.weights.require_grad();
@@ -293,7 +321,10 @@ fn lbs_gradients_match_finite_differences() {
     let base = |p: &ArrayD<f32>, b: &ArrayD<f32>, t: &ArrayD<f32>, w: Option<&[f32]>| -> f32 {
         let mut bt = body0.clone();
         if let Some(w) = w {
-            bt.weights = Tensor::from_data(TensorData::new(w.to_vec(), [model.vertex_count(), 55]), &cpu);
+            bt.weights = Tensor::from_data(
+                TensorData::new(w.to_vec(), [model.vertex_count(), 55]),
+                &cpu,
+            );
         }
         let batch = PoseBatch {
             pose: tensor(p, &cpu),
@@ -303,13 +334,39 @@ fn lbs_gradients_match_finite_differences() {
         };
         vec_of(scalar_of(&bt, &batch))[0]
     };
-    let with = |a: &ArrayD<f32>, x: &[f32]| ArrayD::from_shape_vec(a.shape().to_vec(), x.to_vec()).unwrap();
+    let with = |a: &ArrayD<f32>, x: &[f32]| {
+        ArrayD::from_shape_vec(a.shape().to_vec(), x.to_vec()).unwrap()
+    };
     let flat = |a: &ArrayD<f32>| a.iter().copied().collect::<Vec<f32>>();
-    check_fd("pose", &flat(&pose), &g_pose, |x| base(&with(&pose, x), &betas, &transl, None), 1e-2);
-    check_fd("betas", &flat(&betas), &g_betas, |x| base(&pose, &with(&betas, x), &transl, None), 1e-2);
-    check_fd("transl", &flat(&transl), &g_transl, |x| base(&pose, &betas, &with(&transl, x), None), 1e-2);
+    check_fd(
+        "pose",
+        &flat(&pose),
+        &g_pose,
+        |x| base(&with(&pose, x), &betas, &transl, None),
+        1e-2,
+    );
+    check_fd(
+        "betas",
+        &flat(&betas),
+        &g_betas,
+        |x| base(&pose, &with(&betas, x), &transl, None),
+        1e-2,
+    );
+    check_fd(
+        "transl",
+        &flat(&transl),
+        &g_transl,
+        |x| base(&pose, &betas, &with(&transl, x), None),
+        1e-2,
+    );
     let w0: Vec<f32> = model.weights.iter().copied().collect();
-    check_fd("weights", &w0, &g_w, |x| base(&pose, &betas, &transl, Some(x)), 1e-2);
+    check_fd(
+        "weights",
+        &w0,
+        &g_w,
+        |x| base(&pose, &betas, &transl, Some(x)),
+        1e-2,
+    );
     // Translation enters linearly: its gradient is the per-frame sum of the output weights.
     assert!(g_transl.iter().any(|g| g.abs() > 1e-3));
 }
@@ -333,9 +390,13 @@ fn model_round_trips_through_npz() {
 // Loaders
 
 fn random(shape: &[usize], seed: u64, scale: f32) -> ArrayD<f32> {
-    let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     ArrayD::from_shape_fn(shape.to_vec(), |_| {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((s >> 33) as f32 / (1u64 << 31) as f32 - 0.5) * 2.0 * scale
     })
 }
@@ -394,8 +455,17 @@ fn smpl_params_loader_places_every_part_at_its_smplx_joint() {
     assert_eq!(seq.fps(), None);
 }
 
-fn amass_arrays(t: usize, width: usize, fps_key: &str, fps: f32) -> Vec<(&'static str, ArrayD<f32>)> {
-    let key: &'static str = if fps_key == "mocap_framerate" { "mocap_framerate" } else { "mocap_frame_rate" };
+fn amass_arrays(
+    t: usize,
+    width: usize,
+    fps_key: &str,
+    fps: f32,
+) -> Vec<(&'static str, ArrayD<f32>)> {
+    let key: &'static str = if fps_key == "mocap_framerate" {
+        "mocap_framerate"
+    } else {
+        "mocap_frame_rate"
+    };
     vec![
         ("poses", random(&[t, width], 11, 0.6)),
         ("trans", random(&[t, 3], 12, 1.0)),
@@ -434,19 +504,31 @@ fn amass_smplh_is_strided_to_30fps_and_rotated_to_y_up_exactly() {
     assert_eq!(f.pose.joints[24..], raw.pose.joints[21..]);
 
     // Z-up → Y-up keeps the body identical up to the rotation: v' = R v for every vertex.
-    let unrotated = motion.raw.for_model(&model).unwrap().resample(30.0).unwrap();
+    let unrotated = motion
+        .raw
+        .for_model(&model)
+        .unwrap()
+        .resample(30.0)
+        .unwrap();
     let v = pose_all(&model, &unrotated);
     let v_up = pose_all(&model, &seq);
     let r = pica::body::rotation::z_up_to_y_up();
     let rv: Vec<f32> = v
         .chunks(3)
-        .flat_map(|p| (r * DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)).to_array().map(|x| x as f32))
+        .flat_map(|p| {
+            (r * DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+                .to_array()
+                .map(|x| x as f32)
+        })
         .collect();
     let d = max_abs_diff(&v_up, rv);
     assert!(d < 1e-5, "rotated sequence differs from R·v by {d}");
     // And the naive conversion (rotating trans alone) would not: J0 matters.
     let j0 = DVec3::from_array(model.shaped_joint(0, unrotated.betas(), &[]));
-    assert!((r * j0 - j0).length() > 1e-2, "test needs a root joint off the rotation axis");
+    assert!(
+        (r * j0 - j0).length() > 1e-2,
+        "test needs a root joint off the rotation axis"
+    );
     // Z-up "up" (+z) becomes +y.
     assert_eq!(r * DVec3::Z, DVec3::Y);
 }
@@ -463,7 +545,12 @@ fn amass_smplx_at_50fps_is_slerp_resampled() {
     let mut trans = ArrayD::zeros(vec![t_in, 3]);
     for i in 0..t_in {
         for j in 0..55 {
-            let a = DVec3::new(axes[[j, 0]] as f64, axes[[j, 1]] as f64, axes[[j, 2]] as f64).normalize();
+            let a = DVec3::new(
+                axes[[j, 0]] as f64,
+                axes[[j, 1]] as f64,
+                axes[[j, 2]] as f64,
+            )
+            .normalize();
             for c in 0..3 {
                 poses[[i, 3 * j + c]] = (a[c] * 0.1 * i as f64) as f32;
             }
@@ -481,7 +568,13 @@ fn amass_smplx_at_50fps_is_slerp_resampled() {
             ("mocap_frame_rate", ArrayD::from_elem(vec![], 50.0)),
         ],
     );
-    assert_eq!(Resampling::plan(50.0, 30.0), Resampling::Interpolate { source_fps: 50.0, target_fps: 30.0 });
+    assert_eq!(
+        Resampling::plan(50.0, 30.0),
+        Resampling::Interpolate {
+            source_fps: 50.0,
+            target_fps: 30.0
+        }
+    );
     assert_eq!(Resampling::plan(120.0, 30.0), Resampling::Stride(4));
     assert_eq!(Resampling::plan(60.0, 30.0), Resampling::Stride(2));
     assert_eq!(Resampling::plan(30.0, 30.0), Resampling::Stride(1));
@@ -493,10 +586,18 @@ fn amass_smplx_at_50fps_is_slerp_resampled() {
         let u = k as f64 * 50.0 / 30.0;
         let f = seq.frame(k).unwrap();
         for j in [1usize, 20, 40] {
-            let a = DVec3::new(axes[[j, 0]] as f64, axes[[j, 1]] as f64, axes[[j, 2]] as f64).normalize();
+            let a = DVec3::new(
+                axes[[j, 0]] as f64,
+                axes[[j, 1]] as f64,
+                axes[[j, 2]] as f64,
+            )
+            .normalize();
             let want = a * 0.1 * u;
             let got = DVec3::from_array(f.pose.joints[j - 1].map(f64::from));
-            assert!((got - want).length() < 1e-5, "frame {k} joint {j}: {got} vs {want}");
+            assert!(
+                (got - want).length() < 1e-5,
+                "frame {k} joint {j}: {got} vs {want}"
+            );
         }
         for c in 0..3 {
             let want = 0.05 * u * (c as f64 + 1.0);
@@ -541,17 +642,34 @@ fn bad_model_files_give_clear_errors() {
     out.add("f", &Array2::<i64>::zeros((1, 3))).unwrap();
     out.finish().unwrap();
     let e = err_text(BodyModel::load_npz(&miss));
-    assert!(e.contains("missing.npz") && e.contains("kintree_table"), "{e}");
+    assert!(
+        e.contains("missing.npz") && e.contains("kintree_table"),
+        "{e}"
+    );
     // Wrong shape: weights with one joint too few.
     let ws = dir.join("shape.npz");
     let mut bad = m.clone();
     bad.weights = bad.weights.slice(s![.., ..5]).to_owned();
     let mut out = NpzOut::create(&ws).unwrap();
     out.add("v_template", &bad.v_template).unwrap();
-    out.add("f", &Array2::from_shape_fn((bad.faces.len(), 3), |(i, k)| bad.faces[i][k] as i64)).unwrap();
+    out.add(
+        "f",
+        &Array2::from_shape_fn((bad.faces.len(), 3), |(i, k)| bad.faces[i][k] as i64),
+    )
+    .unwrap();
     out.add("J_regressor", &bad.j_regressor).unwrap();
     out.add("weights", &bad.weights).unwrap();
-    out.add("kintree_table", &Array2::from_shape_fn((2, 6), |(r, k)| if r == 0 { bad.parents[k] as i64 } else { k as i64 })).unwrap();
+    out.add(
+        "kintree_table",
+        &Array2::from_shape_fn((2, 6), |(r, k)| {
+            if r == 0 {
+                bad.parents[k] as i64
+            } else {
+                k as i64
+            }
+        }),
+    )
+    .unwrap();
     out.finish().unwrap();
     let e = err_text(BodyModel::load_npz(&ws));
     assert!(e.contains("shape.npz") && e.contains("weights"), "{e}");
@@ -563,7 +681,10 @@ fn bad_model_files_give_clear_errors() {
     out.add("v_template", &vt).unwrap();
     out.finish().unwrap();
     let e = err_text(BodyModel::load_npz(&nan));
-    assert!(e.contains("nan.npz") && e.contains("v_template") && e.contains("finite"), "{e}");
+    assert!(
+        e.contains("nan.npz") && e.contains("v_template") && e.contains("finite"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -591,11 +712,18 @@ fn bad_parameter_files_give_clear_errors() {
 
     // Wrong shape.
     let mut arrays = ag_arrays(3);
-    arrays.iter_mut().find(|(n, _)| *n == "body_pose").unwrap().1 = random(&[3, 60], 1, 1.0);
+    arrays
+        .iter_mut()
+        .find(|(n, _)| *n == "body_pose")
+        .unwrap()
+        .1 = random(&[3, 60], 1, 1.0);
     let p = dir.join("short_body.npz");
     write_npz(&p, &arrays);
     let e = err_text(load_smpl_params(&p));
-    assert!(e.contains("short_body.npz") && e.contains("body_pose") && e.contains("63"), "{e}");
+    assert!(
+        e.contains("short_body.npz") && e.contains("body_pose") && e.contains("63"),
+        "{e}"
+    );
 
     // Row-count mismatch between arrays.
     let mut arrays = ag_arrays(3);
@@ -607,32 +735,51 @@ fn bad_parameter_files_give_clear_errors() {
 
     // NaN.
     let mut arrays = ag_arrays(3);
-    arrays.iter_mut().find(|(n, _)| *n == "global_orient").unwrap().1[[1, 2]] = f32::NAN;
+    arrays
+        .iter_mut()
+        .find(|(n, _)| *n == "global_orient")
+        .unwrap()
+        .1[[1, 2]] = f32::NAN;
     let p = dir.join("nan.npz");
     write_npz(&p, &arrays);
     let e = err_text(load_motion(&p, &model));
-    assert!(e.contains("nan.npz") && e.contains("global_orient") && e.contains("finite"), "{e}");
+    assert!(
+        e.contains("nan.npz") && e.contains("global_orient") && e.contains("finite"),
+        "{e}"
+    );
 
     // Frame out of range.
     let seq = load_motion(&good, &model).unwrap();
     let e = err_text(seq.frame(3));
-    assert!(e.contains("good.npz") && e.contains("0..3") && e.contains("found 3"), "{e}");
+    assert!(
+        e.contains("good.npz") && e.contains("0..3") && e.contains("found 3"),
+        "{e}"
+    );
 
     // Joint-count mismatch between params (SMPL-X, 55) and a 6-joint model.
     let e = err_text(load_motion(&good, &custom));
-    assert!(e.contains("good.npz") && e.contains("6 joints") && e.contains("55"), "{e}");
+    assert!(
+        e.contains("good.npz") && e.contains("6 joints") && e.contains("55"),
+        "{e}"
+    );
 
     // AMASS: wrong pose width, missing frame rate.
     let p = dir.join("amass_bad.npz");
     write_npz(&p, &amass_arrays(4, 150, "mocap_framerate", 120.0));
     let e = err_text(AmassMotion::load(&p));
-    assert!(e.contains("amass_bad.npz") && e.contains("poses") && e.contains("156"), "{e}");
+    assert!(
+        e.contains("amass_bad.npz") && e.contains("poses") && e.contains("156"),
+        "{e}"
+    );
     let mut arrays = amass_arrays(4, 156, "mocap_framerate", 120.0);
     arrays.retain(|(n, _)| *n != "mocap_framerate");
     let p = dir.join("amass_nofps.npz");
     write_npz(&p, &arrays);
     let e = err_text(load_motion(&p, &model));
-    assert!(e.contains("amass_nofps.npz") && e.contains("mocap_frame"), "{e}");
+    assert!(
+        e.contains("amass_nofps.npz") && e.contains("mocap_frame"),
+        "{e}"
+    );
 
     // Neither format.
     let p = dir.join("other.npz");
@@ -655,7 +802,11 @@ fn read_obj_vertices(path: &Path) -> Vec<f32> {
         .unwrap()
         .lines()
         .filter_map(|l| l.strip_prefix("v "))
-        .flat_map(|l| l.split_whitespace().map(|x| x.parse::<f32>().unwrap()).collect::<Vec<_>>())
+        .flat_map(|l| {
+            l.split_whitespace()
+                .map(|x| x.parse::<f32>().unwrap())
+                .collect::<Vec<_>>()
+        })
         .collect()
 }
 
@@ -673,29 +824,63 @@ fn pose_command_writes_the_posed_obj() {
             .output()
             .unwrap()
     };
-    let o = run(&["body".as_ref(), "pose".as_ref(), "--model".as_ref(), model_path.as_os_str(),
-        "--params".as_ref(), params.as_os_str(), "--frame".as_ref(), "2".as_ref(), "--out".as_ref(), out.as_os_str()]);
+    let o = run(&[
+        "body".as_ref(),
+        "pose".as_ref(),
+        "--model".as_ref(),
+        model_path.as_os_str(),
+        "--params".as_ref(),
+        params.as_os_str(),
+        "--frame".as_ref(),
+        "2".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let got = read_obj_vertices(&out);
     let seq = load_motion(&params, &model).unwrap();
     let all = pose_all(&model, &seq);
     let nv = model.vertex_count() * 3;
     assert!(max_abs_diff(&got, all[2 * nv..3 * nv].iter().copied()) < 1e-5);
-    let faces = std::fs::read_to_string(&out).unwrap().lines().filter(|l| l.starts_with("f ")).count();
+    let faces = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .filter(|l| l.starts_with("f "))
+        .count();
     assert_eq!(faces, model.faces.len());
 
     // Rest pose without --params is the template.
     let rest = dir.join("rest.obj");
-    let o = run(&["body".as_ref(), "pose".as_ref(), "--model".as_ref(), model_path.as_os_str(), "--out".as_ref(), rest.as_os_str()]);
+    let o = run(&[
+        "body".as_ref(),
+        "pose".as_ref(),
+        "--model".as_ref(),
+        model_path.as_os_str(),
+        "--out".as_ref(),
+        rest.as_os_str(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(max_abs_diff(&read_obj_vertices(&rest), model.v_template.iter().copied()) < 1e-5);
 
     // Frame out of range: non-zero exit, one-line cause naming the file, no output written.
     let bad = dir.join("bad.obj");
-    let o = run(&["body".as_ref(), "pose".as_ref(), "--model".as_ref(), model_path.as_os_str(),
-        "--params".as_ref(), params.as_os_str(), "--frame".as_ref(), "7".as_ref(), "--out".as_ref(), bad.as_os_str()]);
+    let o = run(&[
+        "body".as_ref(),
+        "pose".as_ref(),
+        "--model".as_ref(),
+        model_path.as_os_str(),
+        "--params".as_ref(),
+        params.as_os_str(),
+        "--frame".as_ref(),
+        "7".as_ref(),
+        "--out".as_ref(),
+        bad.as_os_str(),
+    ]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("smpl_params.npz") && err.contains("frame"), "{err}");
+    assert!(
+        err.contains("smpl_params.npz") && err.contains("frame"),
+        "{err}"
+    );
     assert!(!bad.exists());
 }

@@ -73,14 +73,15 @@ impl AmassMotion {
                 )
             })?;
         let fps = npz.f32(fps_key)?;
-        if fps.len() != 1 || !(fps.iter().next().copied().unwrap_or(0.0) > 0.0) {
+        let first = fps.iter().next().copied().unwrap_or(0.0);
+        if fps.len() != 1 || first.is_nan() || first <= 0.0 {
             return Err(Error::format(
                 path,
                 fps_key,
                 format!("one positive number, found {fps:?}"),
             ));
         }
-        let fps = fps.iter().next().copied().expect("one") as f64;
+        let fps = first as f64;
         let j = width / 3;
         let joints = poses
             .slice(s![.., 3..])

@@ -57,8 +57,8 @@ pub fn rigid_transforms(rot: Tensor<4>, joints: Tensor<3>, parents: &[i32]) -> J
     let local = homogeneous(rot, rel); // (B, J, 4, 4)
     let mut chain: Vec<Tensor<4>> = Vec::with_capacity(j);
     chain.push(local.clone().narrow(1, 0, 1));
-    for k in 1..j {
-        let p = parents[k] as usize;
+    for (k, &p) in parents.iter().enumerate().skip(1) {
+        let p = p as usize;
         let g = chain[p].clone().matmul(local.clone().narrow(1, k, 1));
         chain.push(g);
     }

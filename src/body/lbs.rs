@@ -17,7 +17,10 @@ where
     Dm: Dimension,
 {
     let shape: Vec<usize> = a.shape().to_vec();
-    Tensor::from_data(TensorData::new(a.iter().copied().collect::<Vec<f32>>(), shape), device)
+    Tensor::from_data(
+        TensorData::new(a.iter().copied().collect::<Vec<f32>>(), shape),
+        device,
+    )
 }
 
 /// A [`BodyModel`] as tensors laid out for [`lbs`].
@@ -194,7 +197,8 @@ impl LbsOutput {
     /// (a cloth template, Gaussians, ...). With the model's vertices and weights this is
     /// exactly [`LbsOutput::vertices`].
     pub fn skin(&self, weights: Tensor<2>, points: Tensor<3>) -> Tensor<3> {
-        skin_points(&self.transforms.skinning, weights, points) + self.transl.clone().unsqueeze_dim(1)
+        skin_points(&self.transforms.skinning, weights, points)
+            + self.transl.clone().unsqueeze_dim(1)
     }
 }
 
@@ -204,7 +208,10 @@ fn skin_points(a: &Tensor<4>, weights: Tensor<2>, points: Tensor<3>) -> Tensor<3
     let n = weights.dims()[0];
     // Only the top three rows of A are needed.
     let a12 = a.clone().narrow(2, 0, 3).reshape([b, j, 12]);
-    let t = weights.unsqueeze_dim::<3>(0).matmul(a12).reshape([b, n, 3, 4]); // (B, N, 3, 4)
+    let t = weights
+        .unsqueeze_dim::<3>(0)
+        .matmul(a12)
+        .reshape([b, n, 3, 4]); // (B, N, 3, 4)
     let rot = t.clone().narrow(3, 0, 3);
     let trans = t.narrow(3, 3, 1).reshape([b, n, 3]);
     rot.matmul(points.unsqueeze_dim::<4>(3)).reshape([b, n, 3]) + trans
@@ -236,7 +243,11 @@ pub fn lbs(body: &BodyTensors, input: &PoseBatch) -> Result<LbsOutput> {
     check_dims("transl", &input.transl.dims(), &[b, 3])?;
     check_dims("weights", &body.weights.dims(), &[v, j])?;
     check_dims("J_regressor", &body.j_regressor.dims(), &[j, v])?;
-    let mut v_shaped = body.v_template.clone().unsqueeze_dim::<3>(0).repeat_dim(0, b);
+    let mut v_shaped = body
+        .v_template
+        .clone()
+        .unsqueeze_dim::<3>(0)
+        .repeat_dim(0, b);
     for (what, coeffs, dirs, n) in [
         ("betas", &input.betas, &body.shapedirs, body.num_betas),
         (
@@ -253,7 +264,10 @@ pub fn lbs(body: &BodyTensors, input: &PoseBatch) -> Result<LbsOutput> {
             }
             (None, None) => {}
             (Some(_), None) => {
-                return Err(Error::invalid(what, "given, but the model has no such space"));
+                return Err(Error::invalid(
+                    what,
+                    "given, but the model has no such space",
+                ));
             }
             (None, Some(_)) => {
                 return Err(Error::invalid(
@@ -279,8 +293,8 @@ pub fn lbs(body: &BodyTensors, input: &PoseBatch) -> Result<LbsOutput> {
     };
     let transforms = rigid_transforms(rot, rest_joints.clone(), &body.parents);
     let transl = input.transl.clone().unsqueeze_dim::<3>(1); // (B, 1, 3)
-    let vertices = skin_points(&transforms.skinning, body.weights.clone(), v_posed.clone())
-        + transl.clone();
+    let vertices =
+        skin_points(&transforms.skinning, body.weights.clone(), v_posed.clone()) + transl.clone();
     let joints = transforms.posed_joints.clone() + transl;
     Ok(LbsOutput {
         vertices,

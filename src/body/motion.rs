@@ -95,7 +95,8 @@ impl BodySequence {
                     let r = slerp_axis_angle(row3(go, i0), row3(go, i1), a);
                     for c in 0..3 {
                         g[[k, c]] = r[c];
-                        t[[k, c]] = ((1.0 - a) * tr[[i0, c]] as f64 + a * tr[[i1, c]] as f64) as f32;
+                        t[[k, c]] =
+                            ((1.0 - a) * tr[[i0, c]] as f64 + a * tr[[i1, c]] as f64) as f32;
                     }
                     for jj in 0..j1 {
                         let q0 = [jp[[i0, jj, 0]], jp[[i0, jj, 1]], jp[[i0, jj, 2]]];
@@ -106,7 +107,8 @@ impl BodySequence {
                         }
                     }
                     for c in 0..ex.ncols() {
-                        e[[k, c]] = ((1.0 - a) * ex[[i0, c]] as f64 + a * ex[[i1, c]] as f64) as f32;
+                        e[[k, c]] =
+                            ((1.0 - a) * ex[[i0, c]] as f64 + a * ex[[i1, c]] as f64) as f32;
                     }
                 }
                 self.with_frames(Some(target_fps), g, p, e, t)
@@ -144,12 +146,6 @@ impl BodySequence {
                 t[[k, c]] = tn[c] as f32;
             }
         }
-        self.with_frames(
-            self.fps(),
-            g,
-            self.joint_pose().clone(),
-            ex.clone(),
-            t,
-        )
+        self.with_frames(self.fps(), g, self.joint_pose().clone(), ex.clone(), t)
     }
 }

@@ -9,7 +9,12 @@ use std::path::Path;
 /// Writes `mesh` as OBJ (1-based indices, positions with 6 decimals, metres).
 pub fn write_obj(path: &Path, mesh: &Mesh) -> Result<()> {
     crate::io::write_atomic_with(path, |w| {
-        writeln!(w, "# pica body: {} vertices, {} faces", mesh.vertex_count(), mesh.face_count())?;
+        writeln!(
+            w,
+            "# pica body: {} vertices, {} faces",
+            mesh.vertex_count(),
+            mesh.face_count()
+        )?;
         for p in &mesh.positions {
             writeln!(w, "v {:.6} {:.6} {:.6}", p.x, p.y, p.z)?;
         }

@@ -218,9 +218,7 @@ impl BodySequence {
             params.betas.clone(),
             Array2::from_shape_fn((1, 3), |(_, c)| params.pose.global_orient[c]),
             joint_pose,
-            Array2::from_shape_fn((1, params.expression.len()), |(_, c)| {
-                params.expression[c]
-            }),
+            Array2::from_shape_fn((1, params.expression.len()), |(_, c)| params.expression[c]),
             Array2::from_shape_fn((1, 3), |(_, c)| params.transl[c]),
         )
     }

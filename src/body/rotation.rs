@@ -14,10 +14,7 @@ pub fn rodrigues(rot_vecs: Tensor<2>) -> Tensor<3> {
     let [n, three] = rot_vecs.dims();
     debug_assert_eq!(three, 3, "rodrigues expects (N, 3) axis-angle vectors");
     let device = rot_vecs.device();
-    let angle = (rot_vecs.clone() + 1e-8)
-        .powi_scalar(2)
-        .sum_dim(1)
-        .sqrt(); // (N, 1)
+    let angle = (rot_vecs.clone() + 1e-8).powi_scalar(2).sum_dim(1).sqrt(); // (N, 1)
     let dir = rot_vecs / angle.clone();
     let cos = angle.clone().cos().unsqueeze_dim::<3>(2); // (N, 1, 1)
     let sin = angle.sin().unsqueeze_dim::<3>(2);

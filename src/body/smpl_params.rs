@@ -18,7 +18,8 @@ fn rows(npz: &mut NpzArchive, name: &str, n: Option<usize>, cols: usize) -> Resu
     let a = if a.ndim() == 3 && a.shape()[2] == 3 && a.shape()[1] * 3 == cols {
         // (N, k, 3) per-joint layout is accepted as well.
         let sh = a.shape().to_vec();
-        a.into_shape_with_order(ndarray::IxDyn(&[sh[0], cols])).expect("contiguous")
+        a.into_shape_with_order(ndarray::IxDyn(&[sh[0], cols]))
+            .expect("contiguous")
     } else {
         a
     };
@@ -48,7 +49,11 @@ pub fn load_smpl_params(path: impl AsRef<Path>) -> Result<BodySequence> {
     let n = global_orient.nrows();
     let transl = rows(&mut npz, "transl", Some(n), 3)?;
     let body_pose = rows(&mut npz, "body_pose", Some(n), 63).map_err(|e| match e {
-        Error::Format { path, field, expected } => Error::Format {
+        Error::Format {
+            path,
+            field,
+            expected,
+        } => Error::Format {
             path,
             field,
             expected: format!("{expected} (21 SMPL-X body joints × 3, axis-angle)"),
@@ -70,7 +75,10 @@ pub fn load_smpl_params(path: impl AsRef<Path>) -> Result<BodySequence> {
     let mut joints = Array3::<f32>::zeros((n, 54, 3));
     let mut put = |first_joint: usize, a: &Array2<f32>| {
         let k = a.ncols() / 3;
-        let a3 = a.view().into_shape_with_order((n, k, 3)).expect("contiguous");
+        let a3 = a
+            .view()
+            .into_shape_with_order((n, k, 3))
+            .expect("contiguous");
         // `joints` excludes the root: SMPL-X joint j sits at index j − 1.
         joints
             .slice_mut(s![.., first_joint - 1..first_joint - 1 + k, ..])
@@ -85,7 +93,11 @@ pub fn load_smpl_params(path: impl AsRef<Path>) -> Result<BodySequence> {
         ("right_hand_pose", 40, 45),
     ] {
         let a = rows_opt(&mut npz, name, n, cols).map_err(|e| match e {
-            Error::Format { path, field, expected } if cols == 45 => Error::Format {
+            Error::Format {
+                path,
+                field,
+                expected,
+            } if cols == 45 => Error::Format {
                 path,
                 field,
                 expected: format!(

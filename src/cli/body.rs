@@ -73,7 +73,9 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
                 }
                 None => {
                     if frame != 0 {
-                        anyhow::bail!("--frame {frame} needs --params (the rest pose has one frame)");
+                        anyhow::bail!(
+                            "--frame {frame} needs --params (the rest pose has one frame)"
+                        );
                     }
                     (BodyParams::rest(m.joint_count()), "rest pose".to_string())
                 }
