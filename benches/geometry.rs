@@ -90,10 +90,13 @@ fn main() {
     let serial = best_ms(5, || {
         queries
             .iter()
-            .map(|&q| bvh.closest_point(q).distance)
+            .map(|&q| bvh.closest_point(q).expect("finite").distance)
             .sum::<f32>()
     });
-    let batch = best_ms(5, || bvh.closest_points(&queries));
+    let batch = best_ms(5, || bvh.closest_points(&queries).expect("finite"));
+    let within = best_ms(5, || {
+        bvh.closest_points_within(&queries, 0.02).expect("finite")
+    });
     let brute_n = 100;
     let brute = best_ms(1, || {
         queries[..brute_n]
@@ -103,6 +106,10 @@ fn main() {
     }) * queries.len() as f64
         / brute_n as f64;
     println!("closest point: BVH build {build:.2} ms, refit {refit:.2} ms");
+    println!(
+        "closest point within 2 cm (collision-style), {} queries: rayon batch {within:.2} ms",
+        queries.len()
+    );
     println!(
         "closest point, {} queries: brute force {brute:.1} ms (extrapolated from {brute_n}), \
          BVH serial {serial:.2} ms ({:.0}x), BVH rayon batch {batch:.2} ms ({:.0}x brute, {:.1}x serial)",
@@ -115,7 +122,7 @@ fn main() {
     // kd-tree nearest vertex.
     let kd_build = best_ms(5, || PointTree::new(&mesh.positions).expect("points"));
     let tree = PointTree::new(&mesh.positions).expect("points");
-    let kd_batch = best_ms(5, || tree.nearest_batch(&queries));
+    let kd_batch = best_ms(5, || tree.nearest_batch(&queries).expect("finite"));
     let kd_brute = best_ms(1, || {
         queries[..brute_n]
             .iter()

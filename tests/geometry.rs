@@ -326,7 +326,7 @@ fn bvh_matches_brute_force_on_random_meshes() {
         let queries: Vec<Vec3> = (0..400)
             .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()) * 3.0 - 1.5)
             .collect();
-        let got = bvh.closest_points(&queries);
+        let got = bvh.closest_points(&queries).unwrap();
         for (q, g) in queries.iter().zip(&got) {
             let want = closest_point_brute_force(&m, *q).unwrap();
             assert!(
@@ -364,9 +364,18 @@ fn bvh_refit_tracks_moved_vertices() {
     for _ in 0..300 {
         let q = Vec3::new(rng.random(), rng.random(), rng.random()) * 4.0 - 2.0;
         let want = closest_point_brute_force(&m2, q).unwrap();
-        assert!((bvh.closest_point(q).distance - want.distance).abs() < 1e-5);
+        assert!((bvh.closest_point(q).unwrap().distance - want.distance).abs() < 1e-5);
     }
     assert!(bvh.refit(&m2.positions[1..]).is_err());
+    // Non-finite queries are refused, never answered with a made-up point.
+    assert!(bvh.closest_point(Vec3::NAN).is_none());
+    assert!(bvh.closest_point_within(Vec3::INFINITY, 1.0).is_none());
+    let e = bvh
+        .closest_points(&[Vec3::ZERO, Vec3::new(0.0, f32::NAN, 0.0)])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("query 1"), "{e}");
+    assert!(bvh.closest_points_within(&[Vec3::NAN], 1.0).is_err());
     assert!(TriangleBvh::new(&Mesh::new(vec![Vec3::ZERO], vec![]).unwrap()).is_err());
 }
 
@@ -383,7 +392,7 @@ fn kd_tree_matches_brute_force() {
     let queries: Vec<Vec3> = (0..200)
         .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()) * 1.2 - 0.1)
         .collect();
-    let batch = tree.nearest_batch(&queries);
+    let batch = tree.nearest_batch(&queries).unwrap();
     for (q, got) in queries.iter().zip(&batch) {
         let mut d: Vec<(f32, u32)> = pts
             .iter()
@@ -392,7 +401,7 @@ fn kd_tree_matches_brute_force() {
             .collect();
         d.sort_by(|a, b| a.0.total_cmp(&b.0));
         assert!((got.distance - d[0].0).abs() < 1e-6);
-        assert_eq!(*got, tree.nearest(*q));
+        assert_eq!(Some(*got), tree.nearest(*q));
         let k = tree.nearest_k(*q, 5);
         assert_eq!(k.len(), 5);
         for (n, want) in k.iter().zip(&d) {
@@ -405,6 +414,14 @@ fn kd_tree_matches_brute_force() {
         want.sort_unstable();
         assert_eq!(within, want);
     }
+    assert!(tree.nearest(Vec3::NAN).is_none());
+    assert!(tree.nearest_k(Vec3::NAN, 3).is_empty() && tree.within(Vec3::NAN, 1.0).is_empty());
+    assert!(
+        tree.nearest_batch(&[Vec3::ZERO, Vec3::NAN])
+            .unwrap_err()
+            .to_string()
+            .contains("query 1")
+    );
     assert!(PointTree::new(&[]).is_err());
     assert!(PointTree::new(&[Vec3::NAN]).is_err());
 }
@@ -911,7 +928,7 @@ fn face_samples_lie_on_their_faces() {
             let [a, b, c] = m.triangle(s.face[i] as usize);
             let (q, _) = closest_point_on_triangle(*p, a, b, c);
             assert!(q.distance(*p) < 1e-5);
-            assert!(bvh.closest_point(*p).distance < 1e-5);
+            assert!(bvh.closest_point(*p).unwrap().distance < 1e-5);
         }
     }
     let s = sample_faces(2, BaryLayout::Spread(2)).unwrap();
@@ -1141,7 +1158,7 @@ fn signed_distance_uses_the_interpolated_normal() {
         Vec3::new(0.0, 1.3, 0.2),
         Vec3::new(-0.7, 0.1, 0.75),
     ] {
-        let cp = bvh.closest_point(q);
+        let cp = bvh.closest_point(q).unwrap();
         let sd = cp.signed_distance(q, &m.faces, &normals);
         assert_eq!(sd.signum(), (q.length() - 1.0).signum(), "{q}: {sd}");
         assert!((sd.abs() - cp.distance).abs() < 1e-7);
@@ -1274,4 +1291,23 @@ fn tensor_frames_gradients_match_finite_differences() {
             );
         }
     }
+}
+
+#[test]
+fn faces_with_repeated_indices_are_ignored_by_topology() {
+    let m = Mesh::new(
+        vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+        vec![[0, 1, 2], [0, 2, 3], [2, 2, 0]],
+    )
+    .unwrap();
+    assert_eq!(
+        unique_edges(&m),
+        vec![[0, 1], [0, 2], [0, 3], [1, 2], [2, 3]]
+    );
+    let h = hinges(&m);
+    assert_eq!(h.len(), 1);
+    assert_eq!(h[0].faces, [0, 1]);
+    assert_eq!(boundary_loops(&m), vec![vec![0, 1, 2, 3]]);
+    assert!(face_adjacency(&m).row(2).is_empty());
+    assert_eq!(vertex_face_adjacency(&m).row(2), &[0, 1, 2]);
 }

@@ -131,6 +131,16 @@ pub fn closest_point_brute_force(mesh: &Mesh, p: Vec3) -> Option<ClosestPoint> {
         .min_by(|x, y| x.distance.total_cmp(&y.distance))
 }
 
+fn check_finite(queries: &[Vec3]) -> Result<()> {
+    match queries.iter().position(|q| !q.is_finite()) {
+        Some(i) => Err(Error::invalid(
+            "closest-point queries",
+            format!("query {i} is not finite: {}", queries[i]),
+        )),
+        None => Ok(()),
+    }
+}
+
 const LEAF_SIZE: usize = 4;
 
 #[derive(Debug, Clone, Copy)]
@@ -242,40 +252,50 @@ impl TriangleBvh {
         self.tris.len()
     }
 
-    /// The exact closest point of the mesh to `p`.
-    pub fn closest_point(&self, p: Vec3) -> ClosestPoint {
+    /// The exact closest point of the mesh to `p`; `None` only when `p` is not finite.
+    pub fn closest_point(&self, p: Vec3) -> Option<ClosestPoint> {
         self.search(p, f32::INFINITY)
-            .expect("a non-empty mesh always has a closest point")
     }
 
-    /// The closest point if it lies within `max_distance` of `p` (inclusive), else `None`.
+    /// The closest point if it lies within `max_distance` of `p` (inclusive), else `None`
+    /// (also for a non-finite `p`).
     pub fn closest_point_within(&self, p: Vec3, max_distance: f32) -> Option<ClosestPoint> {
         self.search(p, max_distance * max_distance)
     }
 
-    /// [`Self::closest_point`] for many queries in parallel.
-    pub fn closest_points(&self, queries: &[Vec3]) -> Vec<ClosestPoint> {
-        queries
+    /// [`Self::closest_point`] for many queries in parallel; errors naming the first non-finite
+    /// query.
+    pub fn closest_points(&self, queries: &[Vec3]) -> Result<Vec<ClosestPoint>> {
+        check_finite(queries)?;
+        Ok(queries
             .par_iter()
             .with_min_len(64)
-            .map(|&p| self.closest_point(p))
-            .collect()
+            .map(|&p| {
+                self.search(p, f32::INFINITY)
+                    .expect("finite queries always have a closest point on a non-empty mesh")
+            })
+            .collect())
     }
 
-    /// [`Self::closest_point_within`] for many queries in parallel.
+    /// [`Self::closest_point_within`] for many queries in parallel; errors naming the first
+    /// non-finite query.
     pub fn closest_points_within(
         &self,
         queries: &[Vec3],
         max_distance: f32,
-    ) -> Vec<Option<ClosestPoint>> {
-        queries
+    ) -> Result<Vec<Option<ClosestPoint>>> {
+        check_finite(queries)?;
+        Ok(queries
             .par_iter()
             .with_min_len(64)
             .map(|&p| self.closest_point_within(p, max_distance))
-            .collect()
+            .collect())
     }
 
     fn search(&self, p: Vec3, max_d2: f32) -> Option<ClosestPoint> {
+        if !p.is_finite() {
+            return None;
+        }
         let mut best_d2 = max_d2;
         let mut best: Option<(usize, Vec3, [f32; 3])> = None;
         let mut stack = [0u32; 64];

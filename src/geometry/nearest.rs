@@ -56,22 +56,26 @@ impl PointTree {
         self.len == 0
     }
 
-    /// The nearest point to `q`.
-    pub fn nearest(&self, q: Vec3) -> Neighbour {
+    /// The nearest point to `q`; `None` only when `q` is not finite.
+    pub fn nearest(&self, q: Vec3) -> Option<Neighbour> {
+        if !q.is_finite() {
+            return None;
+        }
         let r = self
             .tree
             .query(&q.to_array())
             .nearest_one::<SquaredEuclidean<f32>>()
             .execute();
-        Neighbour {
+        Some(Neighbour {
             index: r.item,
             distance: r.distance.sqrt(),
-        }
+        })
     }
 
-    /// The `k` nearest points to `q`, nearest first (fewer if the set is smaller).
+    /// The `k` nearest points to `q`, nearest first (fewer if the set is smaller; none for a
+    /// non-finite `q`).
     pub fn nearest_k(&self, q: Vec3, k: usize) -> Vec<Neighbour> {
-        let Some(k) = NonZeroUsize::new(k.min(self.len)) else {
+        let Some(k) = NonZeroUsize::new(k.min(self.len)).filter(|_| q.is_finite()) else {
             return Vec::new();
         };
         self.tree
@@ -86,8 +90,11 @@ impl PointTree {
             .collect()
     }
 
-    /// All points within `radius` of `q` (inclusive), nearest first.
+    /// All points within `radius` of `q` (inclusive), nearest first (none for a non-finite `q`).
     pub fn within(&self, q: Vec3, radius: f32) -> Vec<Neighbour> {
+        if !q.is_finite() {
+            return Vec::new();
+        }
         self.tree
             .query(&q.to_array())
             .within::<SquaredEuclidean<f32>>(radius * radius)
@@ -100,12 +107,18 @@ impl PointTree {
             .collect()
     }
 
-    /// [`Self::nearest`] for many queries in parallel.
-    pub fn nearest_batch(&self, queries: &[Vec3]) -> Vec<Neighbour> {
-        queries
+    /// [`Self::nearest`] for many queries in parallel; errors naming the first non-finite query.
+    pub fn nearest_batch(&self, queries: &[Vec3]) -> Result<Vec<Neighbour>> {
+        if let Some(i) = queries.iter().position(|q| !q.is_finite()) {
+            return Err(Error::invalid(
+                "nearest-vertex queries",
+                format!("query {i} is not finite: {}", queries[i]),
+            ));
+        }
+        Ok(queries
             .par_iter()
             .with_min_len(256)
-            .map(|&q| self.nearest(q))
-            .collect()
+            .map(|&q| self.nearest(q).expect("finite query"))
+            .collect())
     }
 }

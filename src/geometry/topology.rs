@@ -22,11 +22,16 @@ fn sorted(a: u32, b: u32) -> Edge {
     if a < b { [a, b] } else { [b, a] }
 }
 
-/// The three directed edges of a face, `(v_i, v_{i+1})`, with the opposite corner `v_{i+2}`.
+/// The three directed edges of a face, `(v_i, v_{i+1})`, with the opposite corner `v_{i+2}`;
+/// none for a face with a repeated vertex index (it has no area and no proper edges, so every
+/// topology function here ignores it).
 #[inline]
-fn face_edges(face: &[u32; 3]) -> [(u32, u32, u32); 3] {
+fn face_edges(face: &[u32; 3]) -> impl Iterator<Item = (u32, u32, u32)> {
     let [a, b, c] = *face;
+    let proper = a != b && b != c && c != a;
     [(a, b, c), (b, c, a), (c, a, b)]
+        .into_iter()
+        .filter(move |_| proper)
 }
 
 /// Every edge of the mesh once, as `[a, b]` with `a < b`, sorted lexicographically.
@@ -57,11 +62,14 @@ pub fn edges_to_adjacency(n: usize, edges: &[Edge]) -> Csr {
 
 /// Vertex → incident faces, ascending face order per vertex.
 pub fn vertex_face_adjacency(mesh: &Mesh) -> Csr {
-    let pairs = mesh
-        .faces
-        .iter()
-        .enumerate()
-        .flat_map(|(f, face)| face.map(|v| (v, f as u32)));
+    let pairs = mesh.faces.iter().enumerate().flat_map(|(f, face)| {
+        let [a, b, c] = *face;
+        // Each distinct corner once, so a degenerate face is not listed twice.
+        [(a, true), (b, b != a), (c, c != a && c != b)]
+            .into_iter()
+            .filter(|&(_, keep)| keep)
+            .map(move |(v, _)| (v, f as u32))
+    });
     Csr::from_pairs(mesh.vertex_count(), pairs)
 }
 
@@ -83,7 +91,9 @@ impl EdgeFaces {
             .faces
             .iter()
             .enumerate()
-            .flat_map(|(f, face)| face_edges(face).map(|(a, b, o)| (sorted(a, b), f as u32, o)))
+            .flat_map(|(f, face)| {
+                face_edges(face).map(move |(a, b, o)| (sorted(a, b), f as u32, o))
+            })
             .collect();
         inc.sort_unstable_by_key(|&(e, f, _)| (e, f));
         let mut edges: Vec<Edge> = Vec::new();
