@@ -1311,3 +1311,41 @@ fn faces_with_repeated_indices_are_ignored_by_topology() {
     assert!(face_adjacency(&m).row(2).is_empty());
     assert_eq!(vertex_face_adjacency(&m).row(2), &[0, 1, 2]);
 }
+
+#[test]
+fn obj_accepts_common_variants() {
+    // CRLF line ends, `v/vt/vn` and `v//vn` corners, comments after data, `o` then `g` (the
+    // empty `o` group is dropped), vertex colours after xyz, negative texture indices.
+    let text = "o thing\r\ng body # the body\r\nv 0 0 0 1 0 0\r\nv 1 0 0\r\nv 0 1 0\r\nv 1 1 0\r\n\
+                vn 0 0 1\r\nvt 0 0\r\nvt 1 0\r\nvt 0 1\r\n\
+                f 1/1/1 2/2/1 3/3/1\r\ns off\r\nusemtl skin\r\nf 2/-2/1 4/-2/1 3/-1/1\r\n";
+    let o = parse_obj(text, Path::new("variants.obj")).unwrap();
+    assert_eq!(o.groups, vec!["body".to_string()]);
+    assert_eq!(o.mesh.faces, vec![[0, 1, 2], [1, 3, 2]]);
+    assert_eq!(o.uvs.as_ref().unwrap().faces, vec![[0, 1, 2], [1, 1, 2]]);
+    let o = parse_obj(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//1 3//1\n",
+        Path::new("n.obj"),
+    )
+    .unwrap();
+    assert!(o.uvs.is_none());
+    assert_eq!(o.groups, vec!["default".to_string()]);
+    // A vertex-only file is a valid point set.
+    let o = parse_obj("v 0 0 0\n", Path::new("p.obj")).unwrap();
+    assert_eq!((o.mesh.vertex_count(), o.mesh.face_count()), (1, 0));
+    // Texture index out of range.
+    let e = parse_obj(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n",
+        Path::new("t.obj"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("t.obj") && e.contains("line 5") && e.contains("texture"),
+        "{e}"
+    );
+    // Writing checks its own invariants.
+    let mut bad = ObjMesh::from_mesh(uv_sphere(3, 4, 1.0));
+    bad.face_groups.pop();
+    assert!(obj_string(&bad).is_err());
+}
