@@ -214,7 +214,11 @@ fn skin_points(a: &Tensor<4>, weights: Tensor<2>, points: Tensor<3>) -> Tensor<3
         .reshape([b, n, 3, 4]); // (B, N, 3, 4)
     let rot = t.clone().narrow(3, 0, 3);
     let trans = t.narrow(3, 3, 1).reshape([b, n, 3]);
-    rot.matmul(points.unsqueeze_dim::<4>(3)).reshape([b, n, 3]) + trans
+    // R·x as a broadcast product and a sum: far faster than N tiny 3×3 matmuls on CPU.
+    (rot * points.unsqueeze_dim::<4>(2))
+        .sum_dim(3)
+        .reshape([b, n, 3])
+        + trans
 }
 
 fn check_dims(what: &str, dims: &[usize], expected: &[usize]) -> Result<()> {
