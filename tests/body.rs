@@ -618,6 +618,50 @@ fn load_motion_detects_both_formats() {
     assert_eq!(load_motion(&g, &model).unwrap().frame_count(), 3);
 }
 
+#[test]
+fn pica_motion_file_round_trips_for_any_joint_tree() {
+    let dir = tmp_dir("pica-motion");
+    let model = BodyModel::load_npz(fixture("tiny_custom.npz")).unwrap();
+    let seq = BodySequence::new(
+        "memory",
+        Some(30.0),
+        vec![0.5, -0.25, 1.0],
+        random(&[4, 3], 31, 1.0).into_dimensionality().unwrap(),
+        random(&[4, 5, 3], 32, 1.0).into_dimensionality().unwrap(),
+        random(&[4, 2], 33, 1.0).into_dimensionality().unwrap(),
+        random(&[4, 3], 34, 1.0).into_dimensionality().unwrap(),
+    )
+    .unwrap();
+    assert_eq!(seq.layout(), JointLayout::Custom(6));
+    let p = dir.join("motion.npz");
+    seq.save_npz(&p).unwrap();
+    let back = load_motion(&p, &model).unwrap();
+    assert_eq!(back.fps(), Some(30.0));
+    assert_eq!(back.frames(), seq.frames());
+    // Batching a range of frames equals batching the frames one by one.
+    let device = dev();
+    let body = BodyTensors::new(&model, &device);
+    let all = vec_of(
+        lbs(
+            &body,
+            &PoseBatch::from_sequence(&back, 1..3, &body).unwrap(),
+        )
+        .unwrap()
+        .vertices,
+    );
+    let f2 = vec_of(
+        lbs(
+            &body,
+            &PoseBatch::from_params(&[back.frame(2).unwrap()], &body).unwrap(),
+        )
+        .unwrap()
+        .vertices,
+    );
+    assert!(max_abs_diff(&all[all.len() / 2..], f2) < 1e-6);
+    let e = err_text(PoseBatch::from_sequence(&back, 3..5, &body));
+    assert!(e.contains("motion.npz") && e.contains("found 4"), "{e}");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Bad input: clear errors naming the file and field, never a panic.
 

@@ -4,7 +4,7 @@
 
 use super::kinematics::{JointTransforms, rigid_transforms};
 use super::model::BodyModel;
-use super::params::{BodyParams, fit_len};
+use super::params::{BodyParams, BodySequence, fit_len};
 use super::rotation::rodrigues;
 use crate::{Error, Result};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -154,6 +154,17 @@ impl PoseBatch {
             expression: coeffs(expr, body.num_expressions)?,
             transl: Tensor::from_data(TensorData::new(transl, [b, 3]), &device),
         })
+    }
+
+    /// Frames `frames` of `seq` (already fitted to the model with [`BodySequence::for_model`]);
+    /// an out-of-range frame is an error naming the sequence's file.
+    pub fn from_sequence(
+        seq: &BodySequence,
+        frames: std::ops::Range<usize>,
+        body: &BodyTensors,
+    ) -> Result<Self> {
+        let params = frames.map(|t| seq.frame(t)).collect::<Result<Vec<_>>>()?;
+        PoseBatch::from_params(&params, body)
     }
 
     /// B frames of the rest pose (zero shape, expression and translation).

@@ -11,6 +11,7 @@ pub mod motion_file;
 pub mod obj;
 pub mod params;
 pub mod rotation;
+mod sequence_file;
 pub mod smpl_params;
 
 pub use amass::{AmassMotion, TARGET_FPS};

@@ -15,12 +15,16 @@ pub enum MotionFormat {
     Amass,
     /// Animatable Gaussians' `smpl_params.npz` (`global_orient`, `body_pose`, ...), Y-up.
     SmplParams,
+    /// pica's own motion file (`joint_pose`, any joint tree; [`BodySequence::save_npz`]).
+    Pica,
 }
 
 /// Which layout `path` holds.
 pub fn detect_format(path: &Path) -> Result<MotionFormat> {
     let npz = NpzArchive::open(path)?;
-    if npz.has("poses") {
+    if npz.has("joint_pose") {
+        Ok(MotionFormat::Pica)
+    } else if npz.has("poses") {
         Ok(MotionFormat::Amass)
     } else if npz.has("body_pose") || npz.has("global_orient") {
         Ok(MotionFormat::SmplParams)
@@ -29,20 +33,23 @@ pub fn detect_format(path: &Path) -> Result<MotionFormat> {
             path,
             "archive",
             format!(
-                "AMASS arrays (poses, trans, mocap_framerate) or smpl_params arrays \
-                 (global_orient, body_pose, transl, betas); found: {}",
+                "AMASS arrays (poses, trans, mocap_framerate), smpl_params arrays \
+                 (global_orient, body_pose, transl, betas) or pica motion arrays \
+                 (global_orient, joint_pose, transl); found: {}",
                 npz.names().join(", ")
             ),
         ))
     }
 }
 
-/// Loads body parameters for `model` from an AMASS file (→ Y-up, 30 fps) or an
-/// Animatable-Gaussians `smpl_params.npz`, adapted to the model's joints and shape spaces.
+/// Loads body parameters for `model` from an AMASS file (→ Y-up, 30 fps), an
+/// Animatable-Gaussians `smpl_params.npz` or a pica motion file, adapted to the model's joints
+/// and shape spaces.
 pub fn load_motion(path: impl AsRef<Path>, model: &BodyModel) -> Result<BodySequence> {
     let path = path.as_ref();
     match detect_format(path)? {
         MotionFormat::Amass => AmassMotion::load(path)?.to_sequence(model, TARGET_FPS),
         MotionFormat::SmplParams => load_smpl_params(path)?.for_model(model),
+        MotionFormat::Pica => BodySequence::load_npz(path)?.for_model(model),
     }
 }

@@ -19,8 +19,8 @@ pub enum BodyCommand {
         /// Model file in the SMPL-X .npz layout (a shipped pica body or an SMPL-X file).
         #[arg(long)]
         model: PathBuf,
-        /// Body parameters: Animatable-Gaussians smpl_params.npz or an AMASS .npz (SMPL-H or
-        /// SMPL-X; rotated to Y-up and resampled to 30 fps).
+        /// Body parameters: Animatable-Gaussians smpl_params.npz, an AMASS .npz (SMPL-H or
+        /// SMPL-X; rotated to Y-up and resampled to 30 fps) or a pica motion .npz.
         #[arg(long)]
         params: Option<PathBuf>,
         /// Frame of --params to pose (after resampling, for AMASS).
