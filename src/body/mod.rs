@@ -8,7 +8,6 @@ pub mod lbs;
 mod model;
 pub mod motion;
 pub mod motion_file;
-pub mod obj;
 pub mod params;
 pub mod rotation;
 mod sequence_file;

@@ -82,7 +82,7 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
             };
             let device = pica::backend::device(BackendKind::Ndarray)?;
             let mesh = posed_mesh(&m, &p, &device)?;
-            pica::body::obj::write_obj(&out, &mesh)?;
+            pica::geometry::write_mesh_obj(&out, &mesh)?;
             println!(
                 "wrote {} ({} vertices, {} faces): {what}",
                 out.display(),
