@@ -662,6 +662,70 @@ fn pica_motion_file_round_trips_for_any_joint_tree() {
     assert!(e.contains("motion.npz") && e.contains("found 4"), "{e}");
 }
 
+/// A 52-joint (SMPL-H-sized) model with no shape, expression or pose-corrective spaces.
+fn smplh_sized_model() -> BodyModel {
+    let (v, j) = (8, 52);
+    let parents: Vec<i32> = (0..j as i32)
+        .map(|k| if k == 0 { -1 } else { (k - 1) / 3 })
+        .collect();
+    let mut weights = Array2::<f32>::zeros((v, j));
+    let mut jreg = Array2::<f32>::zeros((j, v));
+    for i in 0..v {
+        weights[[i, (i * 7) % j]] = 0.5;
+        weights[[i, (i * 11 + 3) % j]] += 0.5;
+    }
+    for k in 0..j {
+        jreg[[k, k % v]] = 1.0;
+    }
+    BodyModel {
+        v_template: random(&[v, 3], 41, 1.0).into_dimensionality().unwrap(),
+        faces: vec![[0, 1, 2], [2, 3, 4]],
+        shapedirs: ndarray::Array3::zeros((v, 3, 0)),
+        exprdirs: ndarray::Array3::zeros((v, 3, 0)),
+        posedirs: None,
+        j_regressor: jreg,
+        weights,
+        parents,
+        joint_names: Vec::new(),
+    }
+}
+
+#[test]
+fn smplx_motion_drives_a_52_joint_model_without_face_joints() {
+    let dir = tmp_dir("smplx-to-h");
+    let model = smplh_sized_model();
+    model.validate(Path::new("memory")).unwrap();
+    let p = dir.join("x.npz");
+    write_npz(&p, &amass_arrays(3, 165, "mocap_frame_rate", 30.0));
+    let motion = AmassMotion::load(&p).unwrap();
+    let raw = motion.raw.frame(2).unwrap();
+    let seq = motion.to_sequence(&model, 30.0).unwrap();
+    assert_eq!((seq.frame_count(), seq.joint_count()), (3, 52));
+    assert!(
+        seq.betas().is_empty(),
+        "betas are cut to the model's 0 shape directions"
+    );
+    let f = seq.frame(2).unwrap();
+    assert_eq!(f.pose.joints[..21], raw.pose.joints[..21]); // body
+    assert_eq!(f.pose.joints[21..], raw.pose.joints[24..]); // hands follow the body directly
+    // Rest pose of a model without blend shapes is its template.
+    let device = dev();
+    let body = BodyTensors::new(&model, &device);
+    let out = lbs(&body, &PoseBatch::rest(1, &body)).unwrap();
+    assert!(max_abs_diff(&vec_of(out.vertices), model.v_template.iter().copied()) < 1e-6);
+    // And a posed frame runs (no shape tensors involved) and moves the body.
+    let posed = lbs(&body, &PoseBatch::from_params(&[f], &body).unwrap()).unwrap();
+    assert!(max_abs_diff(&vec_of(posed.vertices), model.v_template.iter().copied()) > 1e-3);
+}
+
+#[test]
+fn coefficients_are_cut_or_zero_padded_to_the_model() {
+    use pica::body::params::fit_len;
+    assert_eq!(fit_len(&[1.0, 2.0], 4, "betas"), vec![1.0, 2.0, 0.0, 0.0]);
+    assert_eq!(fit_len(&[1.0, 2.0, 3.0], 2, "betas"), vec![1.0, 2.0]);
+    assert!(fit_len(&[1.0], 0, "betas").is_empty());
+}
+
 // ---------------------------------------------------------------------------------------------
 // Bad input: clear errors naming the file and field, never a panic.
 
