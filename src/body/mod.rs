@@ -8,9 +8,9 @@ pub mod lbs;
 mod model;
 pub mod motion;
 pub mod motion_file;
-pub mod obj;
 pub mod params;
 pub mod rotation;
+mod sequence_file;
 pub mod smpl_params;
 
 pub use amass::{AmassMotion, TARGET_FPS};
