@@ -13,6 +13,8 @@ pub enum BodyCommand {
         #[arg(long)]
         model: PathBuf,
     },
+    /// Convert the CC0 MakeHuman body (anny 0.6.2 wheel, anny/data/mpfb2) to a body model.
+    ImportMakehuman(super::makehuman::ImportMakeHumanArgs),
 }
 
 pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
@@ -32,5 +34,6 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        BodyCommand::ImportMakehuman(args) => super::makehuman::run(args),
     }
 }

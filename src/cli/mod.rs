@@ -1,6 +1,7 @@
 //! clap subcommands. Each submodule owns one command group and stays thin.
 
 mod body;
+mod makehuman;
 
 use clap::{Parser, Subcommand};
 
