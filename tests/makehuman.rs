@@ -184,7 +184,8 @@ fn decimating_an_open_grid_keeps_every_boundary_vertex_and_no_face_flips() {
     assert!(oriented);
     assert_eq!(euler_characteristic(m), 1, "still a disc");
     for f in 0..m.face_count() {
-        assert!(face_normal(m, f).z > 0.0, "face {f} flipped");
+        let n = face_normal(m, f);
+        assert!(n.z > 0.0, "face {f} flipped: {n} {:?}", m.triangle(f));
     }
     // Area of the height field (≈ unit square) is kept.
     let (a0, a1) = (surface_area(&grid), surface_area(m));

@@ -9,7 +9,8 @@
 //! - **manifoldness**: the link condition `link(a) ∩ link(b) = link(ab)` (exactly the two vertices
 //!   opposite the edge), which keeps a closed 2-manifold a closed 2-manifold of the same genus;
 //! - **flips**: every surviving face around `a` and `b` must keep its orientation
-//!   (`n_new · n_old > 0`) and a non-degenerate area;
+//!   (`n_new · n_old > 0`), a non-degenerate area and a shape quality
+//!   `4√3·A / Σ lᵢ² ≥ 0.05` (no slivers, which would otherwise turn edge-on over many collapses);
 //! - **boundaries**: boundary vertices never move and never disappear (an edge with two boundary
 //!   endpoints is never collapsed; an interior vertex may collapse onto a boundary one), so open
 //!   rims (a skirt's waist and hem) keep their exact shape.
@@ -27,6 +28,22 @@ use std::collections::{BinaryHeap, HashMap};
 const MIN_NORMAL_COS: f64 = 1e-2;
 /// Relative area below which a face produced by a collapse counts as degenerate.
 const MIN_AREA_FRACTION: f64 = 1e-8;
+/// Smallest shape quality `4√3·A / (l₀² + l₁² + l₂²)` (1 for equilateral, 0 for a sliver) a
+/// collapse may create, unless the face was already worse.
+const MIN_QUALITY: f64 = 0.05;
+
+/// Shape quality of a triangle: `4√3·A / Σ lᵢ²`.
+fn quality(t: &[DVec3; 3]) -> f64 {
+    let twice_area = (t[1] - t[0]).cross(t[2] - t[0]).length();
+    let l2 = (t[1] - t[0]).length_squared()
+        + (t[2] - t[1]).length_squared()
+        + (t[0] - t[2]).length_squared();
+    if l2 > 0.0 {
+        2.0 * 3f64.sqrt() * twice_area / l2
+    } else {
+        0.0
+    }
+}
 
 /// A symmetric 4×4 quadric, upper triangle row-major:
 /// `[a00 a01 a02 b0; a11 a12 b1; a22 b2; c]`.
@@ -414,6 +431,10 @@ fn collapse_is_valid(
                 return false;
             }
             if n_old.dot(n_new) <= MIN_NORMAL_COS * n_old.length() * len_new {
+                return false;
+            }
+            let q_new = quality(&new);
+            if q_new < MIN_QUALITY && q_new < quality(&old) {
                 return false;
             }
         }
