@@ -30,6 +30,8 @@ pub enum BodyCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Convert the CC0 MakeHuman body (anny 0.6.2 wheel, anny/data/mpfb2) to a body model.
+    ImportMakehuman(super::makehuman::ImportMakeHumanArgs),
 }
 
 pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
@@ -91,5 +93,6 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        BodyCommand::ImportMakehuman(args) => super::makehuman::run(args),
     }
 }

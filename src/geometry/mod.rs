@@ -3,6 +3,7 @@
 mod closest;
 mod coarsen;
 mod csr;
+pub mod decimate;
 mod frames;
 mod laplacian;
 mod mesh;
