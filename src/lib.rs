@@ -13,5 +13,6 @@ pub mod config;
 mod error;
 pub mod geometry;
 pub mod io;
+pub mod splat;
 
 pub use error::{Error, Result};
