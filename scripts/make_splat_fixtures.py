@@ -45,6 +45,9 @@ def look_at(eye, target, up):
     return R, t
 
 
+STATS = {"stopped_pixels": 0, "clamped": 0}
+
+
 def composite(means2d, conics, opacities, colors, background, tile_offsets, flatten_ids, W, H):
     """Per-tile front-to-back compositing with gsplat 1.5.3 classic semantics (differentiable)."""
     tiles_x = (W + TILE - 1) // TILE
@@ -77,10 +80,13 @@ def composite(means2d, conics, opacities, colors, background, tile_offsets, flat
                 dx = m[None, :, 0] - px
                 dy = m[None, :, 1] - py
                 sigma = 0.5 * (cn[None, :, 0] * dx * dx + cn[None, :, 2] * dy * dy) + cn[None, :, 1] * dx * dy
-                alpha = torch.clamp(opacities[ids][None, :] * torch.exp(-sigma), max=MAX_ALPHA)
+                raw = opacities[ids][None, :] * torch.exp(-sigma)
+                alpha = torch.clamp(raw, max=MAX_ALPHA)
                 keep = (sigma >= 0) & (alpha >= ALPHA_THRESHOLD)
                 alpha = torch.where(keep, alpha, torch.zeros_like(alpha))
                 T_after = torch.cumprod(1.0 - alpha, dim=1)
+                STATS["stopped_pixels"] += int((T_after <= T_THRESHOLD).any(dim=1).sum())
+                STATS["clamped"] += int(((raw > MAX_ALPHA) & keep).sum())
                 alpha = torch.where(T_after > T_THRESHOLD, alpha, torch.zeros_like(alpha))
                 T_after = torch.cumprod(1.0 - alpha, dim=1)
                 T_before = torch.cat([torch.ones_like(T_after[:, :1]), T_after[:, :-1]], dim=1)
@@ -96,6 +102,7 @@ def composite(means2d, conics, opacities, colors, background, tile_offsets, flat
 
 
 def make_scene(name, seed, n, W, H, channels, mode, depth, out_dir, spread=1.0, opaque=False):
+    STATS["stopped_pixels"] = STATS["clamped"] = 0
     rng = np.random.default_rng(seed)
     eye = np.array([0.3, -0.2, -3.0])
     R, t = look_at(eye, np.array([0.0, 0.0, 0.0]), np.array([0.0, -1.0, 0.0]))
@@ -107,6 +114,7 @@ def make_scene(name, seed, n, W, H, channels, mode, depth, out_dir, spread=1.0, 
     scales = np.exp(rng.uniform(np.log(0.03), np.log(0.3), (n, 3)))
     if opaque:
         opac = rng.uniform(0.6, 0.99, n)
+        opac[:12] = 1.0  # alpha hits the MAX_ALPHA clamp near these centres
     else:
         opac = rng.uniform(0.05, 0.95, n)
     feats = rng.uniform(0.0, 1.0, (n, channels))
@@ -154,7 +162,8 @@ def make_scene(name, seed, n, W, H, channels, mode, depth, out_dir, spread=1.0, 
     )
     path = out_dir / f"{name}.npz"
     np.savez_compressed(path, **arrays)
-    print(f"{path}: {n} Gaussians, {W}x{H}, C={channels}, mode={mode}, depth={depth}, "
+    print(f"{path}: {STATS['stopped_pixels']} pixels stop at T <= 1e-4, "
+          f"{STATS['clamped']} clamped alphas; {n} Gaussians, {W}x{H}, C={channels}, mode={mode}, depth={depth}, "
           f"{flatten_ids.numel()} intersections, {(radii > 0).all(dim=-1).sum().item()} visible, "
           f"{path.stat().st_size} bytes")
 

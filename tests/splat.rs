@@ -235,3 +235,261 @@ fn finite_differences_with_clamped_jacobian() {
     check_fd(3, RasterMode::Classic, true, true);
     check_fd(4, RasterMode::Antialiased, false, true);
 }
+
+// ---------------------------------------------------------------- the Burn op (f32, autodiff)
+
+fn autodiff_device() -> Device {
+    Device::ndarray().autodiff()
+}
+
+/// Input gradients of `L = Σ features·v_f + Σ accumulated_depth·v_d + Σ alpha·v_a` through
+/// `splat::render` on the autodiff ndarray device.
+struct OpGrads {
+    means: Vec<f32>,
+    quats: Vec<f32>,
+    scales: Vec<f32>,
+    opacities: Vec<f32>,
+    features: Vec<f32>,
+    background: Vec<f32>,
+    probe: Vec<f32>,
+    rendered: Vec<f32>,
+    alpha: Vec<f32>,
+    visible: Vec<bool>,
+}
+
+/// `v` is `[H, W, C (+1 depth)]` and `v_alpha` is `[H, W]`.
+fn op_grads(data: &SceneData, camera: &Camera, opts: RenderOptions, v: &[f32], v_alpha: &[f32]) -> OpGrads {
+    let device = autodiff_device();
+    let g = data.gaussians(&device);
+    let g = Gaussians {
+        means: g.means.require_grad(),
+        quats: g.quats.require_grad(),
+        scales: g.scales.require_grad(),
+        opacities: g.opacities.require_grad(),
+        features: g.features.require_grad(),
+    };
+    let bg = data.background(&device).require_grad();
+    let out = render(&g, camera, bg.clone(), opts).unwrap();
+    let (h, w, c) = (camera.height as usize, camera.width as usize, data.channels);
+    let ch = c + usize::from(opts.depth);
+    let vt = Tensor::<3>::from_data(TensorData::new(v.to_vec(), [h, w, ch]), &device);
+    let va = Tensor::<2>::from_data(TensorData::new(v_alpha.to_vec(), [h, w]), &device);
+    let mut loss = (out.features.clone() * vt.clone().slice([0..h, 0..w, 0..c])).sum()
+        + (out.alpha.clone() * va).sum();
+    if let Some(d) = out.accumulated_depth.clone() {
+        loss = loss + (d * vt.slice([0..h, 0..w, c..c + 1]).reshape([h, w])).sum();
+    }
+    let grads = loss.backward();
+    let gr = |t: &Tensor<2>| flat(t.grad(&grads).expect("gradient reaches the input"));
+    let g1 = |t: &Tensor<1>| to_vec(t.grad(&grads).expect("gradient reaches the input"));
+    OpGrads {
+        means: gr(&g.means),
+        quats: gr(&g.quats),
+        scales: gr(&g.scales),
+        opacities: g1(&g.opacities),
+        features: gr(&g.features),
+        background: g1(&bg),
+        probe: g1(&out.grad2d_probe),
+        visible: out.visible.into_data().to_vec::<bool>().unwrap(),
+        rendered: flat(out.features),
+        alpha: flat(out.alpha),
+    }
+}
+
+fn assert_close(name: &str, got: &[f32], want: &[f64], rel: f64) {
+    assert_eq!(got.len(), want.len(), "{name}: length");
+    let scale = max_abs(want).max(1e-6);
+    let got64: Vec<f64> = got.iter().map(|&v| v as f64).collect();
+    let err = max_rel_err(&got64, want, scale);
+    eprintln!("{name}: max error {err:.2e} (relative to max |ref| {scale:.2e})");
+    assert!(
+        err <= rel,
+        "{name}: max error {err:.3e} relative to max |ref| {scale:.3e} exceeds {rel:.0e}"
+    );
+}
+
+/// The autodiff op (f32) gives the same gradients as the f64 CPU path, for every input and for
+/// the screen-space statistic, so `loss.backward()` reaches all of them.
+#[test]
+fn autodiff_op_matches_f64_backward() {
+    let data = SceneData::random(11, 30, 3, 1.0);
+    let camera = test_camera(48, 40);
+    for opts in [
+        RenderOptions { mode: RasterMode::Classic, depth: true },
+        RenderOptions { mode: RasterMode::Antialiased, depth: false },
+    ] {
+        let cam = CameraParams::<f64>::from_camera(&camera);
+        let fwd = cpu::forward(&data.scene(), &cam, opts);
+        let (h, w, c) = (40, 48, 3);
+        let ch = c + usize::from(opts.depth);
+        let v: Vec<f32> = weights(5, h * w * ch).iter().map(|&x| x as f32).collect();
+        let va: Vec<f32> = weights(6, h * w).iter().map(|&x| x as f32).collect();
+        let mut v_full = vec![0.0f64; h * w * (ch + 1)];
+        for p in 0..h * w {
+            for k in 0..ch {
+                v_full[p * (ch + 1) + k] = v[p * ch + k] as f64;
+            }
+            v_full[p * (ch + 1) + ch] = va[p] as f64;
+        }
+        let want = cpu::backward(&data.scene(), &cam, opts, fwd.view(), &v_full);
+        let got = op_grads(&data, &camera, opts, &v, &va);
+        let rendered_ref: Vec<f64> = (0..h * w)
+            .flat_map(|p| (0..c).map(move |k| p * (ch + 1) + k))
+            .map(|i| fwd.rendered[i])
+            .collect();
+        assert_close("image", &got.rendered, &rendered_ref, 1e-5);
+        assert_close("means", &got.means, &want.means, 1e-4);
+        assert_close("quats", &got.quats, &want.quats, 1e-4);
+        assert_close("scales", &got.scales, &want.scales, 1e-4);
+        assert_close("opacities", &got.opacities, &want.opacities, 1e-4);
+        assert_close("features", &got.features, &want.features, 1e-4);
+        assert_close("background", &got.background, &want.background, 1e-4);
+        assert_close("grad2d", &got.probe, &want.mean2d_norm, 1e-4);
+        assert!(max_abs(&want.mean2d_norm) > 0.0);
+    }
+}
+
+// ---------------------------------------------------------------- gsplat 1.5.3 fixtures
+
+struct Fixture {
+    data: SceneData,
+    camera: Camera,
+    opts: RenderOptions,
+    render: Vec<f64>,
+    alpha: Vec<f64>,
+    v_render: Vec<f32>,
+    v_alpha: Vec<f32>,
+    grads: [Vec<f64>; 6],
+    visible: Vec<i64>,
+}
+
+fn load_fixture(name: &str) -> Fixture {
+    let path = format!("{}/tests/fixtures/splat/{name}.npz", env!("CARGO_MANIFEST_DIR"));
+    let mut z = pica::io::npz::NpzArchive::open(&path).unwrap();
+    let mut f = |k: &str| -> Vec<f64> { z.f32(k).unwrap().iter().map(|&v| v as f64).collect() };
+    // Inputs are stored in f64; reading through f32 is what the op consumes anyway.
+    let means = f("means");
+    let quats = f("quats");
+    let scales = f("scales");
+    let opacities = f("opacities");
+    let features = f("features");
+    let background = f("background");
+    let rot = f("rotation");
+    let t = f("translation");
+    let k = f("intrinsics");
+    let clip = f("clip");
+    let render = f("render");
+    let alpha = f("alpha");
+    let v_render: Vec<f32> = f("v_render").iter().map(|&v| v as f32).collect();
+    let v_alpha: Vec<f32> = f("v_alpha").iter().map(|&v| v as f32).collect();
+    let grads = [
+        f("grad_means"),
+        f("grad_quats"),
+        f("grad_scales"),
+        f("grad_opacities"),
+        f("grad_features"),
+        f("grad_background"),
+    ];
+    let mut z = pica::io::npz::NpzArchive::open(&path).unwrap();
+    let size: Vec<i64> = z.i64("size").unwrap().iter().copied().collect();
+    let aa = z.i64("antialiased").unwrap().iter().copied().next().unwrap() == 1;
+    let depth = z.i64("depth").unwrap().iter().copied().next().unwrap() == 1;
+    let visible: Vec<i64> = z.i64("visible").unwrap().iter().copied().collect();
+    let channels = background.len();
+    let r = |i: usize, j: usize| rot[3 * i + j] as f32;
+    let camera = Camera {
+        rotation: Mat3::from_cols(
+            Vec3::new(r(0, 0), r(1, 0), r(2, 0)),
+            Vec3::new(r(0, 1), r(1, 1), r(2, 1)),
+            Vec3::new(r(0, 2), r(1, 2), r(2, 2)),
+        ),
+        translation: Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32),
+        fx: k[0] as f32,
+        fy: k[1] as f32,
+        cx: k[2] as f32,
+        cy: k[3] as f32,
+        width: size[0] as u32,
+        height: size[1] as u32,
+        near: clip[0] as f32,
+        far: clip[1] as f32,
+    };
+    camera.validate().unwrap();
+    Fixture {
+        data: SceneData {
+            means,
+            quats,
+            scales,
+            opacities,
+            features,
+            background,
+            channels,
+        },
+        camera,
+        opts: RenderOptions {
+            mode: if aa { RasterMode::Antialiased } else { RasterMode::Classic },
+            depth,
+        },
+        render,
+        alpha,
+        v_render,
+        v_alpha,
+        grads,
+        visible,
+    }
+}
+
+fn check_fixture(name: &str) {
+    let fx = load_fixture(name);
+    let got = op_grads(&fx.data, &fx.camera, fx.opts, &fx.v_render, &fx.v_alpha);
+    let (h, w) = (fx.camera.height as usize, fx.camera.width as usize);
+    let c = fx.data.channels;
+    let ch = c + usize::from(fx.opts.depth);
+    let features_ref: Vec<f64> = (0..h * w)
+        .flat_map(|p| (0..c).map(move |k| p * ch + k))
+        .map(|i| fx.render[i])
+        .collect();
+    // Images: absolute error ≤ 1e-4 per pixel.
+    for (what, got, want) in [("image", &got.rendered, &features_ref), ("alpha", &got.alpha, &fx.alpha)] {
+        let err = got
+            .iter()
+            .zip(want.iter())
+            .map(|(a, b)| (*a as f64 - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err <= 1e-4, "{name} {what}: max abs error {err:.3e} > 1e-4");
+    }
+    // Gradients: within 1e-3 of the largest reference magnitude of each array.
+    let names = ["means", "quats", "scales", "opacities", "features", "background"];
+    let gots = [&got.means, &got.quats, &got.scales, &got.opacities, &got.features, &got.background];
+    for ((n, g), want) in names.iter().zip(gots).zip(&fx.grads) {
+        assert_close(&format!("{name} grad {n}"), g, want, 1e-3);
+    }
+    // Culling: the opacity-aware extent keeps a subset of what gsplat's 3.33σ torch reference
+    // keeps, and what it drops contributes nothing (zero reference gradient).
+    assert_eq!(fx.visible.len(), fx.data.len());
+    for (i, (&ours, &theirs)) in got.visible.iter().zip(&fx.visible).enumerate() {
+        assert!(!ours || theirs == 1, "{name}: Gaussian {i} visible here but culled by gsplat");
+        if theirs == 0 {
+            assert_eq!(fx.grads[3][i], 0.0, "{name}: gsplat-culled Gaussian {i} has a gradient");
+        }
+    }
+}
+
+#[test]
+fn gsplat_fixture_classic_rgb() {
+    check_fixture("classic_rgb");
+}
+
+#[test]
+fn gsplat_fixture_antialiased_c4_depth() {
+    check_fixture("antialiased_c4_depth");
+}
+
+#[test]
+fn gsplat_fixture_dense_opaque() {
+    check_fixture("dense_opaque");
+}
+
+#[test]
+fn gsplat_fixture_wide_c1() {
+    check_fixture("wide_c1");
+}
