@@ -64,7 +64,8 @@ impl SceneData {
             s.scales
                 .extend((0..3).map(|_| r.uniform(0.03f64.ln(), 0.3f64.ln()).exp()));
             s.opacities.push(r.uniform(0.05, 0.95));
-            s.features.extend((0..channels).map(|_| r.uniform(0.0, 1.0)));
+            s.features
+                .extend((0..channels).map(|_| r.uniform(0.0, 1.0)));
         }
         s
     }
@@ -158,6 +159,9 @@ fn max_abs(a: &[f64]) -> f64 {
 
 // ---------------------------------------------------------------- finite differences
 
+/// Selects one input array of a scene (to perturb it).
+type FieldAccess = fn(&mut SceneData) -> &mut Vec<f64>;
+
 /// Central differences (h = 1e-6, f64) of `L = Σ rendered·v` against the analytic backward for
 /// every input lane. No smoothing of the cut-offs is needed: at this step no contribution
 /// crosses the α = 1/255, T = 1e-4 or α-clamp thresholds in these scenes, which the test checks
@@ -172,7 +176,11 @@ fn check_fd(seed: u64, mode: RasterMode, depth: bool, off_screen: bool) {
         for (k, (u, w)) in [(0.8, 0.1), (-0.1, 0.75)].into_iter().enumerate() {
             let world = camera.rotation.transpose()
                 * (Vec3::new(u * 3.0, w * 3.0, 3.0) - camera.translation);
-            data.means[3 * k..3 * k + 3].copy_from_slice(&[world.x as f64, world.y as f64, world.z as f64]);
+            data.means[3 * k..3 * k + 3].copy_from_slice(&[
+                world.x as f64,
+                world.y as f64,
+                world.z as f64,
+            ]);
             data.scales[3 * k..3 * k + 3].copy_from_slice(&[0.35, 0.3, 0.32]);
             data.opacities[k] = 0.9;
         }
@@ -187,7 +195,7 @@ fn check_fd(seed: u64, mode: RasterMode, depth: bool, off_screen: bool) {
     );
 
     let h = 1e-6;
-    let fields: [(&str, &Vec<f64>, fn(&mut SceneData) -> &mut Vec<f64>); 6] = [
+    let fields: [(&str, &Vec<f64>, FieldAccess); 6] = [
         ("means", &grads.means, |s| &mut s.means),
         ("quats", &grads.quats, |s| &mut s.quats),
         ("scales", &grads.scales, |s| &mut s.scales),
@@ -258,7 +266,13 @@ struct OpGrads {
 }
 
 /// `v` is `[H, W, C (+1 depth)]` and `v_alpha` is `[H, W]`.
-fn op_grads(data: &SceneData, camera: &Camera, opts: RenderOptions, v: &[f32], v_alpha: &[f32]) -> OpGrads {
+fn op_grads(
+    data: &SceneData,
+    camera: &Camera,
+    opts: RenderOptions,
+    v: &[f32],
+    v_alpha: &[f32],
+) -> OpGrads {
     let device = autodiff_device();
     let g = data.gaussians(&device);
     let g = Gaussians {
@@ -315,8 +329,14 @@ fn autodiff_op_matches_f64_backward() {
     let data = SceneData::random(11, 30, 3, 1.0);
     let camera = test_camera(48, 40);
     for opts in [
-        RenderOptions { mode: RasterMode::Classic, depth: true },
-        RenderOptions { mode: RasterMode::Antialiased, depth: false },
+        RenderOptions {
+            mode: RasterMode::Classic,
+            depth: true,
+        },
+        RenderOptions {
+            mode: RasterMode::Antialiased,
+            depth: false,
+        },
     ] {
         let cam = CameraParams::<f64>::from_camera(&camera);
         let fwd = cpu::forward(&data.scene(), &cam, opts);
@@ -364,7 +384,10 @@ struct Fixture {
 }
 
 fn load_fixture(name: &str) -> Fixture {
-    let path = format!("{}/tests/fixtures/splat/{name}.npz", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/tests/fixtures/splat/{name}.npz",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let mut z = pica::io::npz::NpzArchive::open(&path).unwrap();
     let mut f = |k: &str| -> Vec<f64> { z.f32(k).unwrap().iter().map(|&v| v as f64).collect() };
     // Inputs are stored in f64; reading through f32 is what the op consumes anyway.
@@ -392,7 +415,14 @@ fn load_fixture(name: &str) -> Fixture {
     ];
     let mut z = pica::io::npz::NpzArchive::open(&path).unwrap();
     let size: Vec<i64> = z.i64("size").unwrap().iter().copied().collect();
-    let aa = z.i64("antialiased").unwrap().iter().copied().next().unwrap() == 1;
+    let aa = z
+        .i64("antialiased")
+        .unwrap()
+        .iter()
+        .copied()
+        .next()
+        .unwrap()
+        == 1;
     let depth = z.i64("depth").unwrap().iter().copied().next().unwrap() == 1;
     let visible: Vec<i64> = z.i64("visible").unwrap().iter().copied().collect();
     let channels = background.len();
@@ -426,7 +456,11 @@ fn load_fixture(name: &str) -> Fixture {
         },
         camera,
         opts: RenderOptions {
-            mode: if aa { RasterMode::Antialiased } else { RasterMode::Classic },
+            mode: if aa {
+                RasterMode::Antialiased
+            } else {
+                RasterMode::Classic
+            },
             depth,
         },
         render,
@@ -449,7 +483,10 @@ fn check_fixture(name: &str) {
         .map(|i| fx.render[i])
         .collect();
     // Images: absolute error ≤ 1e-4 per pixel.
-    for (what, got, want) in [("image", &got.rendered, &features_ref), ("alpha", &got.alpha, &fx.alpha)] {
+    for (what, got, want) in [
+        ("image", &got.rendered, &features_ref),
+        ("alpha", &got.alpha, &fx.alpha),
+    ] {
         let err = got
             .iter()
             .zip(want.iter())
@@ -458,8 +495,22 @@ fn check_fixture(name: &str) {
         assert!(err <= 1e-4, "{name} {what}: max abs error {err:.3e} > 1e-4");
     }
     // Gradients: within 1e-3 of the largest reference magnitude of each array.
-    let names = ["means", "quats", "scales", "opacities", "features", "background"];
-    let gots = [&got.means, &got.quats, &got.scales, &got.opacities, &got.features, &got.background];
+    let names = [
+        "means",
+        "quats",
+        "scales",
+        "opacities",
+        "features",
+        "background",
+    ];
+    let gots = [
+        &got.means,
+        &got.quats,
+        &got.scales,
+        &got.opacities,
+        &got.features,
+        &got.background,
+    ];
     for ((n, g), want) in names.iter().zip(gots).zip(&fx.grads) {
         assert_close(&format!("{name} grad {n}"), g, want, 1e-3);
     }
@@ -467,9 +518,15 @@ fn check_fixture(name: &str) {
     // keeps, and what it drops contributes nothing (zero reference gradient).
     assert_eq!(fx.visible.len(), fx.data.len());
     for (i, (&ours, &theirs)) in got.visible.iter().zip(&fx.visible).enumerate() {
-        assert!(!ours || theirs == 1, "{name}: Gaussian {i} visible here but culled by gsplat");
+        assert!(
+            !ours || theirs == 1,
+            "{name}: Gaussian {i} visible here but culled by gsplat"
+        );
         if theirs == 0 {
-            assert_eq!(fx.grads[3][i], 0.0, "{name}: gsplat-culled Gaussian {i} has a gradient");
+            assert_eq!(
+                fx.grads[3][i], 0.0,
+                "{name}: gsplat-culled Gaussian {i} has a gradient"
+            );
         }
     }
 }
@@ -492,4 +549,392 @@ fn gsplat_fixture_dense_opaque() {
 #[test]
 fn gsplat_fixture_wide_c1() {
     check_fixture("wide_c1");
+}
+
+// ---------------------------------------------------------------- closed forms and invariants
+
+/// Forward + backward on the f32 CPU path: (rendered, gradients).
+fn run_f32(d: &SceneData, camera: &Camera, opts: RenderOptions) -> (Vec<f32>, cpu::Gradients<f32>) {
+    let c = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    let (m, q, s, o, f, b) = (
+        c(&d.means),
+        c(&d.quats),
+        c(&d.scales),
+        c(&d.opacities),
+        c(&d.features),
+        c(&d.background),
+    );
+    let scene = Scene {
+        means: &m,
+        quats: &q,
+        scales: &s,
+        opacities: &o,
+        features: &f,
+        channels: d.channels,
+        background: &b,
+    };
+    scene.check().unwrap();
+    let cam = CameraParams::<f32>::from_camera(camera);
+    let fwd = cpu::forward(&scene, &cam, opts);
+    let v: Vec<f32> = weights(99, fwd.rendered.len())
+        .iter()
+        .map(|&x| x as f32)
+        .collect();
+    let g = cpu::backward(&scene, &cam, opts, fwd.view(), &v);
+    (fwd.rendered, g)
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// One isotropic Gaussian on the optical axis of an identity camera: the image is
+/// `α·f + (1 − α)·bg` with `α = min(0.999, o·exp(−½(dx²/Σxx + dy²/Σyy)))`, `Σxx = (fx·s/d)² + 0.3`,
+/// cut at α < 1/255 — computed here independently of the rasterizer.
+#[test]
+fn single_gaussian_matches_closed_form() {
+    let (w, h) = (37u32, 29u32);
+    let camera = Camera {
+        rotation: Mat3::IDENTITY,
+        translation: Vec3::ZERO,
+        fx: 30.0,
+        fy: 26.0,
+        cx: 18.2,
+        cy: 14.6,
+        width: w,
+        height: h,
+        near: 0.01,
+        far: 100.0,
+    };
+    let (d, s, o) = (2.0f64, 0.2f64, 0.8f64);
+    let data = SceneData {
+        means: vec![0.0, 0.0, d],
+        quats: vec![0.3, 0.0, 0.0, 0.0], // identity rotation, not unit
+        scales: vec![s, s, s],
+        opacities: vec![o],
+        features: vec![0.9, 0.2],
+        background: vec![0.1, 0.6],
+        channels: 2,
+    };
+    let opts = RenderOptions {
+        mode: RasterMode::Classic,
+        depth: true,
+    };
+    let (img, _) = run_f32(&data, &camera, opts);
+    let sxx = (30.0 * s / d).powi(2) + 0.3;
+    let syy = (26.0 * s / d).powi(2) + 0.3;
+    let stride = 4;
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            let dx = 18.2f32 as f64 - (x as f64 + 0.5);
+            let dy = 14.6f32 as f64 - (y as f64 + 0.5);
+            let mut a = (o * (-0.5 * (dx * dx / sxx + dy * dy / syy)).exp()).min(0.999);
+            if a < 1.0 / 255.0 {
+                a = 0.0;
+            }
+            let p = (y * w as usize + x) * stride;
+            let want = [
+                0.9 * a + 0.1 * (1.0 - a),
+                0.2 * a + 0.6 * (1.0 - a),
+                a * d,
+                a,
+            ];
+            for k in 0..stride {
+                assert!(
+                    (img[p + k] as f64 - want[k]).abs() < 2e-6,
+                    "pixel ({x},{y}) lane {k}: {} vs {}",
+                    img[p + k],
+                    want[k]
+                );
+            }
+        }
+    }
+}
+
+/// The front Gaussian wins whatever the input order, and expected depth is the
+/// weight-normalised mean of the two depths.
+#[test]
+fn expected_depth_and_depth_order() {
+    let device = Device::ndarray();
+    let camera = test_camera(32, 32);
+    let centre = camera.rotation.transpose() * (Vec3::new(0.0, 0.0, 3.0) - camera.translation);
+    let behind = camera.rotation.transpose() * (Vec3::new(0.0, 0.0, 4.0) - camera.translation);
+    let make = |order: [usize; 2]| {
+        let pts = [centre, behind];
+        let cols = [[1.0, 0.0], [0.0, 1.0]];
+        let mut d = SceneData {
+            means: vec![],
+            quats: vec![],
+            scales: vec![],
+            opacities: vec![],
+            features: vec![],
+            background: vec![0.0, 0.0],
+            channels: 2,
+        };
+        for &i in &order {
+            d.means
+                .extend([pts[i].x as f64, pts[i].y as f64, pts[i].z as f64]);
+            d.quats.extend([1.0, 0.0, 0.0, 0.0]);
+            d.scales.extend([0.5, 0.5, 0.5]);
+            d.opacities.push(0.999);
+            d.features.extend(cols[i]);
+        }
+        d
+    };
+    for order in [[0, 1], [1, 0]] {
+        let d = make(order);
+        let out = render(
+            &d.gaussians(&device),
+            &camera,
+            d.background(&device),
+            RenderOptions {
+                mode: RasterMode::Classic,
+                depth: true,
+            },
+        )
+        .unwrap();
+        let feats = flat(out.features);
+        let depth = flat(out.depth.unwrap());
+        let centre_px = (16 * 32 + 16) as usize;
+        assert!(
+            feats[2 * centre_px] > 0.95,
+            "front (red) Gaussian wins: {}",
+            feats[2 * centre_px]
+        );
+        assert!(feats[2 * centre_px + 1] < 0.05, "back (green) hidden");
+        // With black background, red = w_front and green = w_back, so ED = (3·red + 4·green)/(red + green).
+        for (px, &ed) in depth.iter().enumerate() {
+            let (r, g) = (feats[2 * px], feats[2 * px + 1]);
+            if r + g > 0.01 {
+                let want = (3.0 * r + 4.0 * g) / (r + g);
+                assert!(
+                    (ed - want).abs() < 1e-4,
+                    "pixel {px}: expected depth {ed} vs {want}"
+                );
+            }
+        }
+    }
+}
+
+/// Zero Gaussians: the image is the background, alpha 0, and ∂L/∂background = Σ_pixels v.
+#[test]
+fn zero_gaussians_give_background() {
+    let device = autodiff_device();
+    let camera = test_camera(20, 18);
+    let g = Gaussians {
+        means: Tensor::<2>::zeros([0, 3], &device),
+        quats: Tensor::<2>::zeros([0, 4], &device),
+        scales: Tensor::<2>::zeros([0, 3], &device),
+        opacities: Tensor::<1>::zeros([0], &device),
+        features: Tensor::<2>::zeros([0, 3], &device),
+    };
+    let bg = Tensor::<1>::from_data(TensorData::new(vec![0.25f32, 0.5, 0.75], [3]), &device)
+        .require_grad();
+    let out = render(&g, &camera, bg.clone(), RenderOptions::default()).unwrap();
+    assert_eq!(out.num_intersections, 0);
+    let img = flat(out.features.clone());
+    for px in img.chunks(3) {
+        assert_eq!(px, [0.25, 0.5, 0.75]);
+    }
+    assert!(flat(out.alpha.clone()).iter().all(|&a| a == 0.0));
+    let grads = (out.features * 2.0).sum().backward();
+    let gb = to_vec(bg.grad(&grads).unwrap());
+    assert_eq!(gb, vec![2.0 * 20.0 * 18.0; 3]);
+}
+
+/// Gaussians that must be culled: non-finite values anywhere, zero or negative scales, a zero
+/// quaternion, zero opacity, behind the camera, beyond the far plane, far off screen.
+/// One appended Gaussian: mean, quaternion, scales, opacity, value of every feature channel.
+type CulledCase = ([f64; 3], [f64; 4], [f64; 3], f64, f64);
+
+fn append_culled(d: &SceneData, camera: &Camera) -> SceneData {
+    let mut out = d.clone();
+    let front = camera.rotation.transpose() * (Vec3::new(0.0, 0.0, 3.0) - camera.translation);
+    let good_mean = [front.x as f64, front.y as f64, front.z as f64];
+    let behind = camera.rotation.transpose() * (Vec3::new(0.0, 0.0, -3.0) - camera.translation);
+    let far = camera.rotation.transpose() * (Vec3::new(0.0, 0.0, 500.0) - camera.translation);
+    let off = camera.rotation.transpose() * (Vec3::new(300.0, 0.0, 3.0) - camera.translation);
+    let v = |p: Vec3| [p.x as f64, p.y as f64, p.z as f64];
+    let nan = f64::NAN;
+    let inf = f64::INFINITY;
+    let cases: Vec<CulledCase> = vec![
+        ([nan, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.1; 3], 0.5, 0.5),
+        (good_mean, [1.0, 0.0, 0.0, 0.0], [inf, 0.1, 0.1], 0.5, 0.5),
+        (good_mean, [1.0, 0.0, 0.0, 0.0], [0.0, 0.1, 0.1], 0.5, 0.5),
+        (good_mean, [1.0, 0.0, 0.0, 0.0], [-0.1, 0.1, 0.1], 0.5, 0.5),
+        (good_mean, [0.0, 0.0, 0.0, 0.0], [0.1; 3], 0.5, 0.5),
+        (good_mean, [nan, 0.0, 0.0, 1.0], [0.1; 3], 0.5, 0.5),
+        (good_mean, [1.0, 0.0, 0.0, 0.0], [0.1; 3], 0.0, 0.5),
+        (good_mean, [1.0, 0.0, 0.0, 0.0], [0.1; 3], nan, 0.5),
+        (good_mean, [1.0, 0.0, 0.0, 0.0], [0.1; 3], 0.5, nan),
+        (good_mean, [1.0, 0.0, 0.0, 0.0], [0.1; 3], 0.5, inf),
+        (v(behind), [1.0, 0.0, 0.0, 0.0], [0.1; 3], 0.9, 0.5),
+        (v(far), [1.0, 0.0, 0.0, 0.0], [0.1; 3], 0.9, 0.5),
+        (v(off), [1.0, 0.0, 0.0, 0.0], [0.1; 3], 0.9, 0.5),
+        ([inf, inf, inf], [1.0, 0.0, 0.0, 0.0], [0.1; 3], 0.9, 0.5),
+    ];
+    for (m, q, s, o, f) in cases {
+        out.means.extend(m);
+        out.quats.extend(q);
+        out.scales.extend(s);
+        out.opacities.push(o);
+        out.features.extend(std::iter::repeat_n(f, d.channels));
+    }
+    out
+}
+
+#[test]
+fn appending_culled_gaussians_is_bit_identical() {
+    let camera = test_camera(40, 34);
+    let base = SceneData::random(21, 25, 3, 1.0);
+    let more = append_culled(&base, &camera);
+    let n = base.len();
+    for opts in [
+        RenderOptions {
+            mode: RasterMode::Classic,
+            depth: true,
+        },
+        RenderOptions {
+            mode: RasterMode::Antialiased,
+            depth: false,
+        },
+    ] {
+        let (img_a, ga) = run_f32(&base, &camera, opts);
+        let (img_b, gb) = run_f32(&more, &camera, opts);
+        assert!(img_b.iter().all(|v| v.is_finite()), "no NaN image");
+        assert_eq!(
+            bits(&img_a),
+            bits(&img_b),
+            "image changed by culled Gaussians"
+        );
+        assert_eq!(bits(&ga.means), bits(&gb.means[..3 * n]));
+        assert_eq!(bits(&ga.quats), bits(&gb.quats[..4 * n]));
+        assert_eq!(bits(&ga.scales), bits(&gb.scales[..3 * n]));
+        assert_eq!(bits(&ga.opacities), bits(&gb.opacities[..n]));
+        assert_eq!(bits(&ga.features), bits(&gb.features[..3 * n]));
+        assert_eq!(bits(&ga.background), bits(&gb.background));
+        for g in [
+            &gb.means[3 * n..],
+            &gb.quats[4 * n..],
+            &gb.scales[3 * n..],
+            &gb.opacities[n..],
+        ] {
+            assert!(
+                g.iter().all(|&v| v == 0.0),
+                "culled Gaussians get zero gradients"
+            );
+        }
+    }
+    // Through the Burn op as well: visible flags are false for all the appended ones.
+    let device = Device::ndarray();
+    let out = render(
+        &more.gaussians(&device),
+        &camera,
+        more.background(&device),
+        RenderOptions::default(),
+    )
+    .unwrap();
+    let vis = out.visible.into_data().to_vec::<bool>().unwrap();
+    assert!(vis[n..].iter().all(|&v| !v));
+    assert!(vis[..n].iter().filter(|&&v| v).count() > n / 2);
+    assert!(flat(out.features).iter().all(|v| v.is_finite()));
+}
+
+/// The same scene with the Gaussians listed in another order renders bit-identically, and every
+/// Gaussian's gradient is bit-identical (order is by depth, reductions follow tile order).
+#[test]
+fn permuting_gaussians_is_bit_identical() {
+    let camera = test_camera(40, 34);
+    let d = SceneData::random(31, 40, 2, 1.0);
+    let n = d.len();
+    let perm: Vec<usize> = (0..n).map(|i| (i * 17 + 5) % n).collect();
+    let mut p = d.clone();
+    for (dst, &src) in perm.iter().enumerate() {
+        p.means[3 * dst..3 * dst + 3].copy_from_slice(&d.means[3 * src..3 * src + 3]);
+        p.quats[4 * dst..4 * dst + 4].copy_from_slice(&d.quats[4 * src..4 * src + 4]);
+        p.scales[3 * dst..3 * dst + 3].copy_from_slice(&d.scales[3 * src..3 * src + 3]);
+        p.opacities[dst] = d.opacities[src];
+        p.features[2 * dst..2 * dst + 2].copy_from_slice(&d.features[2 * src..2 * src + 2]);
+    }
+    let opts = RenderOptions {
+        mode: RasterMode::Classic,
+        depth: true,
+    };
+    let (img_a, ga) = run_f32(&d, &camera, opts);
+    let (img_b, gb) = run_f32(&p, &camera, opts);
+    assert_eq!(bits(&img_a), bits(&img_b));
+    for (dst, &src) in perm.iter().enumerate() {
+        assert_eq!(
+            bits(&ga.means[3 * src..3 * src + 3]),
+            bits(&gb.means[3 * dst..3 * dst + 3])
+        );
+        assert_eq!(ga.opacities[src].to_bits(), gb.opacities[dst].to_bits());
+        assert_eq!(ga.mean2d_norm[src].to_bits(), gb.mean2d_norm[dst].to_bits());
+    }
+}
+
+/// Forward and backward are bit-identical across runs and rayon thread counts.
+#[test]
+fn deterministic_across_runs_and_thread_counts() {
+    let camera = test_camera(64, 48);
+    let d = SceneData::random(41, 300, 3, 1.0);
+    let opts = RenderOptions {
+        mode: RasterMode::Antialiased,
+        depth: true,
+    };
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run_f32(&d, &camera, opts))
+    };
+    let (img1, g1) = run(1);
+    for threads in [1, 2, 3, 8] {
+        let (img, g) = run(threads);
+        assert_eq!(bits(&img1), bits(&img), "{threads} threads: image");
+        for (a, b) in [
+            (&g1.means, &g.means),
+            (&g1.quats, &g.quats),
+            (&g1.scales, &g.scales),
+            (&g1.opacities, &g.opacities),
+            (&g1.features, &g.features),
+            (&g1.background, &g.background),
+            (&g1.mean2d_norm, &g.mean2d_norm),
+        ] {
+            assert_eq!(bits(a), bits(b), "{threads} threads: gradients");
+        }
+    }
+}
+
+/// Wrong shapes are clear errors naming the input, not panics.
+#[test]
+fn bad_shapes_are_errors() {
+    let device = Device::ndarray();
+    let camera = test_camera(16, 16);
+    let d = SceneData::random(51, 4, 3, 1.0);
+    let mut g = d.gaussians(&device);
+    g.scales = Tensor::<2>::ones([4, 2], &device);
+    let err = render(&g, &camera, d.background(&device), RenderOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("scales"), "{err}");
+    let g = d.gaussians(&device);
+    let err = render(
+        &g,
+        &camera,
+        Tensor::<1>::zeros([2], &device),
+        RenderOptions::default(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("background"), "{err}");
+    let mut g = d.gaussians(&device);
+    g.features = Tensor::<2>::zeros([4, 0], &device);
+    assert!(
+        render(
+            &g,
+            &camera,
+            Tensor::<1>::zeros([0], &device),
+            RenderOptions::default()
+        )
+        .is_err()
+    );
 }

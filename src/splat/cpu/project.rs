@@ -137,6 +137,8 @@ fn covariance<F: Real>(g: &Inputs<F>) -> (M3<F>, M3<F>, M3<F>) {
 }
 
 /// Projects one Gaussian into its record (`proj::LANES` values); `false` if it is culled.
+// Negated comparisons are deliberate: a NaN fails every positive guard and is culled.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 fn project_one<F: Real>(
     scene: &Scene<'_, F>,
     cam: &CameraParams<F>,
