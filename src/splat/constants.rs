@@ -58,6 +58,17 @@ pub mod isect {
     pub const CONIC_B: usize = 3;
     pub const CONIC_C: usize = 4;
     pub const OPACITY: usize = 5;
-    /// Number of geometry lanes; the gradient record appends one lane per composited channel.
-    pub const GEOM_LANES: usize = 6;
+    /// Number of lanes of a per-intersection *gradient* record before its channel lanes.
+    pub const GRAD_LANES: usize = 6;
+    /// `2·Σxx·σmax` and `2·Σyy·σmax` with `σmax = ln(o / ALPHA_THRESHOLD) + REACH_MARGIN`: a pixel
+    /// row with `dy² > REACH_Y2` (or a pixel with `dx² > REACH_X2`) has `σ ≥ dy²/(2Σyy) > σmax`,
+    /// so `α < ALPHA_THRESHOLD` there and the Gaussian is skipped without evaluating it.
+    pub const REACH_X2: usize = 6;
+    pub const REACH_Y2: usize = 7;
+    /// Number of geometry lanes.
+    pub const GEOM_LANES: usize = 8;
 }
+
+/// Safety margin (in σ units) of the conservative per-row / per-pixel skip test; far above the
+/// float rounding of σ, so the skip never drops a contribution the exact test would keep.
+pub const REACH_MARGIN: f64 = 1e-2;

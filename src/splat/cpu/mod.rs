@@ -265,10 +265,10 @@ pub fn backward<F: Real>(
         acc.conic[2] += r[isect::CONIC_C];
         acc.opacity += r[isect::OPACITY];
         for k in 0..c {
-            features[g * c + k] += r[isect::GEOM_LANES + k];
+            features[g * c + k] += r[isect::GRAD_LANES + k];
         }
         if opts.depth {
-            acc.depth += r[isect::GEOM_LANES + c];
+            acc.depth += r[isect::GRAD_LANES + c];
         }
     }
     let mean2d_norm = record_grads

@@ -16,7 +16,7 @@
 use super::bins::{TileBins, TileGrid};
 use super::real::Real;
 use crate::splat::constants::{
-    ALPHA_THRESHOLD, MAX_ALPHA, TILE_SIZE, TRANSMITTANCE_THRESHOLD, isect, proj,
+    ALPHA_THRESHOLD, MAX_ALPHA, REACH_MARGIN, TILE_SIZE, TRANSMITTANCE_THRESHOLD, isect, proj,
 };
 use rayon::prelude::*;
 
@@ -40,6 +40,8 @@ pub fn pack<F: Real>(
     let mut geom = vec![F::zero(); m * isect::GEOM_LANES];
     let mut values = vec![F::zero(); m * channels];
     const CHUNK: usize = 4096;
+    let alpha_min = F::c(ALPHA_THRESHOLD);
+    let margin = F::c(REACH_MARGIN);
     geom.par_chunks_mut(CHUNK * isect::GEOM_LANES)
         .zip(values.par_chunks_mut((CHUNK * channels).max(1)))
         .enumerate()
@@ -55,6 +57,12 @@ pub fn pack<F: Real>(
                 out[isect::CONIC_B] = rec[proj::CONIC_B];
                 out[isect::CONIC_C] = rec[proj::CONIC_C];
                 out[isect::OPACITY] = rec[proj::OPACITY];
+                let (a, b, c) = (rec[proj::CONIC_A], rec[proj::CONIC_B], rec[proj::CONIC_C]);
+                let det = a * c - b * b;
+                let sigma_max = (rec[proj::OPACITY] / alpha_min).ln() + margin;
+                let reach = F::c(2.0) * sigma_max / det;
+                out[isect::REACH_X2] = reach * c;
+                out[isect::REACH_Y2] = reach * a;
                 values_of(g, &mut vs[k * channels..(k + 1) * channels]);
             }
         });
@@ -80,15 +88,28 @@ fn tile_pixels(t: usize, grid: TileGrid, width: u32, height: u32) -> (u32, u32, 
     )
 }
 
-/// `σ` and the unclamped `o·e^{−σ}` of one record at offset `(dx, dy)`.
+/// `σ = ½(a·dx² + c·dy²) + b·dx·dy` of one record at offset `(dx, dy)`.
 #[inline(always)]
-fn sigma_of<F: Real>(g: &[F], px: F, py: F) -> (F, F, F) {
-    let dx = g[isect::MEAN_X] - px;
-    let dy = g[isect::MEAN_Y] - py;
+fn sigma_at<F: Real>(g: &[F], dx: F, dy: F) -> F {
+    F::c(0.5) * (g[isect::CONIC_A] * dx * dx + g[isect::CONIC_C] * dy * dy)
+        + g[isect::CONIC_B] * dx * dy
+}
+
+/// The tile-local pixel box `[x0, x1) × [y0, y1)` outside which a record has
+/// `α < ALPHA_THRESHOLD` (from its `REACH_*` lanes: `|dx| ≤ √REACH_X2`, `|dy| ≤ √REACH_Y2`,
+/// widened to whole pixels), clipped to the tile `tw × th`. Pixels outside it would be skipped
+/// by the exact test anyway, so the rasterizer visits only the box.
+#[inline]
+fn reach_box<F: Real>(g: &[F], ox: F, oy: F, tw: u32, th: u32) -> (u32, u32, u32, u32) {
     let half = F::c(0.5);
-    let sigma = half * (g[isect::CONIC_A] * dx * dx + g[isect::CONIC_C] * dy * dy)
-        + g[isect::CONIC_B] * dx * dy;
-    (sigma, dx, dy)
+    let rx = g[isect::REACH_X2].sqrt();
+    let ry = g[isect::REACH_Y2].sqrt();
+    // Tile-local pixel x has centre ox + x + ½; keep x with |m − centre| ≤ r.
+    let cx = g[isect::MEAN_X] - ox - half;
+    let cy = g[isect::MEAN_Y] - oy - half;
+    let lo = |v: F, n: u32| v.floor().max(F::zero()).min(F::c(n as f64)).to_u32().unwrap_or(0);
+    let hi = |v: F, n: u32| (v.ceil() + F::one()).max(F::zero()).min(F::c(n as f64)).to_u32().unwrap_or(0);
+    (lo(cx - rx, tw), hi(cx + rx, tw), lo(cy - ry, th), hi(cy + ry, th))
 }
 
 /// What the forward pass produces and the backward pass reads.
@@ -130,36 +151,54 @@ pub fn rasterize_forward<F: Real>(
             let mut colour = vec![F::zero(); tp * ch];
             let mut final_t = vec![F::one(); tp];
             let mut ends = vec![0u32; tp];
-            let mut acc = vec![F::zero(); ch];
-            for y in y0..y1 {
-                let py = F::c(y as f64 + 0.5);
-                for x in x0..x1 {
-                    let px = F::c(x as f64 + 0.5);
-                    let local = ((y - y0) * TILE_SIZE + (x - x0)) as usize;
-                    acc.fill(F::zero());
-                    let mut t_cur = F::one();
-                    let mut end = 0u32;
-                    for k in 0..count {
-                        let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
-                        let (sigma, _, _) = sigma_of(g, px, py);
-                        let alpha = (g[isect::OPACITY] * (-sigma).exp()).min(max_alpha);
+            // Pixels that are inside the image but not yet finished.
+            let (tw, th) = (x1 - x0, y1 - y0);
+            let mut done = vec![true; tp];
+            for y in 0..th {
+                for x in 0..tw {
+                    done[(y * TILE_SIZE + x) as usize] = false;
+                }
+            }
+            let mut active = (tw * th) as usize;
+            let (ox, oy) = (F::c(x0 as f64), F::c(y0 as f64));
+            let half = F::c(0.5);
+            // Record-major: each record (in depth order) updates the pixels of its box, so every
+            // pixel still sees its Gaussians front to back.
+            for k in 0..count {
+                if active == 0 {
+                    break;
+                }
+                let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
+                let v_k = &vals[k * ch..(k + 1) * ch];
+                let (bx0, bx1, by0, by1) = reach_box(g, ox, oy, tw, th);
+                let opac = g[isect::OPACITY];
+                for y in by0..by1 {
+                    let dy = g[isect::MEAN_Y] - (oy + F::c(y as f64) + half);
+                    for x in bx0..bx1 {
+                        let local = (y * TILE_SIZE + x) as usize;
+                        if done[local] {
+                            continue;
+                        }
+                        let dx = g[isect::MEAN_X] - (ox + F::c(x as f64) + half);
+                        let sigma = sigma_at(g, dx, dy);
+                        let alpha = (opac * (-sigma).exp()).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
                             continue;
                         }
+                        let t_cur = final_t[local];
                         let next_t = t_cur * (F::one() - alpha);
                         if next_t <= t_min {
-                            break;
+                            done[local] = true;
+                            active -= 1;
+                            continue;
                         }
                         let vis = alpha * t_cur;
-                        for (a, v) in acc.iter_mut().zip(&vals[k * ch..(k + 1) * ch]) {
+                        for (a, v) in colour[local * ch..(local + 1) * ch].iter_mut().zip(v_k) {
                             *a += *v * vis;
                         }
-                        t_cur = next_t;
-                        end = k as u32 + 1;
+                        final_t[local] = next_t;
+                        ends[local] = k as u32 + 1;
                     }
-                    colour[local * ch..(local + 1) * ch].copy_from_slice(&acc);
-                    final_t[local] = t_cur;
-                    ends[local] = end;
                 }
             }
             (colour, final_t, ends)
@@ -196,7 +235,7 @@ pub fn rasterize_forward<F: Real>(
 
 /// Number of lanes of a per-intersection gradient record: geometry lanes, then channels.
 pub fn grad_lanes(channels: usize) -> usize {
-    isect::GEOM_LANES + channels
+    isect::GRAD_LANES + channels
 }
 
 /// Backward rasterization. Returns per-intersection gradient records
@@ -222,6 +261,7 @@ pub fn rasterize_backward<F: Real>(
     let max_alpha = F::c(MAX_ALPHA);
     let alpha_min = F::c(ALPHA_THRESHOLD);
     let half = F::c(0.5);
+    let tp = (TILE_SIZE * TILE_SIZE) as usize;
     let m = bins.num_intersections();
     let mut grads = vec![F::zero(); m * lanes];
 
@@ -246,48 +286,69 @@ pub fn rasterize_backward<F: Real>(
             let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
             let geom = &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES];
             let vals = &packed.values[range.start * ch..range.end * ch];
-            let mut buffer = vec![F::zero(); ch];
-            for y in y0..y1 {
-                let py = F::c(y as f64 + 0.5);
-                for x in x0..x1 {
-                    let px = F::c(x as f64 + 0.5);
-                    let pix = y as usize * w + x as usize;
-                    let v_pix = &v_rendered[pix * stride..(pix + 1) * stride];
+            let (tw, th) = (x1 - x0, y1 - y0);
+            let (ox, oy) = (F::c(x0 as f64), F::c(y0 as f64));
+            // Per-pixel state of the back-to-front walk: transmittance before the current
+            // Gaussian, and Σ_{j behind} v_j·α_j·T_j per channel.
+            let mut t_cur = vec![F::zero(); tp];
+            let mut buffer = vec![F::zero(); tp * ch];
+            let mut last = 0usize;
+            for y in 0..th {
+                for x in 0..tw {
+                    let local = (y * TILE_SIZE + x) as usize;
+                    let pix = (y0 + y) as usize * w + (x0 + x) as usize;
                     let t_final = final_t[pix];
-                    let mut bg_dot = F::zero();
+                    t_cur[local] = t_final;
+                    let v_pix = &v_rendered[pix * stride..(pix + 1) * stride];
                     for c in 0..n_bg {
                         v_bg[c] += t_final * v_pix[c];
-                        bg_dot += background[c] * v_pix[c];
                     }
-                    let v_alpha_pix = v_pix[ch];
-                    let mut t_cur = t_final;
-                    buffer.fill(F::zero());
-                    for k in (0..pixel_ends[pix] as usize).rev() {
-                        let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
-                        let (sigma, dx, dy) = sigma_of(g, px, py);
-                        let opac = g[isect::OPACITY];
+                    last = last.max(pixel_ends[pix] as usize);
+                }
+            }
+            for k in (0..last).rev() {
+                let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
+                let v_k = &vals[k * ch..(k + 1) * ch];
+                let (bx0, bx1, by0, by1) = reach_box(g, ox, oy, tw, th);
+                let opac = g[isect::OPACITY];
+                let (a, b, c) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
+                let out = &mut tile_grads[k * lanes..(k + 1) * lanes];
+                for y in by0..by1 {
+                    let dy = g[isect::MEAN_Y] - (oy + F::c(y as f64) + half);
+                    for x in bx0..bx1 {
+                        let pix = (y0 + y) as usize * w + (x0 + x) as usize;
+                        if k as u32 >= pixel_ends[pix] {
+                            continue;
+                        }
+                        let dx = g[isect::MEAN_X] - (ox + F::c(x as f64) + half);
+                        let sigma = sigma_at(g, dx, dy);
                         let vis = (-sigma).exp();
                         let alpha = (opac * vis).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
                             continue;
                         }
+                        let local = (y * TILE_SIZE + x) as usize;
+                        let v_pix = &v_rendered[pix * stride..(pix + 1) * stride];
+                        let t_final = final_t[pix];
                         let ra = F::one() / (F::one() - alpha);
-                        t_cur *= ra;
-                        let fac = alpha * t_cur;
-                        let out = &mut tile_grads[k * lanes..(k + 1) * lanes];
-                        let v_k = &vals[k * ch..(k + 1) * ch];
+                        let t_k = t_cur[local] * ra;
+                        t_cur[local] = t_k;
+                        let fac = alpha * t_k;
+                        let buf = &mut buffer[local * ch..(local + 1) * ch];
                         let mut v_alpha = F::zero();
-                        for c in 0..ch {
-                            out[isect::GEOM_LANES + c] += fac * v_pix[c];
-                            v_alpha += (v_k[c] * t_cur - buffer[c] * ra) * v_pix[c];
-                            buffer[c] += v_k[c] * fac;
+                        for j in 0..ch {
+                            out[isect::GRAD_LANES + j] += fac * v_pix[j];
+                            v_alpha += (v_k[j] * t_k - buf[j] * ra) * v_pix[j];
+                            buf[j] += v_k[j] * fac;
                         }
-                        v_alpha += t_final * ra * v_alpha_pix;
+                        let mut bg_dot = F::zero();
+                        for j in 0..n_bg {
+                            bg_dot += background[j] * v_pix[j];
+                        }
+                        v_alpha += t_final * ra * v_pix[ch];
                         v_alpha -= t_final * ra * bg_dot;
                         if opac * vis <= max_alpha {
                             let v_sigma = -opac * vis * v_alpha;
-                            let (a, b, c) =
-                                (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
                             out[isect::CONIC_A] += half * v_sigma * dx * dx;
                             out[isect::CONIC_B] += v_sigma * dx * dy;
                             out[isect::CONIC_C] += half * v_sigma * dy * dy;

@@ -1,0 +1,169 @@
+//! Rasterizer benchmark: forward and forward+backward through the Burn op (ndarray autodiff
+//! device, as training uses it) and through the raw CPU path, for 2k / 20k / 200k Gaussians at
+//! 256×192 and 512×512, with the number of tile intersections per pixel.
+//!
+//! Run: `cargo bench --bench splat` (release profile), or quicker to build:
+//! `cargo bench --bench splat --profile dev` (our crate at opt-level 2, deps at 1).
+//! `SPLAT_BENCH_SIZES=2000,20000` limits the sizes; `SPLAT_BENCH_REPS` sets repetitions.
+#![allow(deprecated)] // Device::ndarray
+
+use burn::tensor::{Device, Tensor, TensorData};
+use glam::Vec3;
+use pica::capture::Camera;
+use pica::splat::cpu::{self, CameraParams, Scene};
+use pica::splat::{Gaussians, RenderOptions, render};
+use std::time::{Duration, Instant};
+
+/// A deterministic scene: Gaussians in a 1.6 × 2 × 1 m box 3 m in front of the camera, log-uniform
+/// scales 4–40 mm (a few pixels on screen, like an avatar's surface splats), opacities 0.1–1.
+struct Data {
+    means: Vec<f32>,
+    quats: Vec<f32>,
+    scales: Vec<f32>,
+    opacities: Vec<f32>,
+    features: Vec<f32>,
+    background: Vec<f32>,
+}
+
+fn scene(n: usize) -> Data {
+    let mut state = 0x1234_5678_9abc_def1u64;
+    let mut next = move || {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        ((state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32) / (1u64 << 24) as f32
+    };
+    let mut d = Data {
+        means: Vec::with_capacity(3 * n),
+        quats: Vec::with_capacity(4 * n),
+        scales: Vec::with_capacity(3 * n),
+        opacities: Vec::with_capacity(n),
+        features: Vec::with_capacity(3 * n),
+        background: vec![0.0, 0.0, 0.0],
+    };
+    for _ in 0..n {
+        d.means
+            .extend([(next() - 0.5) * 1.6, (next() - 0.5) * 2.0, (next() - 0.5) * 1.0]);
+        d.quats
+            .extend([next() - 0.5, next() - 0.5, next() - 0.5, next() - 0.5]);
+        for _ in 0..3 {
+            d.scales.push((0.004f32.ln() + next() * (10f32).ln()).exp());
+        }
+        d.opacities.push(0.1 + 0.9 * next());
+        d.features.extend([next(), next(), next()]);
+    }
+    d
+}
+
+fn camera(width: u32, height: u32) -> Camera {
+    Camera::look_at(
+        Vec3::new(0.0, 0.0, -3.0),
+        Vec3::ZERO,
+        Vec3::new(0.0, -1.0, 0.0),
+        0.75,
+        width,
+        height,
+    )
+    .expect("valid camera")
+}
+
+fn median(mut v: Vec<Duration>) -> f64 {
+    v.sort();
+    v[v.len() / 2].as_secs_f64() * 1e3
+}
+
+fn time(reps: usize, mut f: impl FnMut()) -> f64 {
+    f(); // warm-up
+    median(
+        (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed()
+            })
+            .collect(),
+    )
+}
+
+fn main() {
+    let sizes: Vec<usize> = std::env::var("SPLAT_BENCH_SIZES")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![2_000, 20_000, 200_000]);
+    let reps: usize = std::env::var("SPLAT_BENCH_REPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(7);
+    println!(
+        "splat benchmark, {} rayon threads, median of {reps} runs",
+        rayon::current_num_threads()
+    );
+    println!(
+        "{:>8} {:>9} {:>9} {:>8} | {:>9} {:>9} | {:>9} {:>9}",
+        "N", "image", "isects", "isect/px", "cpu fwd", "cpu f+b", "op fwd", "op f+b"
+    );
+    let opts = RenderOptions::default();
+    for &(w, h) in &[(256u32, 192u32), (512, 512)] {
+        for &n in &sizes {
+            let d = scene(n);
+            let cam = camera(w, h);
+            let params = CameraParams::<f32>::from_camera(&cam);
+            let s = Scene {
+                means: &d.means,
+                quats: &d.quats,
+                scales: &d.scales,
+                opacities: &d.opacities,
+                features: &d.features,
+                channels: 3,
+                background: &d.background,
+            };
+            let probe = cpu::forward(&s, &params, opts);
+            let isects = probe.bins.num_intersections();
+            let v: Vec<f32> = (0..probe.rendered.len())
+                .map(|i| ((i * 7919) % 13) as f32 / 13.0 - 0.5)
+                .collect();
+            let cpu_fwd = time(reps, || {
+                std::hint::black_box(cpu::forward(&s, &params, opts));
+            });
+            let cpu_fb = time(reps, || {
+                let f = cpu::forward(&s, &params, opts);
+                std::hint::black_box(cpu::backward(&s, &params, opts, f.view(), &v));
+            });
+
+            let device = Device::ndarray().autodiff();
+            let t2 = |v: &[f32], c: usize| {
+                Tensor::<2>::from_data(TensorData::new(v.to_vec(), [n, c]), &device)
+            };
+            let g = Gaussians {
+                means: t2(&d.means, 3).require_grad(),
+                quats: t2(&d.quats, 4).require_grad(),
+                scales: t2(&d.scales, 3).require_grad(),
+                opacities: Tensor::<1>::from_data(TensorData::new(d.opacities.clone(), [n]), &device)
+                    .require_grad(),
+                features: t2(&d.features, 3).require_grad(),
+            };
+            let bg = Tensor::<1>::zeros([3], &device);
+            let target = Tensor::<3>::ones([h as usize, w as usize, 3], &device) * 0.5;
+            let op_fwd = time(reps, || {
+                let out = render(&g, &cam, bg.clone(), opts).expect("render");
+                std::hint::black_box(out.features.into_data());
+            });
+            let op_fb = time(reps, || {
+                let out = render(&g, &cam, bg.clone(), opts).expect("render");
+                let loss = (out.features - target.clone()).abs().mean();
+                std::hint::black_box(loss.backward());
+            });
+            println!(
+                "{:>8} {:>9} {:>9} {:>8.2} | {:>7.1}ms {:>7.1}ms | {:>7.1}ms {:>7.1}ms",
+                n,
+                format!("{w}x{h}"),
+                isects,
+                isects as f64 / (w * h) as f64,
+                cpu_fwd,
+                cpu_fb,
+                op_fwd,
+                op_fb
+            );
+        }
+    }
+}
