@@ -13,6 +13,7 @@ pub mod config;
 mod error;
 pub mod geometry;
 pub mod io;
+pub mod splat;
 pub mod synth;
 
 pub use error::{Error, Result};
