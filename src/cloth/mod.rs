@@ -1,5 +1,7 @@
 //! Cloth physics: materials, energies, the implicit solver, and evaluation.
 
+pub mod energy;
+pub mod garment;
 mod material;
 
 pub use material::{Material, THICKNESS};
