@@ -51,7 +51,12 @@ pub fn triangle_normal(a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
 }
 
 /// HOOD's dihedral angle `θ = atan2(ê·(n0×n1), n0·n1)` of a hinge at the given positions.
-pub fn dihedral_angle(positions: &[DVec3], faces: &[[u32; 3]], hinge_edge: [u32; 2], hinge_faces: [u32; 2]) -> f64 {
+pub fn dihedral_angle(
+    positions: &[DVec3],
+    faces: &[[u32; 3]],
+    hinge_edge: [u32; 2],
+    hinge_faces: [u32; 2],
+) -> f64 {
     let normal = |f: u32| {
         let [a, b, c] = faces[f as usize];
         triangle_normal(
@@ -62,7 +67,8 @@ pub fn dihedral_angle(positions: &[DVec3], faces: &[[u32; 3]], hinge_edge: [u32;
     };
     let n0 = normal(hinge_faces[0]);
     let n1 = normal(hinge_faces[1]);
-    let e = (positions[hinge_edge[1] as usize] - positions[hinge_edge[0] as usize]).normalize_or_zero();
+    let e =
+        (positions[hinge_edge[1] as usize] - positions[hinge_edge[0] as usize]).normalize_or_zero();
     e.dot(n0.cross(n1)).atan2(n0.dot(n1))
 }
 
@@ -103,7 +109,9 @@ impl Garment {
             if !(area >= MIN_REST_AREA) {
                 return Err(Error::invalid(
                     "garment faces",
-                    format!("face {fi} = {f:?} has rest area {area:e} m² (degenerate; need ≥ {MIN_REST_AREA:e})"),
+                    format!(
+                        "face {fi} = {f:?} has rest area {area:e} m² (degenerate; need ≥ {MIN_REST_AREA:e})"
+                    ),
                 ));
             }
             let b0 = e0.normalize();
@@ -165,12 +173,24 @@ impl Garment {
                 opts.clone(),
             ),
             hinge_edge: [
-                int1(self.hinges.iter().map(|h| h.edge[0] as i64).collect(), device),
-                int1(self.hinges.iter().map(|h| h.edge[1] as i64).collect(), device),
+                int1(
+                    self.hinges.iter().map(|h| h.edge[0] as i64).collect(),
+                    device,
+                ),
+                int1(
+                    self.hinges.iter().map(|h| h.edge[1] as i64).collect(),
+                    device,
+                ),
             ],
             hinge_faces: [
-                int1(self.hinges.iter().map(|h| h.faces[0] as i64).collect(), device),
-                int1(self.hinges.iter().map(|h| h.faces[1] as i64).collect(), device),
+                int1(
+                    self.hinges.iter().map(|h| h.faces[0] as i64).collect(),
+                    device,
+                ),
+                int1(
+                    self.hinges.iter().map(|h| h.faces[1] as i64).collect(),
+                    device,
+                ),
             ],
             hinge_rest_angle: Tensor::from_data(
                 TensorData::new(

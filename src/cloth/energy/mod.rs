@@ -273,7 +273,11 @@ pub fn positions_tensor(p: &[glam::DVec3], device: &Device, dtype: DType) -> Ten
 
 /// A `[n, 3]` tensor read back as f64 positions.
 pub fn tensor_positions(t: &Tensor<2>) -> Vec<glam::DVec3> {
-    let v: Vec<f64> = t.to_data().convert::<f64>().try_to_vec::<f64>().unwrap_or_default();
+    let v: Vec<f64> = t
+        .to_data()
+        .convert::<f64>()
+        .try_to_vec::<f64>()
+        .unwrap_or_default();
     v.chunks_exact(3)
         .map(|c| glam::DVec3::new(c[0], c[1], c[2]))
         .collect()

@@ -1,0 +1,644 @@
+//! Cloth energies: finite-difference gradients (positions and material), rest-state zeros,
+//! ballistic inertia, collision shape, and parity with an independent numpy implementation of
+//! HOOD's formulas (`scripts/make_hood_energy_fixture.py` → `tests/fixtures/cloth/hood_energy.npz`).
+
+#![allow(deprecated)]
+
+use burn::tensor::{DType, Device, Tensor};
+use glam::DVec3;
+use ndarray::{ArrayD, IxDyn};
+use ndarray_npy::NpzReader;
+use pica::cloth::energy::{
+    BendingRest, BodyStep, BodySurface, CollisionParams, ContactTensors, Correspondence,
+    EnergyValues, MaterialTensors, PotentialParams, bending_energy, closest_point_on_triangle,
+    collision_energy, friction_energy, gravity_energy, incremental_potential, inertia_energy,
+    positions_tensor, stretching_energy,
+};
+use pica::cloth::garment::{Garment, GarmentTensors};
+
+const FIXTURE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/fixtures/cloth/hood_energy.npz"
+);
+
+fn ad_device() -> Device {
+    Device::ndarray().autodiff()
+}
+
+fn host_device() -> Device {
+    Device::ndarray()
+}
+
+fn scalar(t: Tensor<1>) -> f64 {
+    t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap()[0]
+}
+
+fn values2(t: Tensor<2>) -> Vec<f64> {
+    t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap()
+}
+
+// ---------------------------------------------------------------- fixture
+
+struct Fixture {
+    arrays: std::collections::HashMap<String, ArrayD<f64>>,
+    ints: std::collections::HashMap<String, ArrayD<i64>>,
+}
+
+impl Fixture {
+    fn load() -> Self {
+        let mut npz = NpzReader::new(std::fs::File::open(FIXTURE).unwrap()).unwrap();
+        let names = npz.names().unwrap();
+        let mut arrays = std::collections::HashMap::new();
+        let mut ints = std::collections::HashMap::new();
+        for n in names {
+            let n = n.trim_end_matches(".npy").to_string();
+            if let Ok(a) = npz.by_name::<ndarray::OwnedRepr<f64>, IxDyn>(&n) {
+                arrays.insert(n, a);
+            } else {
+                let a = npz.by_name::<ndarray::OwnedRepr<i64>, IxDyn>(&n).unwrap();
+                ints.insert(n, a);
+            }
+        }
+        Self { arrays, ints }
+    }
+
+    fn f(&self, name: &str) -> Vec<f64> {
+        self.arrays[name].iter().copied().collect()
+    }
+
+    fn points(&self, name: &str) -> Vec<DVec3> {
+        self.f(name)
+            .chunks_exact(3)
+            .map(|c| DVec3::new(c[0], c[1], c[2]))
+            .collect()
+    }
+
+    fn tris(&self, name: &str) -> Vec<[u32; 3]> {
+        let v: Vec<i64> = self.ints[name].iter().copied().collect();
+        v.chunks_exact(3)
+            .map(|c| [c[0] as u32, c[1] as u32, c[2] as u32])
+            .collect()
+    }
+
+    fn ints(&self, name: &str) -> Vec<i64> {
+        self.ints[name].iter().copied().collect()
+    }
+}
+
+fn assert_close(what: &str, got: f64, want: f64, rel: f64) {
+    let err = (got - want).abs();
+    assert!(
+        err <= rel * want.abs().max(1e-300),
+        "{what}: got {got:e}, want {want:e} (rel err {:e})",
+        err / want.abs()
+    );
+}
+
+/// The fixture scene on the host (garment, body frames, state, correspondence from the fixture).
+struct Scene {
+    garment: Garment,
+    body_faces: Vec<[u32; 3]>,
+    body_t: Vec<DVec3>,
+    body_next: Vec<DVec3>,
+    x_t: Vec<DVec3>,
+    v_t: Vec<DVec3>,
+    x_next: Vec<DVec3>,
+    material: [f64; 4],
+    corr: Correspondence,
+}
+
+fn scene(fx: &Fixture) -> Scene {
+    let garment = Garment::from_f64(fx.points("rest"), fx.tris("faces")).unwrap();
+    let bary = fx.f("corr_bary");
+    let corr = Correspondence::from_parts(
+        fx.ints("corr_face").iter().map(|&f| f as u32).collect(),
+        bary.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        fx.f("corr_dist"),
+    )
+    .unwrap();
+    let m = fx.f("material");
+    Scene {
+        garment,
+        body_faces: fx.tris("body_faces"),
+        body_t: fx.points("body_t"),
+        body_next: fx.points("body_next"),
+        x_t: fx.points("x_t"),
+        v_t: fx.points("v_t"),
+        x_next: fx.points("x_next"),
+        material: [m[0], m[1], m[2], m[3]],
+        corr,
+    }
+}
+
+struct SceneTensors {
+    garment: GarmentTensors,
+    material: MaterialTensors,
+    contact: ContactTensors,
+    x_t: Tensor<2>,
+    v_t: Tensor<2>,
+    x_next: Tensor<2>,
+    y_t: Tensor<2>,
+    y_next: Tensor<2>,
+}
+
+fn scene_tensors(s: &Scene, device: &Device) -> SceneTensors {
+    let dt = DType::F64;
+    let params = PotentialParams::default();
+    SceneTensors {
+        garment: s.garment.tensors(device, dt),
+        material: MaterialTensors::from_f64(s.material, device, dt),
+        contact: s
+            .corr
+            .tensors(&s.body_faces, params.friction.radius, device, dt)
+            .unwrap(),
+        x_t: positions_tensor(&s.x_t, device, dt),
+        v_t: positions_tensor(&s.v_t, device, dt),
+        x_next: positions_tensor(&s.x_next, device, dt),
+        y_t: positions_tensor(&s.body_t, device, dt),
+        y_next: positions_tensor(&s.body_next, device, dt),
+    }
+}
+
+fn potential(t: &SceneTensors, x_next: &Tensor<2>, material: &MaterialTensors) -> EnergyValues {
+    let body = BodyStep {
+        y_t: t.y_t.clone(),
+        y_next: t.y_next.clone(),
+        contact: &t.contact,
+    };
+    incremental_potential(
+        &t.garment,
+        material,
+        x_next,
+        &t.x_t,
+        &t.v_t,
+        Some(&body),
+        &PotentialParams::default(),
+    )
+    .values()
+}
+
+// ---------------------------------------------------------------- parity
+
+#[test]
+fn rest_data_matches_numpy() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let dm: Vec<f64> = s.garment.dm_inv.iter().flatten().copied().collect();
+    for (i, (a, b)) in dm.iter().zip(fx.f("dm_inv")).enumerate() {
+        assert!(
+            (a - b).abs() < 1e-9 * b.abs().max(1.0),
+            "dm_inv[{i}] {a} vs {b}"
+        );
+    }
+    for (a, b) in s.garment.face_area.iter().zip(fx.f("face_area")) {
+        assert_close("face area", *a, b, 1e-12);
+    }
+    for (a, b) in s.garment.vertex_area.iter().zip(fx.f("vertex_area")) {
+        assert_close("vertex area", *a, b, 1e-12);
+    }
+    let he = fx.ints("hinge_edge");
+    let hf = fx.ints("hinge_faces");
+    let ra = fx.f("rest_angle");
+    assert_eq!(s.garment.hinges.len(), ra.len());
+    for (i, h) in s.garment.hinges.iter().enumerate() {
+        assert_eq!(
+            [h.edge[0] as i64, h.edge[1] as i64],
+            [he[2 * i], he[2 * i + 1]]
+        );
+        assert_eq!(
+            [h.faces[0] as i64, h.faces[1] as i64],
+            [hf[2 * i], hf[2 * i + 1]]
+        );
+        assert!((h.rest_angle - ra[i]).abs() < 1e-12, "rest angle {i}");
+    }
+    // The bent grid is curved at rest: some rest angles are far from flat.
+    assert!(ra.iter().any(|a| a.abs() > 0.1));
+}
+
+#[test]
+fn energies_match_numpy_reference() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let device = host_device();
+    let t = scene_tensors(&s, &device);
+    let got = potential(&t, &t.x_next, &t.material).to_array();
+    let want = fx.f("energies");
+    let names = pica::cloth::energy::TERM_NAMES;
+    for k in 0..6 {
+        assert!(want[k] != 0.0, "{} reference is zero", names[k]);
+        assert_close(names[k], got[k], want[k], 1e-8);
+    }
+    let flat = bending_energy(
+        &t.garment,
+        &t.x_next,
+        &t.material.bending,
+        BendingRest::Flat,
+    );
+    assert_close("flat bending", scalar(flat), fx.f("bending_flat")[0], 1e-9);
+
+    // HOOD's own correspondence (nearest face centroid) reproduces HOOD's collision exactly.
+    let body = BodySurface::new(&s.body_t, &s.body_faces).unwrap();
+    let cen = Correspondence::nearest_centroids(&s.x_t, body);
+    let want_face: Vec<u32> = fx.ints("centroid_face").iter().map(|&f| f as u32).collect();
+    assert_eq!(cen.face, want_face);
+    let contact = cen
+        .tensors(&s.body_faces, 3e-3, &device, DType::F64)
+        .unwrap();
+    let c = collision_energy(&contact, &t.x_next, &t.y_next, CollisionParams::default());
+    assert_close(
+        "centroid collision",
+        scalar(c),
+        fx.f("collision_centroid")[0],
+        1e-9,
+    );
+}
+
+#[test]
+fn closest_points_match_numpy_reference() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let body = BodySurface::new(&s.body_t, &s.body_faces).unwrap();
+    let corr = Correspondence::closest_points(&s.x_t, body);
+    // Compare the (unique) closest points and distances, not face ids (ties on shared edges).
+    for i in 0..s.x_t.len() {
+        let ours = body.point(corr.face[i] as usize, corr.bary[i]);
+        let theirs = body.point(s.corr.face[i] as usize, s.corr.bary[i]);
+        assert!(
+            (ours - theirs).length() < 1e-12,
+            "vertex {i}: {ours} vs {theirs}"
+        );
+        assert!((corr.distance[i] - s.corr.distance[i]).abs() < 1e-12);
+        assert!((corr.bary[i].iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+    let body_next = BodySurface::new(&s.body_next, &s.body_faces).unwrap();
+    let d = s.corr.signed_distances(&s.x_next, body_next);
+    for (a, b) in d.iter().zip(fx.f("signed_distance_next")) {
+        assert!((a - b).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn closest_point_on_triangle_regions() {
+    let (a, b, c) = (DVec3::ZERO, DVec3::X, DVec3::Y);
+    let cases = [
+        (DVec3::new(0.2, 0.3, 1.0), [0.5, 0.2, 0.3]), // face interior
+        (DVec3::new(-1.0, -1.0, 0.5), [1.0, 0.0, 0.0]), // vertex a
+        (DVec3::new(2.0, -0.5, 0.0), [0.0, 1.0, 0.0]), // vertex b
+        (DVec3::new(0.5, -2.0, 0.3), [0.5, 0.5, 0.0]), // edge ab
+        (DVec3::new(1.0, 1.0, -0.2), [0.0, 0.5, 0.5]), // edge bc
+        (DVec3::new(-3.0, 0.25, 0.0), [0.75, 0.0, 0.25]), // edge ca
+    ];
+    for (p, want) in cases {
+        let w = closest_point_on_triangle(p, a, b, c);
+        for k in 0..3 {
+            assert!((w[k] - want[k]).abs() < 1e-12, "{p}: {w:?} vs {want:?}");
+        }
+    }
+}
+
+#[test]
+fn total_gradient_matches_numpy_finite_differences() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let device = ad_device();
+    let t = scene_tensors(&s, &device);
+    let x = t.x_next.clone().require_grad();
+    let body = BodyStep {
+        y_t: t.y_t.clone(),
+        y_next: t.y_next.clone(),
+        contact: &t.contact,
+    };
+    let total = incremental_potential(
+        &t.garment,
+        &t.material,
+        &x,
+        &t.x_t,
+        &t.v_t,
+        Some(&body),
+        &PotentialParams::default(),
+    )
+    .total();
+    let grads = total.backward();
+    let g = values2(x.grad(&grads).unwrap());
+    let want = fx.f("grad_total");
+    let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (i, (a, b)) in g.iter().zip(&want).enumerate() {
+        assert!((a - b).abs() < 1e-5 * scale, "grad[{i}] {a:e} vs {b:e}");
+    }
+}
+
+// ---------------------------------------------------------------- finite differences
+
+/// Checks autodiff gradients of `energy(x, material)` against central differences, w.r.t. every
+/// position coordinate and every material parameter.
+fn check_fd(name: &str, energy: &dyn Fn(&SceneTensors, &Tensor<2>, &MaterialTensors) -> Tensor<1>) {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let device = ad_device();
+    let t = scene_tensors(&s, &device);
+    let x = t.x_next.clone().require_grad();
+    let mat = t.material.clone().require_grad();
+    let e = energy(&t, &x, &mat);
+    let e0 = scalar(e.clone());
+    assert!(e0.is_finite() && e0 != 0.0, "{name}: energy {e0}");
+    let grads = e.backward();
+    let gx = values2(x.grad(&grads).unwrap());
+    let gm: Vec<f64> = [&mat.density, &mat.lame_mu, &mat.lame_lambda, &mat.bending]
+        .iter()
+        .map(|p| p.grad(&grads).map_or(0.0, scalar))
+        .collect();
+
+    let eval = |xs: &[DVec3], m: [f64; 4]| -> f64 {
+        let xt = positions_tensor(xs, &device, DType::F64);
+        let mt = MaterialTensors::from_f64(m, &device, DType::F64);
+        scalar(energy(&t, &xt, &mt))
+    };
+    let h = 1e-7;
+    let scale = gx.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0, "{name}: zero position gradient");
+    for i in 0..s.x_next.len() {
+        for c in 0..3 {
+            let mut xp = s.x_next.clone();
+            let mut xm = s.x_next.clone();
+            xp[i][c] += h;
+            xm[i][c] -= h;
+            let fd = (eval(&xp, s.material) - eval(&xm, s.material)) / (2.0 * h);
+            let ad = gx[3 * i + c];
+            assert!(
+                (fd - ad).abs() < 1e-5 * scale + 1e-12,
+                "{name}: ∂E/∂x[{i}][{c}] autodiff {ad:e} vs fd {fd:e}"
+            );
+        }
+    }
+    for k in 0..4 {
+        let hk = 1e-6 * s.material[k];
+        let mut mp = s.material;
+        let mut mm = s.material;
+        mp[k] += hk;
+        mm[k] -= hk;
+        let fd = (eval(&s.x_next, mp) - eval(&s.x_next, mm)) / (2.0 * hk);
+        let tol = 1e-6 * fd.abs().max(gm[k].abs()) + 1e-15;
+        assert!(
+            (fd - gm[k]).abs() <= tol,
+            "{name}: ∂E/∂material[{k}] autodiff {:e} vs fd {fd:e}",
+            gm[k]
+        );
+    }
+}
+
+#[test]
+fn stretching_gradient_fd() {
+    check_fd("stretching", &|t, x, m| {
+        stretching_energy(&t.garment, x, &m.lame_mu, &m.lame_lambda, 4.7e-4)
+    });
+}
+
+#[test]
+fn bending_gradient_fd() {
+    check_fd("bending rest-mesh", &|t, x, m| {
+        bending_energy(&t.garment, x, &m.bending, BendingRest::RestMesh)
+    });
+    check_fd("bending flat", &|t, x, m| {
+        bending_energy(&t.garment, x, &m.bending, BendingRest::Flat)
+    });
+}
+
+#[test]
+fn inertia_and_gravity_gradient_fd() {
+    check_fd("inertia", &|t, x, m| {
+        inertia_energy(&t.garment, x, &t.x_t, &t.v_t, &m.density, 1.0 / 30.0)
+    });
+    check_fd("gravity", &|t, x, m| {
+        gravity_energy(&t.garment, x, &m.density, 9.81)
+    });
+}
+
+#[test]
+fn collision_gradient_fd() {
+    check_fd("collision", &|t, x, _m| {
+        collision_energy(&t.contact, x, &t.y_next, CollisionParams::default())
+    });
+}
+
+#[test]
+fn friction_gradient_fd() {
+    check_fd("friction", &|t, x, m| {
+        friction_energy(
+            &t.garment,
+            &t.contact,
+            x,
+            &t.x_t,
+            &t.y_t,
+            &t.y_next,
+            &m.density,
+            9.81,
+            Default::default(),
+        )
+    });
+}
+
+// ---------------------------------------------------------------- properties
+
+#[test]
+fn stretching_and_bending_vanish_at_curved_rest() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let device = host_device();
+    let t = scene_tensors(&s, &device);
+    // A rigid motion of the rest shape: rotation about an oblique axis plus a translation.
+    let rot = glam::DQuat::from_axis_angle(DVec3::new(1.0, 2.0, -0.5).normalize(), 0.7);
+    let moved: Vec<DVec3> = s
+        .garment
+        .rest
+        .iter()
+        .map(|p| rot * *p + DVec3::new(0.3, -0.1, 0.2))
+        .collect();
+    let x = positions_tensor(&moved, &device, DType::F64);
+    let st = scalar(stretching_energy(
+        &t.garment,
+        &x,
+        &t.material.lame_mu,
+        &t.material.lame_lambda,
+        4.7e-4,
+    ));
+    let be = scalar(bending_energy(
+        &t.garment,
+        &x,
+        &t.material.bending,
+        BendingRest::RestMesh,
+    ));
+    assert!(st.abs() < 1e-20, "stretching at rest {st:e}");
+    assert!(be.abs() < 1e-20, "bending at rest {be:e}");
+    // HOOD's flat rest penalises the curved rest shape; stretching of a 1 % strain does not vanish.
+    let flat = scalar(bending_energy(
+        &t.garment,
+        &x,
+        &t.material.bending,
+        BendingRest::Flat,
+    ));
+    assert!(flat > 1e-7, "flat-rest bending at a curved rest {flat:e}");
+    let stretched: Vec<DVec3> = moved.iter().map(|p| *p * 1.01).collect();
+    let xs = positions_tensor(&stretched, &device, DType::F64);
+    let st1 = scalar(stretching_energy(
+        &t.garment,
+        &xs,
+        &t.material.lame_mu,
+        &t.material.lame_lambda,
+        4.7e-4,
+    ));
+    // Uniform scale s: G = ½(s²−1) I, ψ = (μ·2 + ½λ·4) g², E = A h ψ.
+    let g = 0.5 * (1.01f64 * 1.01 - 1.0);
+    let area: f64 = s.garment.face_area.iter().sum();
+    let want = area * 4.7e-4 * (2.0 * s.material[1] + 2.0 * s.material[2]) * g * g;
+    assert_close("uniform-scale stretching", st1, want, 1e-9);
+}
+
+#[test]
+fn inertia_zero_at_ballistic_prediction() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let device = host_device();
+    let t = scene_tensors(&s, &device);
+    let ballistic = t.x_t.clone() + t.v_t.clone();
+    let e = scalar(inertia_energy(
+        &t.garment,
+        &ballistic,
+        &t.x_t,
+        &t.v_t,
+        &t.material.density,
+        1.0 / 30.0,
+    ));
+    assert!(e.abs() < 1e-25, "inertia at ballistic {e:e}");
+    // Moving every vertex by d costs Σm |d|² / (2 dt²).
+    let d = DVec3::new(1e-3, -2e-3, 5e-4);
+    let shifted = ballistic + positions_tensor(&vec![d; s.x_t.len()], &device, DType::F64);
+    let e1 = scalar(inertia_energy(
+        &t.garment,
+        &shifted,
+        &t.x_t,
+        &t.v_t,
+        &t.material.density,
+        1.0 / 30.0,
+    ));
+    let mass: f64 = s.garment.vertex_masses(s.material[0]).iter().sum();
+    assert_close(
+        "shifted inertia",
+        e1,
+        mass * d.length_squared() * 900.0 / 2.0,
+        1e-9,
+    );
+}
+
+#[test]
+fn collision_zero_outside_margin_and_cubic_inside() {
+    // One cloth vertex above a single upward-facing body triangle.
+    let device = host_device();
+    let body = vec![
+        DVec3::new(-1.0, 0.0, -1.0),
+        DVec3::new(-1.0, 0.0, 2.0),
+        DVec3::new(2.0, 0.0, -1.0),
+    ];
+    let faces = vec![[0u32, 1, 2]];
+    let surface = BodySurface::new(&body, &faces).unwrap();
+    assert!(surface.normal(0).y > 0.99);
+    let params = CollisionParams::default();
+    let energy_at = |height: f64| {
+        let p = vec![DVec3::new(0.1, height, 0.2)];
+        let corr = Correspondence::closest_points(&p, surface);
+        let contact = corr.tensors(&faces, 3e-3, &device, DType::F64).unwrap();
+        let x = positions_tensor(&p, &device, DType::F64);
+        let y = positions_tensor(&body, &device, DType::F64);
+        scalar(collision_energy(&contact, &x, &y, params))
+    };
+    for h in [params.eps, params.eps * 1.5, 0.01, 0.5] {
+        assert_eq!(energy_at(h), 0.0, "outside ε at height {h}");
+    }
+    let mut last = 0.0;
+    for depth in [1e-4, 5e-4, 1e-3, 2e-3, 4e-3] {
+        let e = energy_at(params.eps - depth);
+        assert!(e > last, "collision grows with depth");
+        assert_close("cubic penalty", e, params.weight * depth.powi(3), 1e-9);
+        last = e;
+    }
+    // Below the surface (negative distance) it keeps growing cubically in ε − d.
+    assert_close(
+        "penetrating",
+        energy_at(-3e-3),
+        params.weight * (5e-3f64).powi(3),
+        1e-9,
+    );
+}
+
+#[test]
+fn friction_zero_without_slip_and_mask() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let device = host_device();
+    let t = scene_tensors(&s, &device);
+    // Cloth moving exactly with the paired body points: no slip, friction (almost) zero.
+    let body_t = BodySurface::new(&s.body_t, &s.body_faces).unwrap();
+    let body_n = BodySurface::new(&s.body_next, &s.body_faces).unwrap();
+    let follow: Vec<DVec3> = (0..s.x_t.len())
+        .map(|i| {
+            let f = s.corr.face[i] as usize;
+            s.x_t[i] + body_n.point(f, s.corr.bary[i]) - body_t.point(f, s.corr.bary[i])
+        })
+        .collect();
+    let x = positions_tensor(&follow, &device, DType::F64);
+    let fr = |x: &Tensor<2>| {
+        scalar(friction_energy(
+            &t.garment,
+            &t.contact,
+            x,
+            &t.x_t,
+            &t.y_t,
+            &t.y_next,
+            &t.material.density,
+            9.81,
+            Default::default(),
+        ))
+    };
+    assert!(fr(&x) < 1e-15, "friction without slip {:e}", fr(&x));
+    // A tangential slip of 1 mm of the masked vertices costs μ m g · 1 mm each.
+    let slip = DVec3::new(1e-3, 0.0, 0.0); // along x: tangential to the (nearly horizontal) body
+    let moved: Vec<DVec3> = follow.iter().map(|p| *p + slip).collect();
+    let e = fr(&positions_tensor(&moved, &device, DType::F64));
+    let mass = s.garment.vertex_masses(s.material[0]);
+    let masked: f64 = (0..mass.len())
+        .filter(|&i| s.corr.distance[i] < 3e-3)
+        .map(|i| mass[i])
+        .sum();
+    assert!(masked > 0.0);
+    // The body faces are not exactly horizontal (bump), so allow the tangential projection to differ.
+    assert_close(
+        "friction of a 1 mm slip",
+        e,
+        0.5 * 9.81 * masked * 1e-3,
+        2e-2,
+    );
+}
+
+#[test]
+fn garment_rejects_degenerate_faces() {
+    let rest = vec![DVec3::ZERO, DVec3::X, DVec3::X * 2.0];
+    let err = Garment::from_f64(rest, vec![[0, 1, 2]])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("face 0") && err.contains("degenerate"),
+        "{err}"
+    );
+    let err = Garment::from_f64(vec![DVec3::ZERO; 3], vec![[0, 1, 5]])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("indexes past"), "{err}");
+}
+
+#[test]
+fn lumped_masses_sum_to_density_times_area() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let total: f64 = s.garment.vertex_masses(0.2).iter().sum();
+    let area: f64 = s.garment.face_area.iter().sum();
+    assert_close("total mass", total, 0.2 * area, 1e-12);
+}
