@@ -1,6 +1,7 @@
 //! Cloth physics: materials, energies, the implicit solver, and evaluation.
 
 pub mod energy;
+pub mod eval;
 pub mod garment;
 mod material;
 

@@ -1,0 +1,382 @@
+//! HOOD's physics evaluation of a cloth sequence (research note `anchor-hood.md` §8.2,
+//! HOOD `utils/metrics.py::calc_metrics_by_seq`).
+//!
+//! For every frame `t ≥ 2`, with the canonical (rest) geometry and one material:
+//! `(prev, pos, pred) = (x(t−2), x(t−1), x(t))`, body `(y(t−1), y(t))`, `dt = 1/30` s; all six
+//! energy terms of the incremental potential, their `total`, `grad_norm = mean_i ‖∂total/∂x_i(t)‖₂`
+//! (how far the frame is from a stationary point of the potential, i.e. from an implicit-Euler
+//! solution), and the penetration fraction: the share of cloth vertices whose signed distance to
+//! the closest body point at frame `t` (along that face's normal) is below ε = 1 mm.
+//!
+//! Choices: the collision term defaults to HOOD's metric variant (ε = 1 mm, weight 1,
+//! [`CollisionParams::hood_metric`]); the cloth-body correspondence of the collision and friction
+//! terms is the closest body point to `x(t−1)` on `y(t−1)`, held fixed, exactly as in the
+//! potential a solver minimises (HOOD's metric re-pairs the collision term at `x(t)`; the
+//! penetration fraction here does pair at `x(t)`).
+//!
+//! Sequence file (`.npz`): `cloth_positions` `[T, V, 3]`, `cloth_faces` `[F, 3]`, optional
+//! `cloth_rest` `[V, 3]` (default: frame 0), optional `body_positions` `[T, Vb, 3]` with
+//! `body_faces` `[Fb, 3]` (without a body, collision and friction are zero).
+
+use crate::cloth::Material;
+use crate::cloth::energy::{
+    BodyStep, BodySurface, CollisionParams, Correspondence, EnergyValues, MaterialTensors,
+    PotentialParams, TERM_NAMES, incremental_potential, positions_tensor,
+};
+use crate::cloth::garment::Garment;
+use crate::io::npz::NpzArchive;
+use crate::{Error, Result};
+use burn::tensor::{DType, Device};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Penetration margin of the penetration fraction, m (HOOD `collision_metrics.py`).
+pub const PENETRATION_EPS: f64 = 1e-3;
+
+/// A cloth sequence on an optional body sequence.
+#[derive(Debug, Clone)]
+pub struct ClothSequence {
+    /// Rest (canonical) positions of the garment.
+    pub rest: Vec<DVec3>,
+    pub cloth_faces: Vec<[u32; 3]>,
+    /// `frames[t][v]`.
+    pub cloth: Vec<Vec<DVec3>>,
+    /// Body frames (same count as `cloth`) and faces, if any.
+    pub body: Option<(Vec<Vec<DVec3>>, Vec<[u32; 3]>)>,
+}
+
+fn points3(a: &ndarray::ArrayD<f32>) -> Vec<DVec3> {
+    a.as_standard_layout()
+        .iter()
+        .copied()
+        .collect::<Vec<f32>>()
+        .chunks_exact(3)
+        .map(|c| DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64))
+        .collect()
+}
+
+fn faces(npz: &mut NpzArchive, name: &str, vertices: usize) -> Result<Vec<[u32; 3]>> {
+    let a = npz.i64(name)?;
+    npz.check_shape(name, &a, &[None, Some(3)])?;
+    let v: Vec<i64> = a.iter().copied().collect();
+    if let Some(i) = v.iter().position(|&i| i < 0 || i as usize >= vertices) {
+        return Err(Error::format(
+            npz.path(),
+            name,
+            format!("vertex indices in 0..{vertices} (element {i} is {})", v[i]),
+        ));
+    }
+    Ok(v.chunks_exact(3)
+        .map(|c| [c[0] as u32, c[1] as u32, c[2] as u32])
+        .collect())
+}
+
+fn frames(npz: &mut NpzArchive, name: &str) -> Result<(Vec<Vec<DVec3>>, usize)> {
+    let a = npz.f32(name)?;
+    npz.check_shape(name, &a, &[None, None, Some(3)])?;
+    let (t, v) = (a.shape()[0], a.shape()[1]);
+    let all = points3(&a);
+    Ok((
+        all.chunks_exact(v.max(1))
+            .take(t)
+            .map(<[DVec3]>::to_vec)
+            .collect(),
+        v,
+    ))
+}
+
+impl ClothSequence {
+    /// Reads the `.npz` layout described in the module docs; errors name the file and array.
+    pub fn load_npz(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let mut npz = NpzArchive::open(path)?;
+        let (cloth, nv) = frames(&mut npz, "cloth_positions")?;
+        if cloth.len() < 3 {
+            return Err(Error::format(
+                path,
+                "cloth_positions",
+                format!("at least 3 frames (T, V, 3), found {}", cloth.len()),
+            ));
+        }
+        let cloth_faces = faces(&mut npz, "cloth_faces", nv)?;
+        let rest = match npz.f32_opt("cloth_rest")? {
+            Some(a) => {
+                npz.check_shape("cloth_rest", &a, &[Some(nv), Some(3)])?;
+                points3(&a)
+            }
+            None => cloth[0].clone(),
+        };
+        let body = if npz.has("body_positions") {
+            let (body, nb) = frames(&mut npz, "body_positions")?;
+            if body.len() != cloth.len() {
+                return Err(Error::format(
+                    path,
+                    "body_positions",
+                    format!(
+                        "{} frames like cloth_positions, found {}",
+                        cloth.len(),
+                        body.len()
+                    ),
+                ));
+            }
+            let bf = faces(&mut npz, "body_faces", nb)?;
+            if bf.is_empty() {
+                return Err(Error::format(path, "body_faces", "at least one face"));
+            }
+            Some((body, bf))
+        } else {
+            None
+        };
+        Ok(Self {
+            rest,
+            cloth_faces,
+            cloth,
+            body,
+        })
+    }
+
+    pub fn frame_count(&self) -> usize {
+        self.cloth.len()
+    }
+}
+
+/// Metrics of one evaluated frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrameMetrics {
+    /// Index of the evaluated frame `t` in the sequence.
+    pub frame: usize,
+    pub terms: EnergyValues,
+    pub total: f64,
+    pub grad_norm: f64,
+    pub penetration_fraction: f64,
+}
+
+/// The whole evaluation: per-frame metrics and their means over frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub material: Material,
+    pub params: PotentialParams,
+    pub frames: Vec<FrameMetrics>,
+    pub mean: MeanMetrics,
+}
+
+/// Means over the evaluated frames (HOOD reports these).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct MeanMetrics {
+    pub n_steps: usize,
+    pub terms: EnergyValues,
+    pub total: f64,
+    pub grad_norm: f64,
+    pub penetration_fraction: f64,
+}
+
+/// Evaluation settings: HOOD's protocol by default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalConfig {
+    pub material: Material,
+    pub params: PotentialParams,
+    /// Margin of the penetration fraction, m.
+    pub penetration_eps: f64,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            material: Material::default(),
+            params: PotentialParams {
+                collision: CollisionParams::hood_metric(),
+                ..PotentialParams::default()
+            },
+            penetration_eps: PENETRATION_EPS,
+        }
+    }
+}
+
+/// Fraction of `points` whose signed distance to the closest point of `body` is below `eps`.
+pub fn penetration_fraction(points: &[DVec3], body: BodySurface<'_>, eps: f64) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let corr = Correspondence::closest_points(points, body);
+    let d = corr.signed_distances(points, body);
+    d.iter().filter(|&&d| d < eps).count() as f64 / points.len() as f64
+}
+
+/// Evaluates `seq` frame by frame (`t = 2..T`) on the CPU in f64; `on_frame` is called after
+/// each frame (for progress bars).
+pub fn evaluate(
+    seq: &ClothSequence,
+    config: &EvalConfig,
+    mut on_frame: impl FnMut(usize),
+) -> Result<EvalReport> {
+    config.material.validate()?;
+    let nv = seq.rest.len();
+    if let Some(t) = seq.cloth.iter().position(|f| f.len() != nv) {
+        return Err(Error::invalid(
+            "cloth sequence",
+            format!(
+                "frame {t} has {} vertices, rest has {nv}",
+                seq.cloth[t].len()
+            ),
+        ));
+    }
+    let garment = Garment::from_f64(seq.rest.clone(), seq.cloth_faces.clone())?;
+    #[allow(deprecated)]
+    let device = Device::ndarray().autodiff();
+    let dtype = DType::F64;
+    let garment_t = garment.tensors(&device, dtype);
+    let material = MaterialTensors::new(&config.material, &device, dtype);
+    let params = config.params;
+    let mut frames = Vec::with_capacity(seq.frame_count().saturating_sub(2));
+    for t in 2..seq.frame_count() {
+        let (x_prev, x_t, x_next) = (&seq.cloth[t - 2], &seq.cloth[t - 1], &seq.cloth[t]);
+        let v: Vec<DVec3> = x_t.iter().zip(x_prev).map(|(a, b)| *a - *b).collect();
+        let x = positions_tensor(x_next, &device, dtype).require_grad();
+        let xt = positions_tensor(x_t, &device, dtype);
+        let vt = positions_tensor(&v, &device, dtype);
+        let (terms, penetration) = match &seq.body {
+            Some((body, body_faces)) => {
+                let start = BodySurface::new(&body[t - 1], body_faces)?;
+                let now = BodySurface::new(&body[t], body_faces)?;
+                let contact = Correspondence::closest_points(x_t, start).tensors(
+                    body_faces,
+                    params.friction.radius,
+                    &device,
+                    dtype,
+                )?;
+                let step = BodyStep {
+                    y_t: positions_tensor(&body[t - 1], &device, dtype),
+                    y_next: positions_tensor(&body[t], &device, dtype),
+                    contact: &contact,
+                };
+                let terms = incremental_potential(
+                    &garment_t,
+                    &material,
+                    &x,
+                    &xt,
+                    &vt,
+                    Some(&step),
+                    &params,
+                );
+                (
+                    terms,
+                    penetration_fraction(x_next, now, config.penetration_eps),
+                )
+            }
+            None => (
+                incremental_potential(&garment_t, &material, &x, &xt, &vt, None, &params),
+                0.0,
+            ),
+        };
+        let values = terms.values();
+        let grads = terms.total().backward();
+        let g = x.grad(&grads).ok_or_else(|| {
+            Error::invalid("evaluation", "no gradient w.r.t. the cloth positions")
+        })?;
+        let g: Vec<f64> = g
+            .into_data()
+            .convert::<f64>()
+            .try_to_vec::<f64>()
+            .map_err(|e| Error::invalid("evaluation gradient", format!("{e:?}")))?;
+        let grad_norm = g
+            .chunks_exact(3)
+            .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
+            .sum::<f64>()
+            / nv as f64;
+        frames.push(FrameMetrics {
+            frame: t,
+            terms: values,
+            total: values.total(),
+            grad_norm,
+            penetration_fraction: penetration,
+        });
+        on_frame(t);
+    }
+    let mean = mean_metrics(&frames);
+    Ok(EvalReport {
+        material: config.material,
+        params,
+        frames,
+        mean,
+    })
+}
+
+fn mean_metrics(frames: &[FrameMetrics]) -> MeanMetrics {
+    let n = frames.len();
+    if n == 0 {
+        return MeanMetrics::default();
+    }
+    let mut terms = [0.0; 6];
+    let (mut total, mut grad, mut pen) = (0.0, 0.0, 0.0);
+    for f in frames {
+        for (acc, v) in terms.iter_mut().zip(f.terms.to_array()) {
+            *acc += v / n as f64;
+        }
+        total += f.total / n as f64;
+        grad += f.grad_norm / n as f64;
+        pen += f.penetration_fraction / n as f64;
+    }
+    MeanMetrics {
+        n_steps: n,
+        terms: EnergyValues {
+            stretching: terms[0],
+            bending: terms[1],
+            inertia: terms[2],
+            gravity: terms[3],
+            collision: terms[4],
+            friction: terms[5],
+        },
+        total,
+        grad_norm: grad,
+        penetration_fraction: pen,
+    }
+}
+
+impl EvalReport {
+    /// A text table: one row per frame and a final row of means (J, J/m, fraction).
+    pub fn table(&self) -> String {
+        let mut s = format!("{:>6}", "frame");
+        for name in TERM_NAMES
+            .iter()
+            .copied()
+            .chain(["total", "grad_norm", "penetration"])
+        {
+            s += &format!(" {name:>12}");
+        }
+        s.push('\n');
+        let row = |label: String, terms: &EnergyValues, total: f64, g: f64, p: f64| {
+            let mut r = format!("{label:>6}");
+            for v in terms.to_array().iter().chain(&[total, g, p]) {
+                r += &format!(" {v:>12.4e}");
+            }
+            r.push('\n');
+            r
+        };
+        for f in &self.frames {
+            s += &row(
+                f.frame.to_string(),
+                &f.terms,
+                f.total,
+                f.grad_norm,
+                f.penetration_fraction,
+            );
+        }
+        let m = &self.mean;
+        s += &row(
+            "mean".into(),
+            &m.terms,
+            m.total,
+            m.grad_norm,
+            m.penetration_fraction,
+        );
+        s
+    }
+
+    /// Writes the report as pretty JSON, atomically.
+    pub fn write_json(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| Error::invalid("evaluation report", e.to_string()))?;
+        crate::io::write_atomic(path, text.as_bytes())
+    }
+}
