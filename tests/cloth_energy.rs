@@ -642,3 +642,270 @@ fn lumped_masses_sum_to_density_times_area() {
     let area: f64 = s.garment.face_area.iter().sum();
     assert_close("total mass", total, 0.2 * area, 1e-12);
 }
+
+// ---------------------------------------------------------------- evaluation (HOOD §8.2)
+
+use pica::cloth::eval::{ClothSequence, EvalConfig, evaluate, penetration_fraction};
+
+fn flat_grid(n: usize, size: f64, height: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let mut p = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let u = i as f64 / (n - 1) as f64 * size - size / 2.0;
+            let w = j as f64 / (n - 1) as f64 * size - size / 2.0;
+            p.push(DVec3::new(u, height, w));
+        }
+    }
+    let mut f = Vec::new();
+    for i in 0..n - 1 {
+        for j in 0..n - 1 {
+            let (a, b, c, d) = (
+                i * n + j,
+                (i + 1) * n + j,
+                i * n + j + 1,
+                (i + 1) * n + j + 1,
+            );
+            // Counter-clockwise seen from +y: normals point up.
+            f.push([a as u32, c as u32, d as u32]);
+            f.push([a as u32, d as u32, b as u32]);
+        }
+    }
+    (p, f)
+}
+
+fn write_sequence(path: &std::path::Path, seq: &ClothSequence) {
+    let frames = |fs: &[Vec<DVec3>]| {
+        let (t, v) = (fs.len(), fs[0].len());
+        let data: Vec<f32> = fs
+            .iter()
+            .flatten()
+            .flat_map(|p| p.to_array())
+            .map(|x| x as f32)
+            .collect();
+        ndarray::Array3::from_shape_vec((t, v, 3), data).unwrap()
+    };
+    let faces = |fs: &[[u32; 3]]| {
+        let data: Vec<i64> = fs.iter().flatten().map(|&v| v as i64).collect();
+        ndarray::Array2::from_shape_vec((fs.len(), 3), data).unwrap()
+    };
+    let mut out = pica::io::npz::NpzOut::create(path).unwrap();
+    out.add("cloth_positions", &frames(&seq.cloth)).unwrap();
+    out.add("cloth_faces", &faces(&seq.cloth_faces)).unwrap();
+    if let Some((body, bf)) = &seq.body {
+        out.add("body_positions", &frames(body)).unwrap();
+        out.add("body_faces", &faces(bf)).unwrap();
+    }
+    out.finish().unwrap();
+}
+
+#[test]
+fn eval_of_a_resting_cloth_is_gravity_only() {
+    // Three identical frames at the rest shape, no body: only gravity, and its gradient
+    // m_i g ŷ gives grad_norm = g ρ mean_i(A_i).
+    let (rest, faces) = flat_grid(5, 0.2, 0.7);
+    let seq = ClothSequence {
+        rest: rest.clone(),
+        cloth_faces: faces.clone(),
+        cloth: vec![rest.clone(); 4],
+        body: None,
+    };
+    let dir = std::env::temp_dir().join(format!("pica-cloth-eval-{}", std::process::id()));
+    let path = dir.join("rest.npz");
+    write_sequence(&path, &seq);
+    let loaded = ClothSequence::load_npz(&path).unwrap();
+    assert_eq!(loaded.frame_count(), 4);
+    assert_eq!(loaded.cloth_faces, faces);
+    let config = EvalConfig::default();
+    let mut seen = Vec::new();
+    let report = evaluate(&loaded, &config, |t| seen.push(t)).unwrap();
+    assert_eq!(seen, vec![2, 3]);
+    assert_eq!(report.frames.len(), 2);
+    let garment = Garment::from_f64(rest.clone(), faces).unwrap();
+    let rho = f64::from(config.material.density);
+    let masses = garment.vertex_masses(rho);
+    let gravity: f64 = masses.iter().zip(&rest).map(|(m, p)| m * 9.81 * p.y).sum();
+    let grad_norm = 9.81 * masses.iter().sum::<f64>() / masses.len() as f64;
+    for f in &report.frames {
+        assert!(f.terms.stretching.abs() < 1e-12 && f.terms.bending.abs() < 1e-12);
+        assert!(f.terms.inertia.abs() < 1e-18);
+        assert_eq!(f.terms.collision, 0.0);
+        assert_eq!(f.terms.friction, 0.0);
+        assert_close("gravity", f.terms.gravity, gravity, 1e-6);
+        assert_close("grad norm", f.grad_norm, grad_norm, 1e-5);
+        assert_eq!(f.penetration_fraction, 0.0);
+    }
+    assert_eq!(report.mean.n_steps, 2);
+    assert_close("mean total", report.mean.total, gravity, 1e-6);
+    let json_path = dir.join("rest.eval.json");
+    report.write_json(&json_path).unwrap();
+    let back: pica::cloth::eval::EvalReport =
+        serde_json::from_str(&std::fs::read_to_string(&json_path).unwrap()).unwrap();
+    assert_eq!(back.frames.len(), 2);
+    assert_close("json total", back.mean.total, report.mean.total, 1e-12);
+    let table = report.table();
+    assert!(
+        table.contains("grad_norm") && table.lines().count() == 4,
+        "{table}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_frame_equals_incremental_potential() {
+    // The fixture scene as a 3-frame sequence: eval's frame 2 is exactly the potential's terms.
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let x_prev: Vec<DVec3> = s.x_t.iter().zip(&s.v_t).map(|(x, v)| *x - *v).collect();
+    let seq = ClothSequence {
+        rest: s.garment.rest.clone(),
+        cloth_faces: s.garment.faces.clone(),
+        cloth: vec![x_prev, s.x_t.clone(), s.x_next.clone()],
+        body: Some((
+            vec![s.body_t.clone(), s.body_t.clone(), s.body_next.clone()],
+            s.body_faces.clone(),
+        )),
+    };
+    let config = EvalConfig {
+        params: PotentialParams::default(),
+        ..EvalConfig::default()
+    };
+    let config = EvalConfig {
+        material: pica::cloth::Material::from_array(s.material.map(|v| v as f32)).unwrap(),
+        ..config
+    };
+    let report = evaluate(&seq, &config, |_| {}).unwrap();
+    let f = report.frames[0];
+    let want = fx.f("energies");
+    // Material goes through f32 here (Material stores f32), so compare at f32 precision.
+    for (k, name) in pica::cloth::energy::TERM_NAMES.iter().enumerate() {
+        assert_close(name, f.terms.to_array()[k], want[k], 1e-6);
+    }
+    let g = fx.f("grad_total");
+    let mean_norm = g
+        .chunks_exact(3)
+        .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
+        .sum::<f64>()
+        / 16.0;
+    assert_close("grad norm", f.grad_norm, mean_norm, 1e-5);
+    let pen = fx
+        .f("signed_distance_next")
+        .iter()
+        .filter(|&&d| d < 1e-3)
+        .count() as f64
+        / 16.0;
+    assert!(pen > 0.0);
+    assert_close("penetration fraction", f.penetration_fraction, pen, 1e-12);
+}
+
+#[test]
+fn penetration_fraction_counts_vertices_within_margin() {
+    let (body, bf) = flat_grid(3, 2.0, 0.0);
+    let surface = BodySurface::new(&body, &bf).unwrap();
+    // Heights: two below the surface, one inside the 1 mm margin, three clear of it.
+    let heights = [-0.01, -1e-4, 5e-4, 1.5e-3, 0.01, 0.3];
+    let pts: Vec<DVec3> = heights
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| DVec3::new(0.1 * i as f64 - 0.3, h, 0.05 * i as f64 - 0.1))
+        .collect();
+    assert_close(
+        "fraction",
+        penetration_fraction(&pts, surface, 1e-3),
+        0.5,
+        1e-12,
+    );
+    assert_eq!(penetration_fraction(&pts, surface, -0.02), 0.0);
+}
+
+#[test]
+fn sequence_errors_name_file_and_field() {
+    let dir = std::env::temp_dir().join(format!("pica-cloth-bad-{}", std::process::id()));
+    let (rest, faces) = flat_grid(3, 0.1, 0.0);
+    let mut seq = ClothSequence {
+        rest: rest.clone(),
+        cloth_faces: faces.clone(),
+        cloth: vec![rest.clone(); 2],
+        body: None,
+    };
+    let path = dir.join("short.npz");
+    write_sequence(&path, &seq);
+    let err = ClothSequence::load_npz(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("short.npz") && err.contains("cloth_positions") && err.contains("3 frames"),
+        "{err}"
+    );
+
+    seq.cloth = vec![rest.clone(); 3];
+    seq.cloth_faces[1] = [0, 1, 99];
+    let path = dir.join("badface.npz");
+    write_sequence(&path, &seq);
+    let err = ClothSequence::load_npz(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("badface.npz") && err.contains("cloth_faces") && err.contains("99"),
+        "{err}"
+    );
+
+    seq.cloth_faces = faces;
+    seq.body = Some((vec![rest.clone(); 2], vec![[0, 1, 2]]));
+    let path = dir.join("badbody.npz");
+    write_sequence(&path, &seq);
+    let err = ClothSequence::load_npz(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("body_positions") && err.contains("3 frames"),
+        "{err}"
+    );
+
+    let err = ClothSequence::load_npz(dir.join("missing.npz"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("missing.npz"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn cli_cloth_eval_prints_table_and_writes_json() {
+    let dir = std::env::temp_dir().join(format!("pica-cloth-cli-{}", std::process::id()));
+    let (rest, faces) = flat_grid(4, 0.2, 0.01);
+    let (body, bf) = flat_grid(3, 1.0, 0.0);
+    let frames: Vec<Vec<DVec3>> = (0..4)
+        .map(|t| {
+            rest.iter()
+                .map(|p| *p - DVec3::Y * (2e-3 * t as f64))
+                .collect()
+        })
+        .collect();
+    let seq = ClothSequence {
+        rest: rest.clone(),
+        cloth_faces: faces,
+        cloth: frames,
+        body: Some((vec![body; 4], bf)),
+    };
+    let path = dir.join("fall.npz");
+    write_sequence(&path, &seq);
+    let json = dir.join("out.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
+        .args(["cloth", "eval"])
+        .arg(&path)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("penetration") && stdout.contains("mean"),
+        "{stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(report["mean"]["n_steps"], 2);
+    // Frame 3 sits at 4 mm: clear of the 1 mm margin; inertia is zero (constant velocity).
+    let f3 = &report["frames"][1];
+    assert_eq!(f3["penetration_fraction"], 0.0);
+    assert!(f3["terms"]["inertia"].as_f64().unwrap() < 1e-12);
+    let _ = std::fs::remove_dir_all(&dir);
+}
