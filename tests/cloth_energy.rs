@@ -645,7 +645,7 @@ fn lumped_masses_sum_to_density_times_area() {
 
 // ---------------------------------------------------------------- evaluation (HOOD §8.2)
 
-use pica::cloth::eval::{ClothSequence, EvalConfig, evaluate, penetration_fraction};
+use pica::cloth::eval::{BodySequence, ClothSequence, EvalConfig, evaluate, penetration_fraction};
 
 fn flat_grid(n: usize, size: f64, height: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     let mut p = Vec::new();
@@ -691,9 +691,9 @@ fn write_sequence(path: &std::path::Path, seq: &ClothSequence) {
     let mut out = pica::io::npz::NpzOut::create(path).unwrap();
     out.add("cloth_positions", &frames(&seq.cloth)).unwrap();
     out.add("cloth_faces", &faces(&seq.cloth_faces)).unwrap();
-    if let Some((body, bf)) = &seq.body {
-        out.add("body_positions", &frames(body)).unwrap();
-        out.add("body_faces", &faces(bf)).unwrap();
+    if let Some(body) = &seq.body {
+        out.add("body_positions", &frames(&body.frames)).unwrap();
+        out.add("body_faces", &faces(&body.faces)).unwrap();
     }
     out.finish().unwrap();
 }
@@ -760,10 +760,10 @@ fn eval_frame_equals_incremental_potential() {
         rest: s.garment.rest.clone(),
         cloth_faces: s.garment.faces.clone(),
         cloth: vec![x_prev, s.x_t.clone(), s.x_next.clone()],
-        body: Some((
-            vec![s.body_t.clone(), s.body_t.clone(), s.body_next.clone()],
-            s.body_faces.clone(),
-        )),
+        body: Some(BodySequence {
+            frames: vec![s.body_t.clone(), s.body_t.clone(), s.body_next.clone()],
+            faces: s.body_faces.clone(),
+        }),
     };
     let config = EvalConfig {
         params: PotentialParams::default(),
@@ -846,7 +846,10 @@ fn sequence_errors_name_file_and_field() {
     );
 
     seq.cloth_faces = faces;
-    seq.body = Some((vec![rest.clone(); 2], vec![[0, 1, 2]]));
+    seq.body = Some(BodySequence {
+        frames: vec![rest.clone(); 2],
+        faces: vec![[0, 1, 2]],
+    });
     let path = dir.join("badbody.npz");
     write_sequence(&path, &seq);
     let err = ClothSequence::load_npz(&path).unwrap_err().to_string();
@@ -878,7 +881,10 @@ fn cli_cloth_eval_prints_table_and_writes_json() {
         rest: rest.clone(),
         cloth_faces: faces,
         cloth: frames,
-        body: Some((vec![body; 4], bf)),
+        body: Some(BodySequence {
+            frames: vec![body; 4],
+            faces: bf,
+        }),
     };
     let path = dir.join("fall.npz");
     write_sequence(&path, &seq);

@@ -42,8 +42,15 @@ pub struct ClothSequence {
     pub cloth_faces: Vec<[u32; 3]>,
     /// `frames[t][v]`.
     pub cloth: Vec<Vec<DVec3>>,
-    /// Body frames (same count as `cloth`) and faces, if any.
-    pub body: Option<(Vec<Vec<DVec3>>, Vec<[u32; 3]>)>,
+    /// The body, if any.
+    pub body: Option<BodySequence>,
+}
+
+/// A body mesh sequence: `frames[t][v]` (same frame count as the cloth) and triangles.
+#[derive(Debug, Clone)]
+pub struct BodySequence {
+    pub frames: Vec<Vec<DVec3>>,
+    pub faces: Vec<[u32; 3]>,
 }
 
 fn points3(a: &ndarray::ArrayD<f32>) -> Vec<DVec3> {
@@ -124,7 +131,10 @@ impl ClothSequence {
             if bf.is_empty() {
                 return Err(Error::format(path, "body_faces", "at least one face"));
             }
-            Some((body, bf))
+            Some(BodySequence {
+                frames: body,
+                faces: bf,
+            })
         } else {
             None
         };
@@ -236,7 +246,10 @@ pub fn evaluate(
         let xt = positions_tensor(x_t, &device, dtype);
         let vt = positions_tensor(&v, &device, dtype);
         let (terms, penetration) = match &seq.body {
-            Some((body, body_faces)) => {
+            Some(BodySequence {
+                frames: body,
+                faces: body_faces,
+            }) => {
                 let start = BodySurface::new(&body[t - 1], body_faces)?;
                 let now = BodySurface::new(&body[t], body_faces)?;
                 let contact = Correspondence::closest_points(x_t, start).tensors(

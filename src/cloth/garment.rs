@@ -106,7 +106,7 @@ impl Garment {
             let e1 = x1 - x2;
             let cross = e0.cross(e1);
             let area = 0.5 * cross.length();
-            if !(area >= MIN_REST_AREA) {
+            if area.is_nan() || area < MIN_REST_AREA {
                 return Err(Error::invalid(
                     "garment faces",
                     format!(
