@@ -915,3 +915,88 @@ fn cli_cloth_eval_prints_table_and_writes_json() {
     assert!(f3["terms"]["inertia"].as_f64().unwrap() < 1e-12);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn host_entry_point_matches_numpy_gradient() {
+    use pica::cloth::energy::{HostBodyStep, potential_and_gradient};
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    // Material rounded to f32 (pica::cloth::Material) changes the energies by ~1e-7 relative.
+    let material = pica::cloth::Material::from_array(s.material.map(|v| v as f32)).unwrap();
+    let step = HostBodyStep {
+        y_t: &s.body_t,
+        y_next: &s.body_next,
+        faces: &s.body_faces,
+        correspondence: &s.corr,
+    };
+    let (values, grad) = potential_and_gradient(
+        &s.garment,
+        &material,
+        &s.x_next,
+        &s.x_t,
+        &s.v_t,
+        Some(step),
+        &PotentialParams::default(),
+    )
+    .unwrap();
+    let want = fx.f("energies");
+    for k in 0..6 {
+        assert_close("host term", values.to_array()[k], want[k], 1e-6);
+    }
+    let g = fx.f("grad_total");
+    let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (i, p) in grad.iter().enumerate() {
+        for c in 0..3 {
+            assert!((p[c] - g[3 * i + c]).abs() < 1e-5 * scale, "grad[{i}][{c}]");
+        }
+    }
+    // Wrong-sized state is an error, not a panic.
+    let err = potential_and_gradient(
+        &s.garment,
+        &material,
+        &s.x_next[..3],
+        &s.x_t,
+        &s.v_t,
+        None,
+        &PotentialParams::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("x_next"), "{err}");
+}
+
+#[test]
+fn float32_tensors_agree_with_float64() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let device = ad_device();
+    let params = PotentialParams::default();
+    let run = |dtype: DType| {
+        let g = s.garment.tensors(&device, dtype);
+        let m = MaterialTensors::from_f64(s.material, &device, dtype);
+        let contact = s.corr.tensors(&s.body_faces, 3e-3, &device, dtype).unwrap();
+        let x = positions_tensor(&s.x_next, &device, dtype).require_grad();
+        let body = BodyStep {
+            y_t: positions_tensor(&s.body_t, &device, dtype),
+            y_next: positions_tensor(&s.body_next, &device, dtype),
+            contact: &contact,
+        };
+        let xt = positions_tensor(&s.x_t, &device, dtype);
+        let vt = positions_tensor(&s.v_t, &device, dtype);
+        let terms = incremental_potential(&g, &m, &x, &xt, &vt, Some(&body), &params);
+        let values = terms.values();
+        let grads = terms.total().backward();
+        (values, values2(x.grad(&grads).unwrap()))
+    };
+    let (v64, g64) = run(DType::F64);
+    let (v32, g32) = run(DType::F32);
+    // Stretching and bending are differences of nearly equal f32 numbers: a few 1e-3 relative.
+    let tol = [5e-3, 5e-2, 1e-2, 1e-6, 1e-4, 1e-3];
+    for k in 0..6 {
+        assert_close("f32 term", v32.to_array()[k], v64.to_array()[k], tol[k]);
+    }
+    let scale = g64.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (a, b) in g32.iter().zip(&g64) {
+        assert!((a - b).abs() < 1e-3 * scale, "f32 grad {a} vs {b}");
+    }
+}

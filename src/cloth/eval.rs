@@ -20,13 +20,12 @@
 
 use crate::cloth::Material;
 use crate::cloth::energy::{
-    BodyStep, BodySurface, CollisionParams, Correspondence, EnergyValues, MaterialTensors,
-    PotentialParams, TERM_NAMES, incremental_potential, positions_tensor,
+    BodySurface, CollisionParams, Correspondence, EnergyValues, HostBodyStep, PotentialParams,
+    TERM_NAMES, potential_and_gradient,
 };
 use crate::cloth::garment::Garment;
 use crate::io::npz::NpzArchive;
 use crate::{Error, Result};
-use burn::tensor::{DType, Device};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -231,72 +230,54 @@ pub fn evaluate(
             ),
         ));
     }
+    if let Some(body) = &seq.body {
+        if body.frames.len() != seq.cloth.len() {
+            return Err(Error::invalid(
+                "body sequence",
+                format!(
+                    "{} body frames for {} cloth frames",
+                    body.frames.len(),
+                    seq.cloth.len()
+                ),
+            ));
+        }
+    }
     let garment = Garment::from_f64(seq.rest.clone(), seq.cloth_faces.clone())?;
-    #[allow(deprecated)]
-    let device = Device::ndarray().autodiff();
-    let dtype = DType::F64;
-    let garment_t = garment.tensors(&device, dtype);
-    let material = MaterialTensors::new(&config.material, &device, dtype);
     let params = config.params;
     let mut frames = Vec::with_capacity(seq.frame_count().saturating_sub(2));
     for t in 2..seq.frame_count() {
         let (x_prev, x_t, x_next) = (&seq.cloth[t - 2], &seq.cloth[t - 1], &seq.cloth[t]);
         let v: Vec<DVec3> = x_t.iter().zip(x_prev).map(|(a, b)| *a - *b).collect();
-        let x = positions_tensor(x_next, &device, dtype).require_grad();
-        let xt = positions_tensor(x_t, &device, dtype);
-        let vt = positions_tensor(&v, &device, dtype);
-        let (terms, penetration) = match &seq.body {
-            Some(BodySequence {
-                frames: body,
-                faces: body_faces,
-            }) => {
-                let start = BodySurface::new(&body[t - 1], body_faces)?;
-                let now = BodySurface::new(&body[t], body_faces)?;
-                let contact = Correspondence::closest_points(x_t, start).tensors(
-                    body_faces,
-                    params.friction.radius,
-                    &device,
-                    dtype,
-                )?;
-                let step = BodyStep {
-                    y_t: positions_tensor(&body[t - 1], &device, dtype),
-                    y_next: positions_tensor(&body[t], &device, dtype),
-                    contact: &contact,
+        let ((values, grad), penetration) = match &seq.body {
+            Some(body) => {
+                let start = BodySurface::new(&body.frames[t - 1], &body.faces)?;
+                let now = BodySurface::new(&body.frames[t], &body.faces)?;
+                let correspondence = Correspondence::closest_points(x_t, start);
+                let step = HostBodyStep {
+                    y_t: &body.frames[t - 1],
+                    y_next: &body.frames[t],
+                    faces: &body.faces,
+                    correspondence: &correspondence,
                 };
-                let terms = incremental_potential(
-                    &garment_t,
-                    &material,
-                    &x,
-                    &xt,
-                    &vt,
-                    Some(&step),
-                    &params,
-                );
                 (
-                    terms,
+                    potential_and_gradient(
+                        &garment,
+                        &config.material,
+                        x_next,
+                        x_t,
+                        &v,
+                        Some(step),
+                        &params,
+                    )?,
                     penetration_fraction(x_next, now, config.penetration_eps),
                 )
             }
             None => (
-                incremental_potential(&garment_t, &material, &x, &xt, &vt, None, &params),
+                potential_and_gradient(&garment, &config.material, x_next, x_t, &v, None, &params)?,
                 0.0,
             ),
         };
-        let values = terms.values();
-        let grads = terms.total().backward();
-        let g = x.grad(&grads).ok_or_else(|| {
-            Error::invalid("evaluation", "no gradient w.r.t. the cloth positions")
-        })?;
-        let g: Vec<f64> = g
-            .into_data()
-            .convert::<f64>()
-            .try_to_vec::<f64>()
-            .map_err(|e| Error::invalid("evaluation gradient", format!("{e:?}")))?;
-        let grad_norm = g
-            .chunks_exact(3)
-            .map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt())
-            .sum::<f64>()
-            / nv as f64;
+        let grad_norm = grad.iter().map(|g| g.length()).sum::<f64>() / nv as f64;
         frames.push(FrameMetrics {
             frame: t,
             terms: values,

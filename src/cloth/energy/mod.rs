@@ -282,3 +282,78 @@ pub fn tensor_positions(t: &Tensor<2>) -> Vec<glam::DVec3> {
         .map(|c| glam::DVec3::new(c[0], c[1], c[2]))
         .collect()
 }
+
+/// The body during one step, as host data: positions at `t` and `t+1`, triangles, and the
+/// cloth-body correspondence found at the start of the step.
+#[derive(Debug, Clone, Copy)]
+pub struct HostBodyStep<'a> {
+    pub y_t: &'a [glam::DVec3],
+    pub y_next: &'a [glam::DVec3],
+    pub faces: &'a [[u32; 3]],
+    pub correspondence: &'a Correspondence,
+}
+
+/// One-call host evaluation in f64 on the CPU autodiff backend: the terms of
+/// [`incremental_potential`] and the gradient `∂total/∂x(t+1)` per vertex. The entry point for
+/// cross-checks against the native solver's analytic gradients and for evaluation.
+pub fn potential_and_gradient(
+    garment: &crate::cloth::garment::Garment,
+    material: &Material,
+    x_next: &[glam::DVec3],
+    x_t: &[glam::DVec3],
+    v_t: &[glam::DVec3],
+    body: Option<HostBodyStep<'_>>,
+    params: &PotentialParams,
+) -> crate::Result<(EnergyValues, Vec<glam::DVec3>)> {
+    let nv = garment.vertex_count();
+    for (name, p) in [("x_next", x_next), ("x_t", x_t), ("v_t", v_t)] {
+        if p.len() != nv {
+            return Err(crate::Error::invalid(
+                "potential state",
+                format!("{name} has {} vertices, the garment {nv}", p.len()),
+            ));
+        }
+    }
+    #[allow(deprecated)]
+    let device = Device::ndarray().autodiff();
+    let dtype = DType::F64;
+    let g = garment.tensors(&device, dtype);
+    let m = MaterialTensors::new(material, &device, dtype);
+    let x = positions_tensor(x_next, &device, dtype).require_grad();
+    let xt = positions_tensor(x_t, &device, dtype);
+    let vt = positions_tensor(v_t, &device, dtype);
+    let terms = match body {
+        Some(b) => {
+            if b.correspondence.len() != nv {
+                return Err(crate::Error::invalid(
+                    "correspondence",
+                    format!("{} entries for {nv} cloth vertices", b.correspondence.len()),
+                ));
+            }
+            if b.y_t.len() != b.y_next.len() {
+                return Err(crate::Error::invalid(
+                    "body step",
+                    format!("{} vertices at t, {} at t+1", b.y_t.len(), b.y_next.len()),
+                ));
+            }
+            BodySurface::new(b.y_next, b.faces)?;
+            let contact =
+                b.correspondence
+                    .tensors(b.faces, params.friction.radius, &device, dtype)?;
+            let step = BodyStep {
+                y_t: positions_tensor(b.y_t, &device, dtype),
+                y_next: positions_tensor(b.y_next, &device, dtype),
+                contact: &contact,
+            };
+            incremental_potential(&g, &m, &x, &xt, &vt, Some(&step), params)
+        }
+        None => incremental_potential(&g, &m, &x, &xt, &vt, None, params),
+    };
+    let values = terms.values();
+    let grads = terms.total().backward();
+    let grad = x
+        .grad(&grads)
+        .map(|t| tensor_positions(&t))
+        .ok_or_else(|| crate::Error::invalid("potential", "no gradient w.r.t. x(t+1)"))?;
+    Ok((values, grad))
+}
