@@ -1,6 +1,6 @@
 //! Cloth energy benchmark: the incremental potential (all six HOOD terms) and its gradient on
-//! Burn's CPU backend, and the brute-force closest-point correspondence, for garments of about
-//! 500, 2 000 and 8 000 vertices over a body patch.
+//! Burn's CPU backend, and the closest-point correspondence (exact f64 brute force; f32 BVH
+//! build + query), for garments of about 500, 2 000 and 8 000 vertices over a body patch.
 //!
 //! Run (dev profile, no release build of burn needed):
 //! `cargo bench --profile dev --bench cloth_energy`
@@ -17,6 +17,7 @@ use pica::cloth::energy::{
     positions_tensor,
 };
 use pica::cloth::garment::Garment;
+use pica::geometry::{Mesh, TriangleBvh};
 use std::time::Instant;
 
 fn grid(n: usize, size: f64, f: impl Fn(f64, f64) -> DVec3) -> (Vec<DVec3>, Vec<[u32; 3]>) {
@@ -75,10 +76,11 @@ fn main() {
         .collect();
     let surface = BodySurface::new(&body_t, &body_faces).unwrap();
     println!(
-        "{:>8} {:>9} {:>14} {:>14} {:>14} {:>14} {:>10}",
+        "{:>8} {:>9} {:>12} {:>12} {:>12} {:>14} {:>14} {:>7}",
         "vertices",
         "faces",
-        "corresp. ms",
+        "brute ms",
+        "bvh ms",
         "fwd f64 ms",
         "fwd+bwd f64 ms",
         "fwd+bwd f32 ms",
@@ -106,6 +108,15 @@ fn main() {
             corr = Some(Correspondence::closest_points(&x_t, surface))
         });
         let corr = corr.unwrap();
+        let t_bvh = time(3, || {
+            let mesh = Mesh::new(
+                body_t.iter().map(|p| p.as_vec3()).collect(),
+                body_faces.clone(),
+            )
+            .unwrap();
+            let bvh = TriangleBvh::new(&mesh).unwrap();
+            let _ = Correspondence::from_bvh(&x_t, &bvh, surface).unwrap();
+        });
         let run = |dtype: DType, backward: bool| {
             let g = garment.tensors(&device, dtype);
             let m = MaterialTensors::new(&Material::default(), &device, dtype);
@@ -139,10 +150,11 @@ fn main() {
         let t_bwd32 = time(7, run(DType::F32, true));
         let base = *baseline.get_or_insert(t_fwd);
         println!(
-            "{:>8} {:>9} {:>14.2} {:>14.2} {:>14.2} {:>14.2} {:>10.1}",
+            "{:>8} {:>9} {:>12.2} {:>12.2} {:>12.2} {:>14.2} {:>14.2} {:>7.1}",
             rest.len(),
             faces.len(),
             t_corr * 1e3,
+            t_bvh * 1e3,
             t_fwd * 1e3,
             t_bwd64 * 1e3,
             t_bwd32 * 1e3,

@@ -1000,3 +1000,51 @@ fn float32_tensors_agree_with_float64() {
         assert!((a - b).abs() < 1e-3 * scale, "f32 grad {a} vs {b}");
     }
 }
+
+#[test]
+fn bvh_correspondence_matches_brute_force() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let surface = BodySurface::new(&s.body_t, &s.body_faces).unwrap();
+    let mesh = pica::geometry::Mesh::new(
+        s.body_t.iter().map(|p| p.as_vec3()).collect(),
+        s.body_faces.clone(),
+    )
+    .unwrap();
+    let bvh = pica::geometry::TriangleBvh::new(&mesh).unwrap();
+    // Queries spread over and around the patch, plus the cloth vertices.
+    let mut pts = s.x_t.clone();
+    for i in 0..50 {
+        let a = i as f64 * 0.37;
+        pts.push(DVec3::new(
+            0.12 * a.sin(),
+            0.05 * (1.3 * a).cos(),
+            0.12 * (0.7 * a).cos(),
+        ));
+    }
+    let fast = Correspondence::from_bvh(&pts, &bvh, surface).unwrap();
+    let exact = Correspondence::closest_points(&pts, surface);
+    for i in 0..pts.len() {
+        let a = surface.point(fast.face[i] as usize, fast.bary[i]);
+        let b = surface.point(exact.face[i] as usize, exact.bary[i]);
+        assert!((a - b).length() < 1e-6, "query {i}: {a} vs {b}");
+        assert!((fast.distance[i] - exact.distance[i]).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn garment_hinges_match_geometry_hinges() {
+    let fx = Fixture::load();
+    let s = scene(&fx);
+    let mesh = pica::geometry::Mesh::new(
+        s.garment.rest.iter().map(|p| p.as_vec3()).collect(),
+        s.garment.faces.clone(),
+    )
+    .unwrap();
+    let theirs = pica::geometry::hinges(&mesh);
+    assert_eq!(theirs.len(), s.garment.hinges.len());
+    for (a, b) in s.garment.hinges.iter().zip(&theirs) {
+        assert_eq!(a.edge, b.edge);
+        assert_eq!(a.faces, b.faces);
+    }
+}

@@ -24,6 +24,7 @@ use crate::cloth::energy::{
     TERM_NAMES, potential_and_gradient,
 };
 use crate::cloth::garment::Garment;
+use crate::geometry::{Mesh, TriangleBvh};
 use crate::io::npz::NpzArchive;
 use crate::{Error, Result};
 use glam::DVec3;
@@ -244,21 +245,39 @@ pub fn evaluate(
     }
     let garment = Garment::from_f64(seq.rest.clone(), seq.cloth_faces.clone())?;
     let params = config.params;
+    // Closest body points of every cloth frame k ≥ 1 on body frame k (BVH refitted per frame):
+    // frame t uses k = t−1 for the potential's correspondence and k = t for penetration.
+    let pairs: Vec<Correspondence> = match &seq.body {
+        Some(body) => {
+            let to_f32 = |p: &[DVec3]| p.iter().map(|v| v.as_vec3()).collect::<Vec<_>>();
+            let mesh = Mesh::new(to_f32(&body.frames[1]), body.faces.clone())?;
+            let mut bvh = TriangleBvh::new(&mesh)?;
+            let mut out = Vec::with_capacity(seq.frame_count());
+            for k in 1..seq.frame_count() {
+                bvh.refit(&to_f32(&body.frames[k]))?;
+                let surface = BodySurface::new(&body.frames[k], &body.faces)?;
+                out.push(Correspondence::from_bvh(&seq.cloth[k], &bvh, surface)?);
+            }
+            out
+        }
+        None => Vec::new(),
+    };
     let mut frames = Vec::with_capacity(seq.frame_count().saturating_sub(2));
     for t in 2..seq.frame_count() {
         let (x_prev, x_t, x_next) = (&seq.cloth[t - 2], &seq.cloth[t - 1], &seq.cloth[t]);
         let v: Vec<DVec3> = x_t.iter().zip(x_prev).map(|(a, b)| *a - *b).collect();
         let ((values, grad), penetration) = match &seq.body {
             Some(body) => {
-                let start = BodySurface::new(&body.frames[t - 1], &body.faces)?;
                 let now = BodySurface::new(&body.frames[t], &body.faces)?;
-                let correspondence = Correspondence::closest_points(x_t, start);
                 let step = HostBodyStep {
                     y_t: &body.frames[t - 1],
                     y_next: &body.frames[t],
                     faces: &body.faces,
-                    correspondence: &correspondence,
+                    correspondence: &pairs[t - 2],
                 };
+                let d = pairs[t - 1].signed_distances(x_next, now);
+                let pen = d.iter().filter(|&&d| d < config.penetration_eps).count() as f64
+                    / nv.max(1) as f64;
                 (
                     potential_and_gradient(
                         &garment,
@@ -269,7 +288,7 @@ pub fn evaluate(
                         Some(step),
                         &params,
                     )?,
-                    penetration_fraction(x_next, now, config.penetration_eps),
+                    pen,
                 )
             }
             None => (

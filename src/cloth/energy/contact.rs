@@ -4,14 +4,16 @@
 //! pairs it with the **closest point on the body surface** (a face index and barycentric
 //! coordinates), found on the host at the start of the step (cloth `x(t)`, body `y(t)`) and held
 //! fixed while `x(t+1)` is optimised or differentiated, as HOOD holds its centroid index fixed.
-//! The query is pluggable: [`Correspondence::from_parts`] accepts any face + barycentrics (e.g.
-//! from a BVH); [`Correspondence::closest_points`] is an exact brute-force search (parallel over
-//! cloth vertices), and [`Correspondence::nearest_centroids`] reproduces HOOD exactly.
+//! The query is pluggable: [`Correspondence::from_bvh`] uses `pica::geometry::TriangleBvh` (f32
+//! tree, the fast path), [`Correspondence::from_parts`] accepts any face + barycentrics,
+//! [`Correspondence::closest_points`] is an exact f64 brute-force search (the reference, parallel
+//! over cloth vertices), and [`Correspondence::nearest_centroids`] reproduces HOOD exactly.
 
 use super::{dot_rows, rows, unit_rows};
+use crate::geometry::TriangleBvh;
 use crate::{Error, Result};
 use burn::tensor::{DType, Device, Int, Tensor, TensorCreationOptions, TensorData};
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 /// Closest point to `p` on triangle `(a, b, c)` as barycentric weights `[wa, wb, wc]` (sum 1, each
@@ -150,6 +152,34 @@ impl Correspondence {
             })
             .collect();
         Self::unzip(found)
+    }
+
+    /// Closest points from a BVH over the body at the query frame (built or refitted to the
+    /// same positions as `body`). The BVH works in f32; distances are recomputed in f64 from
+    /// the returned face and barycentrics.
+    pub fn from_bvh(points: &[DVec3], bvh: &TriangleBvh, body: BodySurface<'_>) -> Result<Self> {
+        if bvh.face_count() != body.faces.len() {
+            return Err(Error::invalid(
+                "correspondence BVH",
+                format!(
+                    "the tree has {} faces, the body {}",
+                    bvh.face_count(),
+                    body.faces.len()
+                ),
+            ));
+        }
+        let queries: Vec<Vec3> = points.iter().map(|p| p.as_vec3()).collect();
+        let found = bvh
+            .closest_points(&queries)
+            .into_iter()
+            .zip(points)
+            .map(|(c, &p)| {
+                let w = c.bary.map(f64::from);
+                let f = c.face;
+                (f, w, (body.point(f as usize, w) - p).length())
+            })
+            .collect();
+        Ok(Self::unzip(found))
     }
 
     /// HOOD's correspondence: the nearest body face centroid (barycentrics ⅓, ⅓, ⅓).
