@@ -1048,3 +1048,35 @@ fn garment_hinges_match_geometry_hinges() {
         assert_eq!(a.faces, b.faces);
     }
 }
+
+#[test]
+fn single_triangle_without_hinges() {
+    use pica::cloth::energy::potential_and_gradient;
+    let rest = vec![DVec3::ZERO, DVec3::X * 0.1, DVec3::Z * 0.1];
+    let garment = Garment::from_f64(rest.clone(), vec![[0, 1, 2]]).unwrap();
+    assert!(garment.hinges.is_empty());
+    let x_next: Vec<DVec3> = rest.iter().map(|p| *p * 1.02).collect();
+    let zero = vec![DVec3::ZERO; 3];
+    let material = pica::cloth::Material::default();
+    let (values, grad) = potential_and_gradient(
+        &garment,
+        &material,
+        &x_next,
+        &rest,
+        &zero,
+        None,
+        &PotentialParams::default(),
+    )
+    .unwrap();
+    assert_eq!(values.bending, 0.0);
+    assert!(values.stretching > 0.0 && values.inertia > 0.0);
+    // Stretching pulls the corners back towards the rest shape; momentum ones too.
+    let centroid = x_next.iter().sum::<DVec3>() / 3.0;
+    for (p, g) in x_next.iter().zip(&grad) {
+        let outward = (*p - centroid).normalize();
+        assert!(
+            g.dot(outward) > 0.0,
+            "gradient points outward (energy grows outward)"
+        );
+    }
+}
