@@ -940,8 +940,8 @@ fn host_entry_point_matches_numpy_gradient() {
     )
     .unwrap();
     let want = fx.f("energies");
-    for k in 0..6 {
-        assert_close("host term", values.to_array()[k], want[k], 1e-6);
+    for (got, want) in values.to_array().iter().zip(&want) {
+        assert_close("host term", *got, *want, 1e-6);
     }
     let g = fx.f("grad_total");
     let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -992,8 +992,8 @@ fn float32_tensors_agree_with_float64() {
     let (v32, g32) = run(DType::F32);
     // Stretching and bending are differences of nearly equal f32 numbers: a few 1e-3 relative.
     let tol = [5e-3, 5e-2, 1e-2, 1e-6, 1e-4, 1e-3];
-    for k in 0..6 {
-        assert_close("f32 term", v32.to_array()[k], v64.to_array()[k], tol[k]);
+    for ((a, b), tol) in v32.to_array().iter().zip(v64.to_array()).zip(tol) {
+        assert_close("f32 term", *a, b, tol);
     }
     let scale = g64.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for (a, b) in g32.iter().zip(&g64) {
