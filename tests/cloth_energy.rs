@@ -645,7 +645,7 @@ fn lumped_masses_sum_to_density_times_area() {
 
 // ---------------------------------------------------------------- evaluation (HOOD §8.2)
 
-use pica::cloth::eval::{BodySequence, ClothSequence, EvalConfig, evaluate, penetration_fraction};
+use pica::cloth::eval::{BodySequence, EvalConfig, EvalSequence, evaluate, penetration_fraction};
 
 fn flat_grid(n: usize, size: f64, height: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     let mut p = Vec::new();
@@ -673,7 +673,7 @@ fn flat_grid(n: usize, size: f64, height: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     (p, f)
 }
 
-fn write_sequence(path: &std::path::Path, seq: &ClothSequence) {
+fn write_sequence(path: &std::path::Path, seq: &EvalSequence) {
     let frames = |fs: &[Vec<DVec3>]| {
         let (t, v) = (fs.len(), fs[0].len());
         let data: Vec<f32> = fs
@@ -703,16 +703,17 @@ fn eval_of_a_resting_cloth_is_gravity_only() {
     // Three identical frames at the rest shape, no body: only gravity, and its gradient
     // m_i g ŷ gives grad_norm = g ρ mean_i(A_i).
     let (rest, faces) = flat_grid(5, 0.2, 0.7);
-    let seq = ClothSequence {
+    let seq = EvalSequence {
         rest: rest.clone(),
         cloth_faces: faces.clone(),
         cloth: vec![rest.clone(); 4],
         body: None,
+        material: None,
     };
     let dir = std::env::temp_dir().join(format!("pica-cloth-eval-{}", std::process::id()));
     let path = dir.join("rest.npz");
     write_sequence(&path, &seq);
-    let loaded = ClothSequence::load_npz(&path).unwrap();
+    let loaded = EvalSequence::load_npz(&path).unwrap();
     assert_eq!(loaded.frame_count(), 4);
     assert_eq!(loaded.cloth_faces, faces);
     let config = EvalConfig::default();
@@ -756,7 +757,7 @@ fn eval_frame_equals_incremental_potential() {
     let fx = Fixture::load();
     let s = scene(&fx);
     let x_prev: Vec<DVec3> = s.x_t.iter().zip(&s.v_t).map(|(x, v)| *x - *v).collect();
-    let seq = ClothSequence {
+    let seq = EvalSequence {
         rest: s.garment.rest.clone(),
         cloth_faces: s.garment.faces.clone(),
         cloth: vec![x_prev, s.x_t.clone(), s.x_next.clone()],
@@ -764,6 +765,7 @@ fn eval_frame_equals_incremental_potential() {
             frames: vec![s.body_t.clone(), s.body_t.clone(), s.body_next.clone()],
             faces: s.body_faces.clone(),
         }),
+        material: None,
     };
     let config = EvalConfig {
         params: PotentialParams::default(),
@@ -821,15 +823,16 @@ fn penetration_fraction_counts_vertices_within_margin() {
 fn sequence_errors_name_file_and_field() {
     let dir = std::env::temp_dir().join(format!("pica-cloth-bad-{}", std::process::id()));
     let (rest, faces) = flat_grid(3, 0.1, 0.0);
-    let mut seq = ClothSequence {
+    let mut seq = EvalSequence {
         rest: rest.clone(),
         cloth_faces: faces.clone(),
         cloth: vec![rest.clone(); 2],
         body: None,
+        material: None,
     };
     let path = dir.join("short.npz");
     write_sequence(&path, &seq);
-    let err = ClothSequence::load_npz(&path).unwrap_err().to_string();
+    let err = EvalSequence::load_npz(&path).unwrap_err().to_string();
     assert!(
         err.contains("short.npz") && err.contains("cloth_positions") && err.contains("3 frames"),
         "{err}"
@@ -839,7 +842,7 @@ fn sequence_errors_name_file_and_field() {
     seq.cloth_faces[1] = [0, 1, 99];
     let path = dir.join("badface.npz");
     write_sequence(&path, &seq);
-    let err = ClothSequence::load_npz(&path).unwrap_err().to_string();
+    let err = EvalSequence::load_npz(&path).unwrap_err().to_string();
     assert!(
         err.contains("badface.npz") && err.contains("cloth_faces") && err.contains("99"),
         "{err}"
@@ -852,13 +855,13 @@ fn sequence_errors_name_file_and_field() {
     });
     let path = dir.join("badbody.npz");
     write_sequence(&path, &seq);
-    let err = ClothSequence::load_npz(&path).unwrap_err().to_string();
+    let err = EvalSequence::load_npz(&path).unwrap_err().to_string();
     assert!(
         err.contains("body_positions") && err.contains("3 frames"),
         "{err}"
     );
 
-    let err = ClothSequence::load_npz(dir.join("missing.npz"))
+    let err = EvalSequence::load_npz(dir.join("missing.npz"))
         .unwrap_err()
         .to_string();
     assert!(err.contains("missing.npz"), "{err}");
@@ -877,7 +880,7 @@ fn cli_cloth_eval_prints_table_and_writes_json() {
                 .collect()
         })
         .collect();
-    let seq = ClothSequence {
+    let seq = EvalSequence {
         rest: rest.clone(),
         cloth_faces: faces,
         cloth: frames,
@@ -885,6 +888,7 @@ fn cli_cloth_eval_prints_table_and_writes_json() {
             frames: vec![body; 4],
             faces: bf,
         }),
+        material: None,
     };
     let path = dir.join("fall.npz");
     write_sequence(&path, &seq);
@@ -1079,4 +1083,45 @@ fn single_triangle_without_hinges() {
             "gradient points outward (energy grows outward)"
         );
     }
+}
+
+#[test]
+fn eval_reads_the_simulator_layout_and_its_material() {
+    // `pica cloth simulate` writes positions/faces/material/fps (+ body_positions/body_faces).
+    let dir = std::env::temp_dir().join(format!("pica-cloth-simlayout-{}", std::process::id()));
+    let (rest, faces) = flat_grid(3, 0.1, 0.5);
+    let frames = ndarray::Array3::from_shape_fn((3, rest.len(), 3), |(_, v, k)| rest[v][k] as f32);
+    let f = ndarray::Array2::from_shape_fn((faces.len(), 3), |(i, k)| faces[i][k] as i64);
+    let path = dir.join("sim.npz");
+    let mut out = pica::io::npz::NpzOut::create(&path).unwrap();
+    out.add("positions", &frames).unwrap();
+    out.add("faces", &f).unwrap();
+    out.add(
+        "material",
+        &ndarray::arr1(&[0.3f32, 20000.0, 30000.0, 1e-5]),
+    )
+    .unwrap();
+    out.add("fps", &ndarray::arr0(30.0f64)).unwrap();
+    out.finish().unwrap();
+    let seq = EvalSequence::load_npz(&path).unwrap();
+    assert_eq!(seq.frame_count(), 3);
+    assert_eq!(seq.cloth_faces, faces);
+    assert_eq!(seq.material.unwrap().density, 0.3);
+    let json = dir.join("sim.json");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
+        .args(["cloth", "eval"])
+        .arg(&path)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!((report["material"]["density"].as_f64().unwrap() - 0.3).abs() < 1e-6);
+    let _ = std::fs::remove_dir_all(&dir);
 }

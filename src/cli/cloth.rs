@@ -4,7 +4,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use pica::cloth::Material;
 use pica::cloth::energy::BendingRest;
-use pica::cloth::eval::{ClothSequence, EvalConfig, evaluate};
+use pica::cloth::eval::{EvalConfig, EvalSequence, evaluate};
 use std::path::PathBuf;
 
 #[derive(Debug, Subcommand)]
@@ -16,13 +16,14 @@ pub enum ClothCommand {
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Sequence .npz: cloth_positions [T,V,3], cloth_faces [F,3], optional cloth_rest [V,3],
-    /// optional body_positions [T,Vb,3] + body_faces [Fb,3].
+    /// Sequence .npz: cloth_positions [T,V,3] + cloth_faces [F,3] (or a `pica cloth simulate`
+    /// output: positions + faces), optional cloth_rest [V,3], material [4], body_positions
+    /// [T,Vb,3] + body_faces [Fb,3].
     pub sequence: PathBuf,
     /// JSON output (default: SEQUENCE with extension .eval.json).
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Area density, kg/m² (default HOOD's 0.20022).
+    /// Area density, kg/m² (default: the sequence's material, else HOOD's 0.20022).
     #[arg(long)]
     pub density: Option<f32>,
     /// Lamé μ, Pa (default 23600).
@@ -55,10 +56,11 @@ pub fn run(cmd: ClothCommand) -> anyhow::Result<()> {
 }
 
 fn eval(args: EvalArgs) -> anyhow::Result<()> {
-    let seq = ClothSequence::load_npz(&args.sequence)
+    let seq = EvalSequence::load_npz(&args.sequence)
         .with_context(|| format!("loading cloth sequence {}", args.sequence.display()))?;
     let mut config = EvalConfig::default();
-    let d = Material::default();
+    // The sequence's own material when it records one (a simulator's output), else HOOD's default.
+    let d = seq.material.unwrap_or_default();
     config.material = Material::from_array([
         args.density.unwrap_or(d.density),
         args.lame_mu.unwrap_or(d.lame_mu),

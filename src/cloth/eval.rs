@@ -14,9 +14,10 @@
 //! potential a solver minimises (HOOD's metric re-pairs the collision term at `x(t)`; the
 //! penetration fraction here does pair at `x(t)`).
 //!
-//! Sequence file (`.npz`): `cloth_positions` `[T, V, 3]`, `cloth_faces` `[F, 3]`, optional
-//! `cloth_rest` `[V, 3]` (default: frame 0), optional `body_positions` `[T, Vb, 3]` with
-//! `body_faces` `[Fb, 3]` (without a body, collision and friction are zero).
+//! Sequence file (`.npz`): `cloth_positions` `[T, V, 3]`, `cloth_faces` `[F, 3]` (or the
+//! simulator's `positions` / `faces`, `pica::cloth::sequence`), optional `cloth_rest` `[V, 3]`
+//! (default: frame 0), optional `material` `[4]` (density, μ, λ, k), optional `body_positions`
+//! `[T, Vb, 3]` with `body_faces` `[Fb, 3]` (without a body, collision and friction are zero).
 
 use crate::cloth::Material;
 use crate::cloth::energy::{
@@ -36,7 +37,7 @@ pub const PENETRATION_EPS: f64 = 1e-3;
 
 /// A cloth sequence on an optional body sequence.
 #[derive(Debug, Clone)]
-pub struct ClothSequence {
+pub struct EvalSequence {
     /// Rest (canonical) positions of the garment.
     pub rest: Vec<DVec3>,
     pub cloth_faces: Vec<[u32; 3]>,
@@ -44,6 +45,8 @@ pub struct ClothSequence {
     pub cloth: Vec<Vec<DVec3>>,
     /// The body, if any.
     pub body: Option<BodySequence>,
+    /// The material the sequence was made with, if the file records one.
+    pub material: Option<Material>,
 }
 
 /// A body mesh sequence: `frames[t][v]` (same frame count as the cloth) and triangles.
@@ -93,20 +96,37 @@ fn frames(npz: &mut NpzArchive, name: &str) -> Result<(Vec<Vec<DVec3>>, usize)> 
     ))
 }
 
-impl ClothSequence {
+impl EvalSequence {
     /// Reads the `.npz` layout described in the module docs; errors name the file and array.
     pub fn load_npz(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let mut npz = NpzArchive::open(path)?;
-        let (cloth, nv) = frames(&mut npz, "cloth_positions")?;
+        // pica's own layout, or the simulator's (`pica::cloth::sequence`: positions/faces).
+        let (pos_name, face_name) = if npz.has("cloth_positions") || !npz.has("positions") {
+            ("cloth_positions", "cloth_faces")
+        } else {
+            ("positions", "faces")
+        };
+        let (cloth, nv) = frames(&mut npz, pos_name)?;
         if cloth.len() < 3 {
             return Err(Error::format(
                 path,
-                "cloth_positions",
+                pos_name,
                 format!("at least 3 frames (T, V, 3), found {}", cloth.len()),
             ));
         }
-        let cloth_faces = faces(&mut npz, "cloth_faces", nv)?;
+        let cloth_faces = faces(&mut npz, face_name, nv)?;
+        let material = match npz.f32_opt("material")? {
+            Some(m) => {
+                npz.check_shape("material", &m, &[Some(4)])?;
+                let m: Vec<f32> = m.iter().copied().collect();
+                Some(
+                    Material::from_array([m[0], m[1], m[2], m[3]])
+                        .map_err(|e| Error::format(path, "material", e.to_string()))?,
+                )
+            }
+            None => None,
+        };
         let rest = match npz.f32_opt("cloth_rest")? {
             Some(a) => {
                 npz.check_shape("cloth_rest", &a, &[Some(nv), Some(3)])?;
@@ -121,7 +141,7 @@ impl ClothSequence {
                     path,
                     "body_positions",
                     format!(
-                        "{} frames like cloth_positions, found {}",
+                        "{} frames like {pos_name}, found {}",
                         cloth.len(),
                         body.len()
                     ),
@@ -143,6 +163,7 @@ impl ClothSequence {
             cloth_faces,
             cloth,
             body,
+            material,
         })
     }
 
@@ -216,7 +237,7 @@ pub fn penetration_fraction(points: &[DVec3], body: BodySurface<'_>, eps: f64) -
 /// Evaluates `seq` frame by frame (`t = 2..T`) on the CPU in f64; `on_frame` is called after
 /// each frame (for progress bars).
 pub fn evaluate(
-    seq: &ClothSequence,
+    seq: &EvalSequence,
     config: &EvalConfig,
     mut on_frame: impl FnMut(usize),
 ) -> Result<EvalReport> {
