@@ -1125,3 +1125,38 @@ fn eval_reads_the_simulator_layout_and_its_material() {
     assert!((report["material"]["density"].as_f64().unwrap() - 0.3).abs() < 1e-6);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn bending_wraps_through_a_full_fold() {
+    // Two triangles on the edge (0,0,0)–(1,0,0); the second wing rotated by φ about the edge.
+    let wing = |phi: f64| DVec3::new(0.5, -phi.cos(), -phi.sin());
+    let rest_phi = std::f64::consts::PI - 0.1;
+    let rest = vec![
+        DVec3::ZERO,
+        DVec3::X,
+        DVec3::new(0.5, 1.0, 0.0),
+        wing(rest_phi),
+    ];
+    let faces = vec![[0, 1, 2], [1, 0, 3]];
+    let garment = Garment::from_f64(rest.clone(), faces).unwrap();
+    assert_eq!(garment.hinges.len(), 1);
+    assert!((garment.hinges[0].rest_angle.abs() - rest_phi).abs() < 1e-12);
+    let device = host_device();
+    let g = garment.tensors(&device, DType::F64);
+    let k = MaterialTensors::from_f64([0.2, 1e4, 1e4, 2.0], &device, DType::F64).bending;
+    let energy = |phi: f64| {
+        let mut x = rest.clone();
+        x[3] = wing(phi);
+        scalar(bending_energy(
+            &g,
+            &positions_tensor(&x, &device, DType::F64),
+            &k,
+            BendingRest::RestMesh,
+        ))
+    };
+    // Edge length 1, rest areas 0.5 + 0.5: E = k · 1/4 · Δθ² / 2.
+    for dphi in [0.05, 0.2, -0.15] {
+        let want = 2.0 * 0.25 * dphi * dphi / 2.0;
+        assert_close("wrapped bending", energy(rest_phi + dphi), want, 1e-9);
+    }
+}

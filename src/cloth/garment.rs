@@ -192,9 +192,22 @@ impl Garment {
                     device,
                 ),
             ],
-            hinge_rest_angle: Tensor::from_data(
+            hinge_rest_cos: Tensor::from_data(
                 TensorData::new(
-                    self.hinges.iter().map(|h| h.rest_angle).collect::<Vec<_>>(),
+                    self.hinges
+                        .iter()
+                        .map(|h| h.rest_angle.cos())
+                        .collect::<Vec<_>>(),
+                    [nh, 1],
+                ),
+                opts.clone(),
+            ),
+            hinge_rest_sin: Tensor::from_data(
+                TensorData::new(
+                    self.hinges
+                        .iter()
+                        .map(|h| h.rest_angle.sin())
+                        .collect::<Vec<_>>(),
                     [nh, 1],
                 ),
                 opts.clone(),
@@ -254,8 +267,9 @@ pub struct GarmentTensors {
     pub hinge_edge: [Tensor<1, Int>; 2],
     /// Hinge faces `f0`, `f1`, `[H]` each.
     pub hinge_faces: [Tensor<1, Int>; 2],
-    /// Rest dihedral angles, `[H, 1]`.
-    pub hinge_rest_angle: Tensor<2>,
+    /// `cos θ₀` and `sin θ₀` of the rest dihedral angles, `[H, 1]` each.
+    pub hinge_rest_cos: Tensor<2>,
+    pub hinge_rest_sin: Tensor<2>,
     /// `A0 + A1` (rest areas of the two hinge faces), `[H, 1]`.
     pub hinge_area: Tensor<2>,
     /// Number of garment vertices.

@@ -26,6 +26,13 @@ pub fn face_normals(garment: &GarmentTensors, x: &Tensor<2>) -> Tensor<2> {
 /// Current dihedral angles `θ = atan2(ê·(n0×n1), n0·n1)` of every hinge, `[H, 1]`, and the squared
 /// current edge lengths `l²`, `[H, 1]`.
 pub fn dihedral_angles(garment: &GarmentTensors, x: &Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+    let (sin, cos, l2) = dihedral_sin_cos(garment, x);
+    (sin.atan2(cos), l2)
+}
+
+/// `(ê·(n0×n1), n0·n1, l²)` per hinge: sine and cosine of the dihedral angle and the squared
+/// current edge length, `[H, 1]` each.
+fn dihedral_sin_cos(garment: &GarmentTensors, x: &Tensor<2>) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
     let normals = face_normals(garment, x);
     let n0 = rows(&normals, &garment.hinge_faces[0]);
     let n1 = rows(&normals, &garment.hinge_faces[1]);
@@ -34,13 +41,15 @@ pub fn dihedral_angles(garment: &GarmentTensors, x: &Tensor<2>) -> (Tensor<2>, T
     let e_hat = e / l2.clone().sqrt();
     let sin = dot_rows(&e_hat, &n0.clone().cross(n1.clone(), 1));
     let cos = dot_rows(&n0, &n1);
-    (sin.atan2(cos), l2)
+    (sin, cos, l2)
 }
 
 /// Bending energy `E = Σ_hinges k · l² / (4 (A0 + A1)) · (θ − θ₀)² / 2` with `l` the **current**
 /// edge length and `A0, A1` the rest areas of the two faces (exactly HOOD's scale), `θ₀` per
-/// [`BendingRest`]. The difference `θ − θ₀` is not wrapped: hinges folded past ±π (a garment
-/// lying flat on itself) are outside this energy's domain. Returns `[1]`; `bending` is `[1]`.
+/// [`BendingRest`]. The difference is taken as the angle of the relative rotation,
+/// `θ − θ₀ = atan2(sin θ cos θ₀ − cos θ sin θ₀, cos θ cos θ₀ + sin θ sin θ₀)`, so it wraps to
+/// (−π, π] instead of jumping by 2π when a hinge folds through ±π; for |θ − θ₀| < π it equals
+/// HOOD's plain difference. Returns `[1]`; `bending` is `[1]`.
 pub fn bending_energy(
     garment: &GarmentTensors,
     x: &Tensor<2>,
@@ -50,10 +59,16 @@ pub fn bending_energy(
     if garment.hinge_count() == 0 {
         return bending.clone().zeros_like();
     }
-    let (theta, l2) = dihedral_angles(garment, x);
+    let (sin, cos, l2) = dihedral_sin_cos(garment, x);
     let dtheta = match rest {
-        BendingRest::RestMesh => theta - garment.hinge_rest_angle.clone(),
-        BendingRest::Flat => theta,
+        BendingRest::RestMesh => {
+            let (c0, s0) = (
+                garment.hinge_rest_cos.clone(),
+                garment.hinge_rest_sin.clone(),
+            );
+            (sin.clone() * c0.clone() - cos.clone() * s0.clone()).atan2(cos * c0 + sin * s0)
+        }
+        BendingRest::Flat => sin.atan2(cos),
     };
     let per_hinge = l2 / (garment.hinge_area.clone() * 4.0) * dtheta.square() * 0.5;
     bending.clone() * per_hinge.sum()
