@@ -224,7 +224,8 @@ impl Default for EvalConfig {
     }
 }
 
-/// Fraction of `points` whose signed distance to the closest point of `body` is below `eps`.
+/// Fraction of `points` whose signed distance to the closest point of `body` is below `eps`
+/// (exact f64 brute force over the faces; [`evaluate`] does the same through a BVH).
 pub fn penetration_fraction(points: &[DVec3], body: BodySurface<'_>, eps: f64) -> f64 {
     if points.is_empty() {
         return 0.0;

@@ -3,8 +3,15 @@
 //!
 //! The incremental potential of one backward-Euler step (HOOD / PICA eq. 5) is
 //! `E(x(t+1)) = E_stretch + E_bend + E_inertia + E_gravity + E_collision + E_friction`;
-//! minimising it over `x(t+1)` is implicit Euler. [`incremental_potential`] evaluates every term.
-//! Units: SI, y up, velocities per frame (m/frame), `dt` in seconds.
+//! minimising it over `x(t+1)` is implicit Euler. [`incremental_potential`] evaluates every term
+//! on tensors (any float dtype, any device); [`potential_and_gradient`] is the one-call f64 host
+//! version with `∂E/∂x(t+1)`. Units: SI, y up, velocities per frame (m/frame), `dt` in seconds.
+//!
+//! Where pica departs from HOOD, deliberately: bending is measured from the rest mesh's dihedral
+//! angles by default ([`BendingRest::Flat`] is HOOD's choice); collision and friction pair each
+//! cloth vertex with the closest point on the body surface instead of the nearest face centroid
+//! ([`contact`]); friction's quirks are resolved as listed in [`friction`]. The collision weight
+//! defaults to HOOD's final ramped value 5·10⁵ with ε = 2 mm ([`CollisionParams`]).
 
 pub mod bending;
 pub mod collision;
