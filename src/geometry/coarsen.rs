@@ -76,15 +76,34 @@ pub fn bfs_distances(adjacency: &Csr, sources: &[u32]) -> Vec<u32> {
 /// [`connected_components`]). Exact: one BFS per vertex, in parallel.
 pub fn graph_centers(adjacency: &Csr) -> Vec<Vec<u32>> {
     let (comp, n_comp) = connected_components(adjacency);
-    let ecc: Vec<u32> = (0..adjacency.rows() as u32)
+    let n = adjacency.rows();
+    // One BFS per vertex with per-thread buffers: `mark[v] == stamp` means visited.
+    let ecc: Vec<u32> = (0..n as u32)
         .into_par_iter()
-        .map(|v| {
-            bfs_distances(adjacency, &[v])
-                .into_iter()
-                .filter(|&d| d != u32::MAX)
-                .max()
-                .unwrap_or(0)
-        })
+        .with_min_len(32)
+        .map_init(
+            || (vec![0u32; n], Vec::with_capacity(n), 0u32),
+            |(mark, queue, stamp), v| {
+                *stamp += 1;
+                queue.clear();
+                queue.push((v, 0u32));
+                mark[v as usize] = *stamp;
+                let mut head = 0;
+                let mut ecc = 0;
+                while head < queue.len() {
+                    let (u, d) = queue[head];
+                    head += 1;
+                    ecc = d;
+                    for &w in adjacency.row(u as usize) {
+                        if mark[w as usize] != *stamp {
+                            mark[w as usize] = *stamp;
+                            queue.push((w, d + 1));
+                        }
+                    }
+                }
+                ecc
+            },
+        )
         .collect();
     let mut best = vec![u32::MAX; n_comp];
     for (v, &e) in ecc.iter().enumerate() {
@@ -127,6 +146,42 @@ fn level_distances(g: &Csr, centres: &[u32], member: &[bool]) -> Vec<u32> {
             }
         }
     }
+}
+
+/// An approximate centre per connected component (component order) from three BFS sweeps:
+/// `a` = farthest from the component's smallest vertex, `b` = farthest from `a`, and the centre
+/// minimises `max(d_a, d_b)` (ties: smallest index). Its eccentricity is within a hop or so of the
+/// true minimum on mesh graphs, at O(E) cost instead of [`graph_centers`]' O(V·E).
+pub fn sweep_centres(adjacency: &Csr) -> Vec<u32> {
+    let (comp, n_comp) = connected_components(adjacency);
+    let mut first = vec![u32::MAX; n_comp];
+    for (v, &c) in comp.iter().enumerate().rev() {
+        first[c as usize] = v as u32;
+    }
+    // Farthest vertex of each component from the given sources (ties: smallest index).
+    let farthest = |d: &[u32]| {
+        let mut best = vec![(0u32, u32::MAX); n_comp];
+        for (v, &dv) in d.iter().enumerate() {
+            let b = &mut best[comp[v] as usize];
+            if dv != u32::MAX && (b.1 == u32::MAX || dv > b.0) {
+                *b = (dv, v as u32);
+            }
+        }
+        best.into_iter().map(|(_, v)| v).collect::<Vec<u32>>()
+    };
+    let a = farthest(&bfs_distances(adjacency, &first));
+    let da = bfs_distances(adjacency, &a);
+    let b = farthest(&da);
+    let db = bfs_distances(adjacency, &b);
+    let mut best = vec![(u32::MAX, u32::MAX); n_comp];
+    for v in 0..adjacency.rows() {
+        let score = da[v].max(db[v]);
+        let slot = &mut best[comp[v] as usize];
+        if score < slot.0 {
+            *slot = (score, v as u32);
+        }
+    }
+    best.into_iter().map(|(_, v)| v).collect()
 }
 
 /// A mutable undirected graph with sorted neighbour lists.
@@ -259,7 +314,7 @@ fn subsample(g: &Csr, d: &[u32]) -> Graph {
         }
         for &a in g.row(i as usize) {
             let da = d[a as usize];
-            if da != u32::MAX && da % 2 == 0 && g3.farther_than_two(a, i) {
+            if da != u32::MAX && da.is_multiple_of(2) && g3.farther_than_two(a, i) {
                 g3.add_edge(a, i);
             }
         }
@@ -312,7 +367,7 @@ pub fn coarsen(adjacency: &Csr, centres: &[u32], n_levels: usize) -> Result<Coar
         let d = level_distances(&g, centres, &member);
         let next = subsample(&g, &d);
         let nodes: Vec<u32> = (0..n as u32)
-            .filter(|&v| d[v as usize] != u32::MAX && d[v as usize] % 2 == 0)
+            .filter(|&v| d[v as usize] != u32::MAX && d[v as usize].is_multiple_of(2))
             .collect();
         member = vec![false; n];
         for &v in &nodes {

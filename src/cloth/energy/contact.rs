@@ -170,7 +170,7 @@ impl Correspondence {
         }
         let queries: Vec<Vec3> = points.iter().map(|p| p.as_vec3()).collect();
         let found = bvh
-            .closest_points(&queries)
+            .closest_points(&queries)?
             .into_iter()
             .zip(points)
             .map(|(c, &p)| {
