@@ -253,17 +253,17 @@ pub fn evaluate(
             ),
         ));
     }
-    if let Some(body) = &seq.body {
-        if body.frames.len() != seq.cloth.len() {
-            return Err(Error::invalid(
-                "body sequence",
-                format!(
-                    "{} body frames for {} cloth frames",
-                    body.frames.len(),
-                    seq.cloth.len()
-                ),
-            ));
-        }
+    if let Some(body) = &seq.body
+        && body.frames.len() != seq.cloth.len()
+    {
+        return Err(Error::invalid(
+            "body sequence",
+            format!(
+                "{} body frames for {} cloth frames",
+                body.frames.len(),
+                seq.cloth.len()
+            ),
+        ));
     }
     let garment = Garment::from_f64(seq.rest.clone(), seq.cloth_faces.clone())?;
     let params = config.params;
