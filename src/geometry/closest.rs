@@ -298,18 +298,21 @@ impl TriangleBvh {
         }
         let mut best_d2 = max_d2;
         let mut best: Option<(usize, Vec3, [f32; 3])> = None;
-        let mut stack = [0u32; 64];
+        // Stack of (node, squared box distance at push time).
+        let mut stack = [(0u32, 0.0f32); 64];
         let mut top = 0usize;
-        if self.nodes[0].distance_squared(p) <= best_d2 {
-            stack[0] = 0;
+        let d_root = self.nodes[0].distance_squared(p);
+        if d_root <= best_d2 {
+            stack[0] = (0, d_root);
             top = 1;
         }
         while top > 0 {
             top -= 1;
-            let node = &self.nodes[stack[top] as usize];
-            if node.distance_squared(p) > best_d2 {
+            let (ni, d_node) = stack[top];
+            if d_node > best_d2 {
                 continue;
             }
+            let node = &self.nodes[ni as usize];
             if node.count > 0 {
                 let start = node.index as usize;
                 for slot in start..start + node.count as usize {
@@ -322,7 +325,7 @@ impl TriangleBvh {
                     }
                 }
             } else {
-                let li = stack[top] as usize + 1;
+                let li = ni as usize + 1;
                 let ri = node.index as usize;
                 let dl = self.nodes[li].distance_squared(p);
                 let dr = self.nodes[ri].distance_squared(p);
@@ -333,11 +336,11 @@ impl TriangleBvh {
                     (ri, dr, li, dl)
                 };
                 if df <= best_d2 {
-                    stack[top] = far as u32;
+                    stack[top] = (far as u32, df);
                     top += 1;
                 }
                 if dn <= best_d2 {
-                    stack[top] = near as u32;
+                    stack[top] = (near as u32, dn);
                     top += 1;
                 }
             }
