@@ -569,7 +569,8 @@ fn csr_matrix_assembles_and_applies() {
     assert_eq!(a.apply(&[1.0, 2.0, 3.0]).unwrap(), vec![6.0, 6.0, -1.0]);
     assert!(a.apply(&[1.0]).is_err());
     assert!(CsrMatrix::from_triplets(2, 2, [(2, 0, 1.0)]).is_err());
-    let c = Csr::from_pairs(3, [(2, 5), (0, 1), (2, 4)]);
+    let c = Csr::from_pairs(3, [(2, 5), (0, 1), (2, 4)]).unwrap();
+    assert!(Csr::from_pairs(2, [(2, 0)]).is_err());
     assert_eq!(c.row(0), &[1]);
     assert!(c.row(1).is_empty());
     assert_eq!(c.row(2), &[5, 4]);
@@ -1196,7 +1197,7 @@ fn tensor_frames_and_normals_match_host() {
     let idx = FaceIndex::new(&m.faces, &dev);
     let pos = points_tensor(&m.positions, &dev);
     let host = face_frames(&m);
-    let t = face_frames_tensor(&pos, &idx);
+    let t = face_frames_tensor(&pos, &idx).unwrap();
     let rot = tensor_vec(t.rotation);
     let len = t.lengths.into_data().try_into_vec_as::<f32>().unwrap();
     let centre = tensor_points(t.centre).unwrap();
@@ -1215,7 +1216,7 @@ fn tensor_frames_and_normals_match_host() {
         assert!((len[2 * f + 1] - h.lengths[1]).abs() < 1e-6);
         assert!((centre[f] - h.centre).length() < 1e-6);
     }
-    let n = tensor_points(face_normals_tensor(&pos, &idx)).unwrap();
+    let n = tensor_points(face_normals_tensor(&pos, &idx).unwrap()).unwrap();
     for (a, b) in n.iter().zip(face_normals(&m)) {
         assert!((*a - b).length() < 1e-5);
     }
@@ -1236,7 +1237,17 @@ fn tensor_frames_and_normals_match_host() {
         &dev,
     );
     let delta = burn::tensor::Tensor::<2>::full([s.len(), 1], 0.01, &dev);
-    let x = tensor_points(anchored_points_tensor(&pos, &idx, faces, bary, Some(delta))).unwrap();
+    let bad = anchored_points_tensor(
+        &pos,
+        &idx,
+        faces.clone(),
+        bary.clone().narrow(1, 0, 2),
+        None,
+    );
+    assert!(bad.is_err());
+    assert!(face_frames_tensor(&pos.clone().narrow(0, 0, 5), &idx).is_err());
+    let x = anchored_points_tensor(&pos, &idx, faces, bary, Some(delta)).unwrap();
+    let x = tensor_points(x).unwrap();
     let host_x = s.positions(&m).unwrap();
     let normals = face_normals(&m);
     for i in 0..s.len() {
@@ -1259,7 +1270,7 @@ fn tensor_frames_gradients_match_finite_differences() {
     let w_rot = Tensor::<3>::from_data(TensorData::new(w_rot, [f, 3, 3]), &dev);
     let w_len = Tensor::<2>::from_data(TensorData::new(w_len, [f, 2]), &dev);
     let loss = |pos: &Tensor<2>| {
-        let t = face_frames_tensor(pos, &idx);
+        let t = face_frames_tensor(pos, &idx).unwrap();
         (t.rotation * w_rot.clone()).sum() + (t.lengths * w_len.clone()).sum()
     };
     let pos = points_tensor(&m.positions, &dev).require_grad();

@@ -229,7 +229,7 @@ impl Graph {
     }
 
     fn to_csr(&self) -> Csr {
-        Csr::from_pairs(
+        Csr::build(
             self.adj.len(),
             self.adj
                 .iter()

@@ -14,8 +14,22 @@ pub struct Csr {
 
 impl Csr {
     /// Builds from `rows` rows given as `(row, value)` pairs; values keep their input order within
-    /// a row (a stable counting sort).
-    pub fn from_pairs(rows: usize, pairs: impl IntoIterator<Item = (u32, u32)> + Clone) -> Self {
+    /// a row (a stable counting sort). Errors on a row index `>= rows`.
+    pub fn from_pairs(
+        rows: usize,
+        pairs: impl IntoIterator<Item = (u32, u32)> + Clone,
+    ) -> Result<Self> {
+        if let Some((r, v)) = pairs.clone().into_iter().find(|&(r, _)| r as usize >= rows) {
+            return Err(Error::invalid(
+                "CSR pair",
+                format!("({r}, {v}) names row {r} of {rows}"),
+            ));
+        }
+        Ok(Self::build(rows, pairs))
+    }
+
+    /// [`Self::from_pairs`] for pairs known to be in range.
+    pub(crate) fn build(rows: usize, pairs: impl IntoIterator<Item = (u32, u32)> + Clone) -> Self {
         let mut counts = vec![0u32; rows + 1];
         for (r, _) in pairs.clone() {
             counts[r as usize + 1] += 1;

@@ -17,6 +17,8 @@ const EPS_SQ: f32 = 1e-20;
 pub struct FaceIndex {
     corner: [Tensor<1, Int>; 3],
     faces: usize,
+    /// `1 + the largest vertex index` (0 without faces): positions need at least this many rows.
+    min_vertices: usize,
 }
 
 impl FaceIndex {
@@ -28,6 +30,12 @@ impl FaceIndex {
         Self {
             corner,
             faces: faces.len(),
+            min_vertices: faces
+                .iter()
+                .flatten()
+                .map(|&v| v as usize + 1)
+                .max()
+                .unwrap_or(0),
         }
     }
 
@@ -35,9 +43,22 @@ impl FaceIndex {
         self.faces
     }
 
-    /// The corner positions `(p1, p2, p3)`, each `[F, 3]`, of `positions` `[V, 3]`.
-    pub fn corners(&self, positions: &Tensor<2>) -> [Tensor<2>; 3] {
-        std::array::from_fn(|k| positions.clone().select(0, self.corner[k].clone()))
+    /// The corner positions `(p1, p2, p3)`, each `[F, 3]`, of `positions` `[V, 3]`; errors when
+    /// `positions` is not `[V, 3]` with every face index below `V`.
+    pub fn corners(&self, positions: &Tensor<2>) -> Result<[Tensor<2>; 3]> {
+        let [v, c] = positions.dims();
+        if c != 3 || v < self.min_vertices {
+            return Err(Error::invalid(
+                "mesh position tensor",
+                format!(
+                    "expected [V ≥ {}, 3] for these faces, got [{v}, {c}]",
+                    self.min_vertices
+                ),
+            ));
+        }
+        Ok(std::array::from_fn(|k| {
+            positions.clone().select(0, self.corner[k].clone())
+        }))
     }
 }
 
@@ -72,9 +93,9 @@ fn normalize_rows(v: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
 }
 
 /// Unit face normals `n = (p2 − p1) × (p3 − p1) / |…|`, `[F, 3]`.
-pub fn face_normals_tensor(positions: &Tensor<2>, index: &FaceIndex) -> Tensor<2> {
-    let [p1, p2, p3] = index.corners(positions);
-    normalize_rows((p2 - p1.clone()).cross(p3 - p1, 1)).0
+pub fn face_normals_tensor(positions: &Tensor<2>, index: &FaceIndex) -> Result<Tensor<2>> {
+    let [p1, p2, p3] = index.corners(positions)?;
+    Ok(normalize_rows((p2 - p1.clone()).cross(p3 - p1, 1)).0)
 }
 
 /// GaMeS frames on tensors.
@@ -92,37 +113,54 @@ pub struct FrameTensors {
 }
 
 /// GaMeS face frames (see [`FaceFrame`](super::FaceFrame)), differentiable in `positions`.
-pub fn face_frames_tensor(positions: &Tensor<2>, index: &FaceIndex) -> FrameTensors {
-    let [p1, p2, p3] = index.corners(positions);
+pub fn face_frames_tensor(positions: &Tensor<2>, index: &FaceIndex) -> Result<FrameTensors> {
+    let [p1, p2, p3] = index.corners(positions)?;
     let centre = (p1.clone() + p2.clone() + p3.clone()).div_scalar(3.0);
     let (r1, _) = normalize_rows((p2.clone() - p1.clone()).cross(p3 - p1.clone(), 1));
     let (r2, l1) = normalize_rows(p1 - centre.clone());
     let (_, l2) = normalize_rows(p2 - centre.clone());
     let r3 = r1.clone().cross(r2.clone(), 1);
-    FrameTensors {
+    Ok(FrameTensors {
         rotation: Tensor::stack(vec![r1.clone(), r2, r3], 2),
         centre,
         lengths: Tensor::cat(vec![l1, l2], 1),
         normal: r1,
-    }
+    })
 }
 
 /// Mesh-anchored points `x = Σ_j b_j p_j + δ n` (PICA eq. 1): `faces` `[N]` face ids, `bary`
 /// `[N, 3]`, `offset` `[N, 1]` normal offsets δ (or none), on the mesh `positions` `[V, 3]`.
+/// Errors on mismatched shapes (face ids are not range-checked on the device; build them from
+/// [`FaceSamples`](super::FaceSamples) of the same mesh).
 pub fn anchored_points_tensor(
     positions: &Tensor<2>,
     index: &FaceIndex,
     faces: Tensor<1, Int>,
     bary: Tensor<2>,
     offset: Option<Tensor<2>>,
-) -> Tensor<2> {
-    let [p1, p2, p3] = index.corners(positions);
+) -> Result<Tensor<2>> {
+    let [p1, p2, p3] = index.corners(positions)?;
+    let [n] = faces.dims();
+    let shape_err = |what: &str, got: Vec<usize>, want: [usize; 2]| {
+        Error::invalid(
+            "anchored points",
+            format!("{what} must be {want:?}, got {got:?}"),
+        )
+    };
+    if bary.dims() != [n, 3] {
+        return Err(shape_err("barycentrics", bary.dims().to_vec(), [n, 3]));
+    }
+    if let Some(o) = &offset
+        && o.dims() != [n, 1]
+    {
+        return Err(shape_err("offsets", o.dims().to_vec(), [n, 1]));
+    }
     let pick = |t: Tensor<2>| t.select(0, faces.clone());
     let b = |k: usize| bary.clone().narrow(1, k, 1);
     let mut x = pick(p1.clone()) * b(0) + pick(p2.clone()) * b(1) + pick(p3.clone()) * b(2);
     if let Some(delta) = offset {
-        let n = normalize_rows((p2 - p1.clone()).cross(p3 - p1, 1)).0;
-        x = x + pick(n) * delta;
+        let normal = normalize_rows((p2 - p1.clone()).cross(p3 - p1, 1)).0;
+        x = x + pick(normal) * delta;
     }
-    x
+    Ok(x)
 }

@@ -57,7 +57,7 @@ pub fn edges_to_adjacency(n: usize, edges: &[Edge]) -> Csr {
     let mut pairs: Vec<(u32, u32)> = edges.iter().flat_map(|&[a, b]| [(a, b), (b, a)]).collect();
     pairs.sort_unstable();
     pairs.dedup();
-    Csr::from_pairs(n, pairs.iter().copied())
+    Csr::build(n, pairs.iter().copied())
 }
 
 /// Vertex → incident faces, ascending face order per vertex.
@@ -70,7 +70,7 @@ pub fn vertex_face_adjacency(mesh: &Mesh) -> Csr {
             .filter(|&(_, keep)| keep)
             .map(move |(v, _)| (v, f as u32))
     });
-    Csr::from_pairs(mesh.vertex_count(), pairs)
+    Csr::build(mesh.vertex_count(), pairs)
 }
 
 /// Each edge with its incident faces (ascending face order) and, per face, the opposite corner.
@@ -104,8 +104,8 @@ impl EdgeFaces {
             }
             rows.push((edges.len() - 1) as u32);
         }
-        let faces = Csr::from_pairs(edges.len(), rows.iter().zip(&inc).map(|(&r, i)| (r, i.1)));
-        let opposite = Csr::from_pairs(edges.len(), rows.iter().zip(&inc).map(|(&r, i)| (r, i.2)));
+        let faces = Csr::build(edges.len(), rows.iter().zip(&inc).map(|(&r, i)| (r, i.1)));
+        let opposite = Csr::build(edges.len(), rows.iter().zip(&inc).map(|(&r, i)| (r, i.2)));
         Self {
             edges,
             faces,
@@ -154,7 +154,7 @@ pub fn face_adjacency(mesh: &Mesh) -> Csr {
     }
     pairs.sort_unstable();
     pairs.dedup();
-    Csr::from_pairs(mesh.face_count(), pairs.iter().copied())
+    Csr::build(mesh.face_count(), pairs.iter().copied())
 }
 
 /// Boundary edges (exactly one incident face) as directed `[a, b]` in the orientation of that
@@ -188,7 +188,7 @@ pub fn boundary_edges(mesh: &Mesh) -> Vec<Edge> {
 /// close (inconsistent orientation) are returned as open paths.
 pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
     let edges = boundary_edges(mesh);
-    let out = Csr::from_pairs(
+    let out = Csr::build(
         mesh.vertex_count(),
         edges.iter().enumerate().map(|(i, e)| (e[0], i as u32)),
     );
