@@ -1,4 +1,20 @@
 //! Triangle meshes and the geometric queries every other layer needs.
+//!
+//! * [`Mesh`]: f32 positions, u32 triangles; [`read_obj`] / [`write_obj`] keep vertex order,
+//!   groups ([`ObjMesh::face_groups`]) and UVs.
+//! * Per face / vertex: [`face_normals`], [`face_areas`], [`vertex_normals`] (area-weighted),
+//!   GaMeS [`face_frames`]; differentiable tensor versions in [`face_frames_tensor`],
+//!   [`face_normals_tensor`], [`anchored_points_tensor`].
+//! * Connectivity: [`unique_edges`], [`vertex_vertex_adjacency`], [`vertex_face_adjacency`],
+//!   [`face_adjacency`] (all [`Csr`]), [`hinges`] for bending, [`boundary_edges`],
+//!   [`boundary_loops`], [`connected_components`].
+//! * Operators: [`uniform_laplacian`], [`cotangent_laplacian`], [`graph_laplacian`] as
+//!   [`CsrMatrix`], with [`vertex_areas`] / [`vertex_areas_mixed`].
+//! * Sampling: [`spread_layout`] (k = 1..=16 fixed points per face), [`sample_faces`].
+//! * Queries: [`PointTree`] (kd-tree nearest vertex), [`TriangleBvh`] (exact closest point on a
+//!   mesh, batch + refit).
+//! * HOOD long-range edges: [`coarsen`] with [`graph_centers`] / [`default_centres`] /
+//!   [`sweep_centres`].
 
 mod closest;
 mod coarsen;
