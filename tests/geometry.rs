@@ -320,7 +320,19 @@ fn bvh_matches_brute_force_on_random_meshes() {
                 .collect();
             Mesh::new(pos, faces).unwrap()
         } else {
-            random_mesh(&mut rng, n_faces)
+            // Add zero-area faces (a collinear one and a point) to exercise the fallback.
+            let m = random_mesh(&mut rng, n_faces);
+            let mut pos = m.positions.clone();
+            let mut faces = m.faces.clone();
+            let b = pos.len() as u32;
+            pos.extend([
+                Vec3::new(0.2, 1.4, 0.1),
+                Vec3::new(0.4, 1.4, 0.1),
+                Vec3::new(0.9, 1.4, 0.1),
+            ]);
+            pos.extend([Vec3::new(-1.3, 0.2, 0.5); 3]);
+            faces.extend([[b, b + 1, b + 2], [b + 3, b + 4, b + 5]]);
+            Mesh::new(pos, faces).unwrap()
         };
         let bvh = TriangleBvh::new(&m).unwrap();
         let queries: Vec<Vec3> = (0..400)
@@ -1359,4 +1371,67 @@ fn obj_accepts_common_variants() {
     let mut bad = ObjMesh::from_mesh(uv_sphere(3, 4, 1.0));
     bad.face_groups.pop();
     assert!(obj_string(&bad).is_err());
+}
+
+/// A unit cube; square `q` is split along one diagonal or the other by bit `q` of `split`.
+fn cube(split: u8) -> Mesh {
+    let pos: Vec<Vec3> = (0..8)
+        .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32))
+        .collect();
+    // Quads with outward CCW order.
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let mut faces = Vec::new();
+    for (qi, [a, b, c, d]) in quads.into_iter().enumerate() {
+        if split >> qi & 1 == 0 {
+            faces.extend([[a, b, c], [a, c, d]]);
+        } else {
+            faces.extend([[a, b, d], [b, c, d]]);
+        }
+    }
+    Mesh::new(pos, faces).unwrap()
+}
+
+#[test]
+fn angle_weighted_normals_ignore_the_triangulation() {
+    let masks = [0u8, 0b010101, 0b000111, 0b111111, 0b100110];
+    for split in masks {
+        let m = cube(split);
+        let n = vertex_normals_angle_weighted(&m);
+        for (p, n) in m.positions.iter().zip(&n) {
+            let want = (*p - Vec3::splat(0.5)).normalize();
+            assert!(
+                (*n - want).length() < 1e-5,
+                "split {split:b}: {n} vs {want} at {p}"
+            );
+        }
+    }
+    // Area weighting does depend on it: some cube corner is off the diagonal direction.
+    let off = masks.iter().any(|&split| {
+        let m = cube(split);
+        m.positions
+            .iter()
+            .zip(vertex_normals(&m))
+            .any(|(p, n)| (n - (*p - Vec3::splat(0.5)).normalize()).length() > 1e-3)
+    });
+    assert!(off);
+}
+
+#[test]
+fn radius_batch_matches_single_queries() {
+    let m = uv_sphere(10, 20, 1.0);
+    let tree = PointTree::new(&m.positions).unwrap();
+    let queries: Vec<Vec3> = m.positions.iter().map(|p| *p * 1.05).collect();
+    let batch = tree.within_batch(&queries, 0.3).unwrap();
+    for (q, b) in queries.iter().zip(&batch) {
+        assert_eq!(*b, tree.within(*q, 0.3));
+        assert!(!b.is_empty() && b.iter().all(|n| n.distance <= 0.3));
+    }
+    assert!(tree.within_batch(&[Vec3::NAN], 0.3).is_err());
 }

@@ -43,7 +43,10 @@ pub use laplacian::{
 };
 pub use mesh::Mesh;
 pub use nearest::{Neighbour, PointTree};
-pub use normals::{face_areas, face_cross, face_normals, surface_area, vertex_normals};
+pub use normals::{
+    face_areas, face_cross, face_normals, surface_area, vertex_normals,
+    vertex_normals_angle_weighted,
+};
 pub use obj::{ObjMesh, ObjUvs, obj_string, parse_obj, read_obj, write_mesh_obj, write_obj};
 pub use sampling::{
     BaryLayout, DEFAULT_POINTS_PER_FACE, FaceSamples, MAX_LAYOUT_POINTS, sample_faces,

@@ -121,4 +121,20 @@ impl PointTree {
             .map(|&q| self.nearest(q).expect("finite query"))
             .collect())
     }
+
+    /// [`Self::within`] for many queries in parallel (e.g. HOOD's body edges: every body vertex
+    /// within a radius of each cloth vertex); errors naming the first non-finite query.
+    pub fn within_batch(&self, queries: &[Vec3], radius: f32) -> Result<Vec<Vec<Neighbour>>> {
+        if let Some(i) = queries.iter().position(|q| !q.is_finite()) {
+            return Err(Error::invalid(
+                "radius queries",
+                format!("query {i} is not finite: {}", queries[i]),
+            ));
+        }
+        Ok(queries
+            .par_iter()
+            .with_min_len(64)
+            .map(|&q| self.within(q, radius))
+            .collect())
+    }
 }
