@@ -1435,3 +1435,31 @@ fn radius_batch_matches_single_queries() {
     }
     assert!(tree.within_batch(&[Vec3::NAN], 0.3).is_err());
 }
+
+#[test]
+fn bowtie_boundary_edges_each_lie_on_one_loop() {
+    // Two triangles sharing only vertex 2, plus a third sharing only vertex 0 with the first.
+    let m = Mesh::new(
+        vec![
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::new(0.5, 1.0, 0.0),
+            Vec3::new(0.0, 2.0, 0.0),
+            Vec3::new(1.0, 2.0, 0.0),
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::new(0.0, -1.0, 0.0),
+        ],
+        vec![[0, 1, 2], [2, 4, 3], [0, 5, 6]],
+    )
+    .unwrap();
+    let loops = boundary_loops(&m);
+    let mut seen: Vec<[u32; 2]> = loops
+        .iter()
+        .flat_map(|l| (0..l.len()).map(move |i| [l[i], l[(i + 1) % l.len()]]))
+        .collect();
+    seen.sort_unstable();
+    let mut want = boundary_edges(&m);
+    want.sort_unstable();
+    assert_eq!(seen, want);
+    assert_eq!(loops.iter().map(Vec::len).sum::<usize>(), 9);
+}

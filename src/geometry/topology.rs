@@ -183,8 +183,9 @@ pub fn boundary_edges(mesh: &Mesh) -> Vec<Edge> {
 
 /// Boundary loops: closed chains of boundary vertices, each following the faces' orientation
 /// (`loop[i] → loop[i+1]` is a boundary edge). Each loop starts at its smallest vertex; loops are
-/// ordered by that vertex. Where several loops touch one vertex, the chains are cut at the
-/// first unused outgoing edge, so every boundary edge lies on exactly one loop. Chains that do not
+/// ordered by that vertex. Where loops touch at a vertex (a bowtie), a walk closes as soon as it
+/// returns to its start and otherwise continues along the first unused outgoing edge, so such a
+/// vertex may appear twice in one loop; every boundary edge lies on exactly one loop. Chains that do not
 /// close (inconsistent orientation) are returned as open paths.
 pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
     let edges = boundary_edges(mesh);
