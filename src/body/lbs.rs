@@ -4,7 +4,7 @@
 
 use super::kinematics::{JointTransforms, rigid_transforms};
 use super::model::BodyModel;
-use super::params::{BodyParams, fit_len};
+use super::params::{BodyParams, BodySequence, fit_len};
 use super::rotation::rodrigues;
 use crate::{Error, Result};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -156,6 +156,17 @@ impl PoseBatch {
         })
     }
 
+    /// Frames `frames` of `seq` (already fitted to the model with [`BodySequence::for_model`]);
+    /// an out-of-range frame is an error naming the sequence's file.
+    pub fn from_sequence(
+        seq: &BodySequence,
+        frames: std::ops::Range<usize>,
+        body: &BodyTensors,
+    ) -> Result<Self> {
+        let params = frames.map(|t| seq.frame(t)).collect::<Result<Vec<_>>>()?;
+        PoseBatch::from_params(&params, body)
+    }
+
     /// B frames of the rest pose (zero shape, expression and translation).
     pub fn rest(batch: usize, body: &BodyTensors) -> Self {
         let device = body.device();
@@ -214,7 +225,11 @@ fn skin_points(a: &Tensor<4>, weights: Tensor<2>, points: Tensor<3>) -> Tensor<3
         .reshape([b, n, 3, 4]); // (B, N, 3, 4)
     let rot = t.clone().narrow(3, 0, 3);
     let trans = t.narrow(3, 3, 1).reshape([b, n, 3]);
-    rot.matmul(points.unsqueeze_dim::<4>(3)).reshape([b, n, 3]) + trans
+    // R·x as a broadcast product and a sum: far faster than N tiny 3×3 matmuls on CPU.
+    (rot * points.unsqueeze_dim::<4>(2))
+        .sum_dim(3)
+        .reshape([b, n, 3])
+        + trans
 }
 
 fn check_dims(what: &str, dims: &[usize], expected: &[usize]) -> Result<()> {

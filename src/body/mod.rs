@@ -5,12 +5,13 @@
 pub mod amass;
 pub mod kinematics;
 pub mod lbs;
+pub mod makehuman;
 mod model;
 pub mod motion;
 pub mod motion_file;
-pub mod obj;
 pub mod params;
 pub mod rotation;
+mod sequence_file;
 pub mod smpl_params;
 
 pub use amass::{AmassMotion, TARGET_FPS};

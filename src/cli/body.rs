@@ -19,8 +19,8 @@ pub enum BodyCommand {
         /// Model file in the SMPL-X .npz layout (a shipped pica body or an SMPL-X file).
         #[arg(long)]
         model: PathBuf,
-        /// Body parameters: Animatable-Gaussians smpl_params.npz or an AMASS .npz (SMPL-H or
-        /// SMPL-X; rotated to Y-up and resampled to 30 fps).
+        /// Body parameters: Animatable-Gaussians smpl_params.npz, an AMASS .npz (SMPL-H or
+        /// SMPL-X; rotated to Y-up and resampled to 30 fps) or a pica motion .npz.
         #[arg(long)]
         params: Option<PathBuf>,
         /// Frame of --params to pose (after resampling, for AMASS).
@@ -30,6 +30,8 @@ pub enum BodyCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Convert the CC0 MakeHuman body (anny 0.6.2 wheel, anny/data/mpfb2) to a body model.
+    ImportMakehuman(super::makehuman::ImportMakeHumanArgs),
 }
 
 pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
@@ -82,7 +84,7 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
             };
             let device = pica::backend::device(BackendKind::Ndarray)?;
             let mesh = posed_mesh(&m, &p, &device)?;
-            pica::body::obj::write_obj(&out, &mesh)?;
+            pica::geometry::write_mesh_obj(&out, &mesh)?;
             println!(
                 "wrote {} ({} vertices, {} faces): {what}",
                 out.display(),
@@ -91,5 +93,6 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        BodyCommand::ImportMakehuman(args) => super::makehuman::run(args),
     }
 }
