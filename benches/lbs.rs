@@ -9,7 +9,7 @@
 
 use burn::tensor::{Device, Tensor};
 use ndarray::{Array2, Array3};
-use pica::body::{BodyModel, BodyTensors, PoseBatch, lbs};
+use pica::body::{BodyModel, BodyTensors, PoseBatch, kinematics, lbs};
 use std::time::Instant;
 
 fn lcg(seed: &mut u64) -> f32 {
@@ -19,8 +19,22 @@ fn lcg(seed: &mut u64) -> f32 {
     (*seed >> 40) as f32 / (1u64 << 24) as f32 - 0.5
 }
 
-fn smplx_sized_model() -> BodyModel {
-    let (v, j) = (10_475, 55);
+/// The SMPL-X kinematic tree: body 22, jaw and eyes on the head, 15 joints per hand.
+fn smplx_parents() -> Vec<i32> {
+    let mut p = vec![
+        -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 15, 15, 15,
+    ];
+    for (wrist, first) in [(20, 25), (21, 40)] {
+        for finger in 0..5 {
+            let base = first + 3 * finger;
+            p.extend([wrist, base, base + 1]);
+        }
+    }
+    p
+}
+
+fn random_model(v: usize) -> BodyModel {
+    let j = 55;
     let mut s = 7u64;
     let parents: Vec<i32> = (0..j as i32)
         .map(|k| if k == 0 { -1 } else { (k - 1) / 2 })
@@ -73,7 +87,7 @@ fn time<F: FnMut()>(reps: usize, mut f: F) -> f64 {
 
 fn main() {
     let device = Device::ndarray();
-    let model = smplx_sized_model();
+    let model = random_model(10_475);
     let body = BodyTensors::new(&model, &device);
     let b = 30;
     let batch = random_batch(&body, b, &device);
@@ -109,5 +123,40 @@ fn main() {
     println!(
         "  batching speed-up vs {b} single-frame calls: {:.2}x",
         t_single * b as f64 / t_batched
+    );
+
+    // A small body (the shipped test-size MakeHuman body has ~1.5k vertices), one frame,
+    // forward + backward, as a training loop calls it; and the kinematic chain alone.
+    let small = random_model(1_500);
+    let body_s = BodyTensors::new(&small, &ad);
+    let mut one_ad = random_batch(&body_s, 1, &ad);
+    one_ad.pose = one_ad.pose.require_grad();
+    let t_small = time(10, || {
+        let out = lbs(&body_s, &one_ad).unwrap();
+        let g = out.vertices.sum().backward();
+        let _ = one_ad.pose.grad(&g).unwrap().into_data();
+    });
+    let joints = Tensor::<3>::random([1, 55, 3], burn::tensor::Distribution::Default, &ad);
+    let chain = |by_depth: bool| {
+        let rot =
+            pica::body::rodrigues(one_ad.pose.clone().reshape([55, 3])).reshape([1, 55, 3, 3]);
+        let local = kinematics::local_transforms(rot, joints.clone(), body_s.parents());
+        let g = if by_depth {
+            kinematics::world_transforms_by_depth(local, body_s.parents())
+        } else {
+            kinematics::world_transforms_per_joint(local, body_s.parents())
+        };
+        let grads = g.sum().backward();
+        let _ = one_ad.pose.grad(&grads).unwrap().into_data();
+    };
+    let t_chain = time(10, || chain(true));
+    let t_chain_seq = time(10, || chain(false));
+    println!("lbs, V=1500 J=55, 1 frame, autodiff");
+    println!("  fwd+bwd (pose)           {:8.2} ms", 1e3 * t_small);
+    println!(
+        "  kinematic chain fwd+bwd  {:8.2} ms by depth, {:.2} ms per joint (baseline): {:.1}x",
+        1e3 * t_chain,
+        1e3 * t_chain_seq,
+        t_chain_seq / t_chain
     );
 }

@@ -237,6 +237,26 @@ fn kinematic_chain_matches_hand_computed_transforms() {
 }
 
 #[test]
+fn depth_batched_chain_equals_the_per_joint_loop() {
+    use pica::body::kinematics::{local_transforms, world_transforms_per_joint};
+    let device = dev();
+    for name in ["tiny_smplx", "tiny_custom"] {
+        let model = BodyModel::load_npz(fixture(&format!("{name}.npz"))).unwrap();
+        let c = load_cases(&format!("{name}_cases.npz"));
+        let [b, j] = [c.pose.shape()[0], c.pose.shape()[1]];
+        let rot: Tensor<4> = tensor(&c.rot_mats, &device);
+        let joints = Tensor::<3>::random([b, j, 3], burn::tensor::Distribution::Default, &device);
+        let local = local_transforms(rot, joints, &model.parents);
+        let a = vec_of(pica::body::world_transforms_by_depth(
+            local.clone(),
+            &model.parents,
+        ));
+        let s = vec_of(world_transforms_per_joint(local, &model.parents));
+        assert!(max_abs_diff(&a, s) < 1e-5, "{name}");
+    }
+}
+
+#[test]
 fn rest_pose_returns_the_template() {
     let model = BodyModel::load_npz(fixture("tiny_smplx.npz")).unwrap();
     let device = dev();

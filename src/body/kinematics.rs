@@ -28,6 +28,85 @@ fn homogeneous(rot: Tensor<4>, t: Tensor<3>) -> Tensor<4> {
     Tensor::cat(vec![top, bottom], 2)
 }
 
+fn index_tensor(idx: &[usize], device: &burn::tensor::Device) -> Tensor<1, burn::tensor::Int> {
+    let v: Vec<i64> = idx.iter().map(|&i| i as i64).collect();
+    Tensor::from_data(burn::tensor::TensorData::new(v, [idx.len()]), device)
+}
+
+/// `G_k = G_parent(k) · L_k` for all joints (`local` (B, J, 4, 4), `parents[k] < k`), evaluated one tree depth at a time: every joint
+/// of depth d gets its parent's transform (depth d − 1) in one batched matmul, so the graph has
+/// one step per level (about 10 for SMPL-X) instead of one per joint (55).
+pub fn world_transforms_by_depth(local: Tensor<4>, parents: &[i32]) -> Tensor<4> {
+    let device = &local.device();
+    let j = parents.len();
+    let mut depth = vec![0usize; j];
+    for k in 1..j {
+        depth[k] = depth[parents[k] as usize] + 1;
+    }
+    let max_depth = depth.iter().copied().max().unwrap_or(0);
+    let mut levels: Vec<Vec<usize>> = vec![Vec::new(); max_depth + 1];
+    let mut slot = vec![0usize; j]; // position of joint k inside its level
+    for k in 0..j {
+        slot[k] = levels[depth[k]].len();
+        levels[depth[k]].push(k);
+    }
+    let mut world_levels: Vec<Tensor<4>> = Vec::with_capacity(levels.len());
+    world_levels.push(local.clone().select(1, index_tensor(&levels[0], device)));
+    for d in 1..levels.len() {
+        let parent_slots: Vec<usize> = levels[d]
+            .iter()
+            .map(|&k| slot[parents[k] as usize])
+            .collect();
+        let parent_g = world_levels[d - 1]
+            .clone()
+            .select(1, index_tensor(&parent_slots, device));
+        let local_d = local.clone().select(1, index_tensor(&levels[d], device));
+        world_levels.push(parent_g.matmul(local_d));
+    }
+    // Back from level-major to joint order.
+    let level_major: Vec<usize> = levels.iter().flatten().copied().collect();
+    let mut inverse = vec![0usize; j];
+    for (pos, &k) in level_major.iter().enumerate() {
+        inverse[k] = pos;
+    }
+    Tensor::cat(world_levels, 1).select(1, index_tensor(&inverse, device))
+}
+
+/// The same chain as [`rigid_transforms`]'s, one matmul per joint in joint order (the loop in
+/// smplx). Kept as the reference for tests and the baseline of `benches/lbs.rs`.
+pub fn world_transforms_per_joint(local: Tensor<4>, parents: &[i32]) -> Tensor<4> {
+    let j = parents.len();
+    let mut chain: Vec<Tensor<4>> = Vec::with_capacity(j);
+    chain.push(local.clone().narrow(1, 0, 1));
+    for (k, &p) in parents.iter().enumerate().skip(1) {
+        let g = chain[p as usize]
+            .clone()
+            .matmul(local.clone().narrow(1, k, 1));
+        chain.push(g);
+    }
+    Tensor::cat(chain, 1)
+}
+
+/// Homogeneous local transforms `[R_k | J_k − J_parent(k)]` (B, J, 4, 4) of the chain.
+pub fn local_transforms(rot: Tensor<4>, joints: Tensor<3>, parents: &[i32]) -> Tensor<4> {
+    let [_, j, _] = joints.dims();
+    let device = joints.device();
+    let rel = if j > 1 {
+        let idx: Vec<usize> = parents[1..].iter().map(|&p| p as usize).collect();
+        let parent_joints = joints.clone().select(1, index_tensor(&idx, &device));
+        Tensor::cat(
+            vec![
+                joints.clone().narrow(1, 0, 1),
+                joints.narrow(1, 1, j - 1) - parent_joints,
+            ],
+            1,
+        )
+    } else {
+        joints
+    };
+    homogeneous(rot, rel)
+}
+
 /// Runs the kinematic chain (paper-independent; smplx `batch_rigid_transform`).
 ///
 /// `rot` (B, J, 3, 3) are the per-joint rotations relative to the parent, `joints` (B, J, 3)
@@ -35,34 +114,8 @@ fn homogeneous(rot: Tensor<4>, t: Tensor<3>) -> Tensor<4> {
 pub fn rigid_transforms(rot: Tensor<4>, joints: Tensor<3>, parents: &[i32]) -> JointTransforms {
     let [b, j, _] = joints.dims();
     debug_assert_eq!(parents.len(), j);
-    let device = joints.device();
-    // Rest offsets to the parent: J_k − J_parent(k) (the root keeps J_0).
-    let rel = if j > 1 {
-        let idx: Vec<i64> = parents[1..].iter().map(|&p| p as i64).collect();
-        let idx = Tensor::<1, burn::tensor::Int>::from_data(
-            burn::tensor::TensorData::new(idx, [j - 1]),
-            &device,
-        );
-        let parent_joints = joints.clone().select(1, idx);
-        Tensor::cat(
-            vec![
-                joints.clone().narrow(1, 0, 1),
-                joints.clone().narrow(1, 1, j - 1) - parent_joints,
-            ],
-            1,
-        )
-    } else {
-        joints.clone()
-    };
-    let local = homogeneous(rot, rel); // (B, J, 4, 4)
-    let mut chain: Vec<Tensor<4>> = Vec::with_capacity(j);
-    chain.push(local.clone().narrow(1, 0, 1));
-    for (k, &p) in parents.iter().enumerate().skip(1) {
-        let p = p as usize;
-        let g = chain[p].clone().matmul(local.clone().narrow(1, k, 1));
-        chain.push(g);
-    }
-    let world = Tensor::cat(chain, 1); // (B, J, 4, 4)
+    let local = local_transforms(rot, joints.clone(), parents); // (B, J, 4, 4)
+    let world = world_transforms_by_depth(local, parents); // (B, J, 4, 4)
     let g_rot = world.clone().narrow(2, 0, 3).narrow(3, 0, 3); // (B, J, 3, 3)
     let g_t = world.clone().narrow(2, 0, 3).narrow(3, 3, 1); // (B, J, 3, 1)
     let posed_joints = g_t.clone().reshape([b, j, 3]);

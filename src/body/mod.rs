@@ -14,7 +14,7 @@ mod sequence_file;
 pub mod smpl_params;
 
 pub use amass::{AmassMotion, TARGET_FPS};
-pub use kinematics::{JointTransforms, rigid_transforms};
+pub use kinematics::{JointTransforms, rigid_transforms, world_transforms_by_depth};
 pub use lbs::{BodyTensors, LbsOutput, PoseBatch, lbs, posed_mesh};
 pub use model::BodyModel;
 pub use motion::Resampling;
