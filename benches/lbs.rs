@@ -36,9 +36,7 @@ fn smplx_parents() -> Vec<i32> {
 fn random_model(v: usize) -> BodyModel {
     let j = 55;
     let mut s = 7u64;
-    let parents: Vec<i32> = (0..j as i32)
-        .map(|k| if k == 0 { -1 } else { (k - 1) / 2 })
-        .collect();
+    let parents = smplx_parents();
     let mut weights = Array2::<f32>::zeros((v, j));
     for i in 0..v {
         for k in 0..4 {
