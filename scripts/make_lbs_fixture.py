@@ -18,6 +18,15 @@ Writes (all small, random, no licensed data):
                        directions stored as `expressiondirs`, no posedirs.
   tiny_custom_cases.npz the same case arrays for the custom model.
 
+Second use, an end-to-end check of `pica body pose` on a real AMASS file (user-supplied, never
+committed; e.g. smplx's `transfer_data/support_data/github_data/amass_sample.npz`, SMPL-H 120 fps):
+
+    pica body pose --model tests/fixtures/body/tiny_smplx.npz --params AMASS.npz --frame K --out k.obj
+    python scripts/make_lbs_fixture.py --check-amass AMASS.npz tests/fixtures/body/tiny_smplx.npz k.obj K
+
+recomputes frame K independently (stride to 30 fps, SMPL-H → SMPL-X joints, Rx(-90) with
+trans' = R(trans + J0) - J0, smplx `lbs`) and prints the largest vertex difference.
+
 SMPL-X conventions reproduced around `lbs`: shape components = [betas | expression] against
 [shapedirs | expr_dirs]; full_pose = [global_orient | body | jaw | eyes | hands] (we store it
 directly as (B, J, 3)); `transl` added to vertices and joints after LBS.
@@ -145,7 +154,62 @@ def write(out_dir, name, m, smplx_layout, rng):
           f"|v|max={np.abs(verts).max():.3f}")
 
 
+def axis_angle_to_matrix(a):
+    th = np.linalg.norm(a)
+    if th < 1e-12:
+        return np.eye(3)
+    k = a / th
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(th) * kx + (1 - np.cos(th)) * kx @ kx
+
+
+def matrix_to_axis_angle(m):
+    th = np.arccos(np.clip((np.trace(m) - 1) / 2, -1, 1))
+    if th < 1e-12:
+        return np.zeros(3)
+    w = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]]) / (2 * np.sin(th))
+    return w * th
+
+
+def check_amass(amass_path, model_path, obj_path, k):
+    m = np.load(model_path)
+    d = np.load(amass_path)
+    fps = float(d["mocap_framerate"] if "mocap_framerate" in d.files else d["mocap_frame_rate"])
+    stride = int(round(fps / 30.0))
+    assert abs(fps / 30.0 - stride) < 1e-6, "this check covers integer strides only"
+    p = d["poses"][k * stride]
+    full = np.zeros((55, 3))
+    if p.shape[0] == 156:  # SMPL-H: no jaw/eyes
+        full[:22] = p[:66].reshape(22, 3)
+        full[25:] = p[66:].reshape(30, 3)
+    else:
+        full[:] = p.reshape(55, 3)
+    vt, sd, jr = m["v_template"], m["shapedirs"], m["J_regressor"]
+    n_shape = 10  # tiny_smplx: 10 shape + 10 expression directions
+    betas = np.zeros(sd.shape[2])
+    nb = min(n_shape, d["betas"].shape[0])
+    betas[:nb] = d["betas"][:nb]
+    j0 = jr[0] @ (vt + sd @ betas)
+    r = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], dtype=np.float64)
+    full[0] = matrix_to_axis_angle(r @ axis_angle_to_matrix(full[0]))
+    trans = r @ (d["trans"][k * stride] + j0) - j0
+    nv = vt.shape[0]
+    parents = m["kintree_table"][0].astype(np.int64)
+    parents[0] = -1
+    t = lambda a: torch.tensor(np.asarray(a, dtype=np.float64))
+    posedirs = t(m["posedirs"]).reshape(nv * 3, -1).T
+    v, _ = lbs(t(betas)[None], t(full.reshape(1, -1)), t(vt), t(sd), posedirs, t(jr),
+               torch.tensor(parents), t(m["weights"]))
+    v = v[0].numpy() + trans
+    got = np.array([[float(x) for x in line.split()[1:4]]
+                    for line in open(obj_path) if line.startswith("v ")])
+    print(f"max |pica - reference| = {np.abs(got - v).max():.3e} over {nv} vertices")
+
+
 def main():
+    if len(sys.argv) == 6 and sys.argv[1] == "--check-amass":
+        check_amass(sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]))
+        return
     out_dir = sys.argv[1] if len(sys.argv) > 1 else "tests/fixtures/body"
     os.makedirs(out_dir, exist_ok=True)
     rng = np.random.default_rng(20261213)
