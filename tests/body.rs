@@ -257,6 +257,52 @@ fn depth_batched_chain_equals_the_per_joint_loop() {
 }
 
 #[test]
+fn relative_transforms_carry_the_canonical_pose_to_the_live_pose() {
+    // tiny_custom has no pose correctives, so a vertex skinned by one joint k satisfies
+    // x_live = (A_live,k · A_cano,k⁻¹) x_cano exactly.
+    let mut model = BodyModel::load_npz(fixture("tiny_custom.npz")).unwrap();
+    let j = model.joint_count();
+    for v in 0..model.vertex_count() {
+        let k = v % j;
+        for c in 0..j {
+            model.weights[[v, c]] = if c == k { 1.0 } else { 0.0 };
+        }
+    }
+    let device = dev();
+    let body = BodyTensors::new(&model, &device);
+    let cano = BodyParams {
+        pose: pica::body::Pose::da_pose(j),
+        ..BodyParams::rest(j)
+    };
+    let c = load_cases("tiny_custom_cases.npz");
+    let mut live = BodyParams::rest(j);
+    live.pose.global_orient = [c.pose[[2, 0, 0]], c.pose[[2, 0, 1]], c.pose[[2, 0, 2]]];
+    live.pose.joints = (1..j)
+        .map(|k| [c.pose[[2, k, 0]], c.pose[[2, k, 1]], c.pose[[2, k, 2]]])
+        .collect();
+    let oc = lbs(&body, &PoseBatch::from_params(&[cano], &body).unwrap()).unwrap();
+    let ol = lbs(&body, &PoseBatch::from_params(&[live], &body).unwrap()).unwrap();
+    let rel = vec_of(ol.transforms.relative_to(&oc.transforms)); // (1, J, 4, 4)
+    let xc = vec_of(oc.vertices);
+    let xl = vec_of(ol.vertices);
+    for v in 0..model.vertex_count() {
+        let m = &rel[16 * (v % j)..16 * (v % j) + 16];
+        let p = &xc[3 * v..3 * v + 3];
+        let mapped: Vec<f32> = (0..3)
+            .map(|r| m[4 * r] * p[0] + m[4 * r + 1] * p[1] + m[4 * r + 2] * p[2] + m[4 * r + 3])
+            .collect();
+        assert!(
+            max_abs_diff(&mapped, xl[3 * v..3 * v + 3].iter().copied()) < 1e-5,
+            "vertex {v}"
+        );
+    }
+    // The Da pose really differs from the rest pose at the hips only.
+    let da = pica::body::Pose::da_pose(55);
+    assert!((da.joints[0][2] - 25f32.to_radians()).abs() < 1e-7 && da.joints[1][2] < 0.0);
+    assert!(da.joints[2..].iter().all(|r| *r == [0.0; 3]));
+}
+
+#[test]
 fn rest_pose_returns_the_template() {
     let model = BodyModel::load_npz(fixture("tiny_smplx.npz")).unwrap();
     let device = dev();

@@ -16,6 +16,20 @@ pub struct JointTransforms {
     pub posed_joints: Tensor<3>,
 }
 
+impl JointTransforms {
+    /// Per-joint transforms from another pose of the same body to this one:
+    /// `A_this,k · A_from,k⁻¹` (B, J, 4, 4), e.g. Animatable Gaussians' `cano2live` with `from`
+    /// the canonical (Da-) pose. `A⁻¹ = [Rᵀ | −Rᵀ t]` since every `A_k` is rigid.
+    pub fn relative_to(&self, from: &JointTransforms) -> Tensor<4> {
+        let [b, j, _, _] = from.skinning.dims();
+        let r = from.skinning.clone().narrow(2, 0, 3).narrow(3, 0, 3);
+        let t = from.skinning.clone().narrow(2, 0, 3).narrow(3, 3, 1);
+        let rt = r.swap_dims(2, 3);
+        let inv = homogeneous(rt.clone(), (-rt.matmul(t)).reshape([b, j, 3]));
+        self.skinning.clone().matmul(inv)
+    }
+}
+
 /// Homogeneous 4×4 matrices `[R | t; 0 0 0 1]` from rotations (B, J, 3, 3) and translations
 /// (B, J, 3).
 fn homogeneous(rot: Tensor<4>, t: Tensor<3>) -> Tensor<4> {

@@ -62,6 +62,21 @@ impl Pose {
         }
     }
 
+    /// Animatable Gaussians' canonical "Da" (star) pose for SMPL-X-ordered bodies: the rest
+    /// pose with the left hip (joint 1) at +25° and the right hip (joint 2) at −25° about z
+    /// (research note §1c). Needs J ≥ 3.
+    pub fn da_pose(joint_count: usize) -> Self {
+        let mut p = Pose::rest(joint_count);
+        let a = 25f32.to_radians();
+        if let Some(j) = p.joints.get_mut(0) {
+            j[2] = a;
+        }
+        if let Some(j) = p.joints.get_mut(1) {
+            j[2] = -a;
+        }
+        p
+    }
+
     /// J, counting the root.
     pub fn joint_count(&self) -> usize {
         self.joints.len() + 1
