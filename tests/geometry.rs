@@ -326,7 +326,7 @@ fn bvh_matches_brute_force_on_random_meshes() {
         let queries: Vec<Vec3> = (0..400)
             .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()) * 3.0 - 1.5)
             .collect();
-        let got = bvh.closest_points(&queries);
+        let got = bvh.closest_points(&queries).unwrap();
         for (q, g) in queries.iter().zip(&got) {
             let want = closest_point_brute_force(&m, *q).unwrap();
             assert!(
@@ -364,9 +364,18 @@ fn bvh_refit_tracks_moved_vertices() {
     for _ in 0..300 {
         let q = Vec3::new(rng.random(), rng.random(), rng.random()) * 4.0 - 2.0;
         let want = closest_point_brute_force(&m2, q).unwrap();
-        assert!((bvh.closest_point(q).distance - want.distance).abs() < 1e-5);
+        assert!((bvh.closest_point(q).unwrap().distance - want.distance).abs() < 1e-5);
     }
     assert!(bvh.refit(&m2.positions[1..]).is_err());
+    // Non-finite queries are refused, never answered with a made-up point.
+    assert!(bvh.closest_point(Vec3::NAN).is_none());
+    assert!(bvh.closest_point_within(Vec3::INFINITY, 1.0).is_none());
+    let e = bvh
+        .closest_points(&[Vec3::ZERO, Vec3::new(0.0, f32::NAN, 0.0)])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("query 1"), "{e}");
+    assert!(bvh.closest_points_within(&[Vec3::NAN], 1.0).is_err());
     assert!(TriangleBvh::new(&Mesh::new(vec![Vec3::ZERO], vec![]).unwrap()).is_err());
 }
 
@@ -383,7 +392,7 @@ fn kd_tree_matches_brute_force() {
     let queries: Vec<Vec3> = (0..200)
         .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()) * 1.2 - 0.1)
         .collect();
-    let batch = tree.nearest_batch(&queries);
+    let batch = tree.nearest_batch(&queries).unwrap();
     for (q, got) in queries.iter().zip(&batch) {
         let mut d: Vec<(f32, u32)> = pts
             .iter()
@@ -392,7 +401,7 @@ fn kd_tree_matches_brute_force() {
             .collect();
         d.sort_by(|a, b| a.0.total_cmp(&b.0));
         assert!((got.distance - d[0].0).abs() < 1e-6);
-        assert_eq!(*got, tree.nearest(*q));
+        assert_eq!(Some(*got), tree.nearest(*q));
         let k = tree.nearest_k(*q, 5);
         assert_eq!(k.len(), 5);
         for (n, want) in k.iter().zip(&d) {
@@ -405,6 +414,14 @@ fn kd_tree_matches_brute_force() {
         want.sort_unstable();
         assert_eq!(within, want);
     }
+    assert!(tree.nearest(Vec3::NAN).is_none());
+    assert!(tree.nearest_k(Vec3::NAN, 3).is_empty() && tree.within(Vec3::NAN, 1.0).is_empty());
+    assert!(
+        tree.nearest_batch(&[Vec3::ZERO, Vec3::NAN])
+            .unwrap_err()
+            .to_string()
+            .contains("query 1")
+    );
     assert!(PointTree::new(&[]).is_err());
     assert!(PointTree::new(&[Vec3::NAN]).is_err());
 }
@@ -911,7 +928,7 @@ fn face_samples_lie_on_their_faces() {
             let [a, b, c] = m.triangle(s.face[i] as usize);
             let (q, _) = closest_point_on_triangle(*p, a, b, c);
             assert!(q.distance(*p) < 1e-5);
-            assert!(bvh.closest_point(*p).distance < 1e-5);
+            assert!(bvh.closest_point(*p).unwrap().distance < 1e-5);
         }
     }
     let s = sample_faces(2, BaryLayout::Spread(2)).unwrap();
@@ -973,4 +990,362 @@ fn random_barycentrics_are_seeded_and_uniform() {
         )
         .is_err()
     );
+}
+
+// ---------------------------------------------------------------- BFS-parity coarsening
+
+#[test]
+fn coarsening_matches_the_networkx_reference() {
+    // tests/fixtures/coarse_reference.json is written by scripts/coarse_reference.py, which runs
+    // HOOD's construction with networkx shortest paths per pair.
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/coarse_reference.json"),
+    )
+    .unwrap();
+    let fx: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let n = fx["vertex_count"].as_u64().unwrap() as usize;
+    let faces: Vec<[u32; 3]> = serde_json::from_value(fx["faces"].clone()).unwrap();
+    let m = Mesh::new(vec![Vec3::ZERO; n], faces).unwrap();
+    let adj = vertex_vertex_adjacency(&m);
+    let centers: Vec<Vec<u32>> = serde_json::from_value(fx["centers"].clone()).unwrap();
+    assert_eq!(graph_centers(&adj), centers);
+    let centres = default_centres(&adj);
+    let h = coarsen(&adj, &centres, 3).unwrap();
+    let levels = fx["levels"].as_array().unwrap();
+    assert_eq!(h.levels.len(), levels.len());
+    for (got, want) in h.levels.iter().zip(levels) {
+        let edges: Vec<[u32; 2]> = serde_json::from_value(want["edges"].clone()).unwrap();
+        let nodes: Vec<u32> = serde_json::from_value(want["nodes"].clone()).unwrap();
+        assert_eq!(got.edges, edges);
+        assert_eq!(got.nodes, nodes);
+    }
+    // Centres may be given in any order.
+    let mut rev = centres.clone();
+    rev.reverse();
+    assert_eq!(coarsen(&adj, &rev, 3).unwrap(), h);
+}
+
+fn hop_distances(adj: &Csr, from: u32) -> Vec<u32> {
+    bfs_distances(adj, &[from])
+}
+
+#[test]
+fn coarsening_properties_on_a_grid() {
+    let m = grid(24, 20, 1.0);
+    let adj = vertex_vertex_adjacency(&m);
+    let centres = default_centres(&adj);
+    assert_eq!(centres.len(), 1);
+    let h = coarsen(&adj, &centres, 3).unwrap();
+    let mut prev_nodes: Vec<u32> = (0..m.vertex_count() as u32).collect();
+    let mut prev_adj = adj.clone();
+    for (li, level) in h.levels.iter().enumerate() {
+        let kept: std::collections::HashSet<u32> = level.nodes.iter().copied().collect();
+        // Kept nodes are a subset of the previous level's, roughly half of them.
+        assert!(
+            level
+                .nodes
+                .iter()
+                .all(|v| prev_nodes.binary_search(v).is_ok())
+        );
+        let ratio = level.nodes.len() as f32 / prev_nodes.len() as f32;
+        assert!((0.35..0.65).contains(&ratio), "level {li}: ratio {ratio}");
+        // Every previous-level node is within one hop (in the previous graph) of a kept node.
+        for &v in &prev_nodes {
+            let near =
+                kept.contains(&v) || prev_adj.row(v as usize).iter().any(|w| kept.contains(w));
+            assert!(near, "level {li}: node {v} has no kept neighbour");
+        }
+        // Edges join kept nodes 1 or 2 hops apart in the previous graph, mostly 2.
+        let mut two = 0;
+        for &[a, b] in &level.edges {
+            assert!(kept.contains(&a) && kept.contains(&b));
+            let d = hop_distances(&prev_adj, a)[b as usize];
+            assert!(d == 1 || d == 2, "level {li}: edge {a}-{b} spans {d}");
+            two += (d == 2) as usize;
+        }
+        assert!(
+            two * 2 > level.edges.len(),
+            "level {li}: {two} of {}",
+            level.edges.len()
+        );
+        // The coarse graph stays connected over its kept nodes, and spans 2^(l+1) fine hops at most.
+        let cadj = edges_to_adjacency(m.vertex_count(), &level.edges);
+        let d = hop_distances(&cadj, centres[0]);
+        assert!(
+            level.nodes.iter().all(|&v| d[v as usize] != u32::MAX),
+            "level {li} connected"
+        );
+        for &[a, b] in &level.edges {
+            assert!(hop_distances(&adj, a)[b as usize] <= 2 << li);
+        }
+        prev_nodes = level.nodes.clone();
+        prev_adj = cadj;
+    }
+    // vertex_level is the deepest level touching each vertex.
+    for v in 0..m.vertex_count() as u32 {
+        let deepest = h
+            .levels
+            .iter()
+            .rposition(|l| l.edges.iter().any(|e| e.contains(&v)))
+            .map_or(0, |i| i + 1);
+        assert_eq!(h.vertex_level[v as usize] as usize, deepest);
+    }
+    assert_eq!(h.directed_edges(0).len(), 2 * h.levels[0].edges.len());
+}
+
+#[test]
+fn coarsening_handles_components_independently() {
+    let a = grid(9, 7, 1.0);
+    let b = grid(6, 6, 1.0);
+    let off = a.vertex_count() as u32;
+    let mut pos = a.positions.clone();
+    pos.extend(b.positions.iter().map(|p| *p + Vec3::new(20.0, 0.0, 0.0)));
+    let mut faces = a.faces.clone();
+    faces.extend(b.faces.iter().map(|f| f.map(|v| v + off)));
+    let both = Mesh::new(pos, faces).unwrap();
+    let adj = vertex_vertex_adjacency(&both);
+    let centres = default_centres(&adj);
+    assert_eq!(centres.len(), 2);
+    let h = coarsen(&adj, &centres, 2).unwrap();
+    let ha = coarsen(&vertex_vertex_adjacency(&a), &[centres[0]], 2).unwrap();
+    let hb = coarsen(&vertex_vertex_adjacency(&b), &[centres[1] - off], 2).unwrap();
+    for l in 0..2 {
+        let mut want = ha.levels[l].edges.clone();
+        want.extend(hb.levels[l].edges.iter().map(|e| e.map(|v| v + off)));
+        want.sort_unstable();
+        assert_eq!(h.levels[l].edges, want);
+    }
+    // Wrong centre sets are rejected with a reason.
+    let e = coarsen(&adj, &centres[..1], 2).unwrap_err().to_string();
+    assert!(e.contains("component"), "{e}");
+    assert!(coarsen(&adj, &[centres[0], centres[0] + 1], 2).is_err());
+    assert!(coarsen(&adj, &[centres[0], 10_000], 2).is_err());
+}
+
+#[test]
+fn graph_centres_of_paths() {
+    let path = |n: u32| {
+        let edges: Vec<[u32; 2]> = (0..n - 1).map(|i| [i, i + 1]).collect();
+        edges_to_adjacency(n as usize, &edges)
+    };
+    assert_eq!(graph_centers(&path(5)), vec![vec![2]]);
+    assert_eq!(graph_centers(&path(4)), vec![vec![1, 2]]);
+}
+
+#[test]
+fn sweep_centres_are_near_the_exact_centre() {
+    let path = |n: u32| {
+        let edges: Vec<[u32; 2]> = (0..n - 1).map(|i| [i, i + 1]).collect();
+        edges_to_adjacency(n as usize, &edges)
+    };
+    assert_eq!(sweep_centres(&path(7)), vec![3]);
+    let m = grid(15, 11, 1.0);
+    let adj = vertex_vertex_adjacency(&m);
+    let ecc = |v: u32| bfs_distances(&adj, &[v]).into_iter().max().unwrap();
+    let exact = ecc(default_centres(&adj)[0]);
+    let c = sweep_centres(&adj);
+    assert_eq!(c.len(), 1);
+    assert!(ecc(c[0]) <= exact + 1, "{} vs {exact}", ecc(c[0]));
+}
+
+#[test]
+fn signed_distance_uses_the_interpolated_normal() {
+    let m = uv_sphere(16, 32, 1.0);
+    let bvh = TriangleBvh::new(&m).unwrap();
+    let normals = vertex_normals(&m);
+    for q in [
+        Vec3::new(0.3, 0.2, 0.1),
+        Vec3::new(0.0, 1.3, 0.2),
+        Vec3::new(-0.7, 0.1, 0.75),
+    ] {
+        let cp = bvh.closest_point(q).unwrap();
+        let sd = cp.signed_distance(q, &m.faces, &normals);
+        assert_eq!(sd.signum(), (q.length() - 1.0).signum(), "{q}: {sd}");
+        assert!((sd.abs() - cp.distance).abs() < 1e-7);
+        let n = cp.interpolate(&m.faces, &normals);
+        assert!(n.normalize().dot(cp.point.normalize()) > 0.99);
+    }
+}
+
+// ---------------------------------------------------------------- tensor versions
+
+#[allow(deprecated)]
+fn cpu() -> burn::tensor::Device {
+    burn::tensor::Device::ndarray()
+}
+
+fn tensor_vec(t: burn::tensor::Tensor<3>) -> Vec<f32> {
+    t.into_data().try_into_vec_as::<f32>().unwrap()
+}
+
+fn bumpy_mesh() -> Mesh {
+    let m = icosphere(1, 1.0);
+    let pos = m
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| *p * (1.0 + 0.15 * ((i * 7919) % 13) as f32 / 13.0))
+        .collect();
+    m.with_positions(pos).unwrap()
+}
+
+#[test]
+fn tensor_frames_and_normals_match_host() {
+    let m = bumpy_mesh();
+    let dev = cpu();
+    let idx = FaceIndex::new(&m.faces, &dev);
+    let pos = points_tensor(&m.positions, &dev);
+    let host = face_frames(&m);
+    let t = face_frames_tensor(&pos, &idx);
+    let rot = tensor_vec(t.rotation);
+    let len = t.lengths.into_data().try_into_vec_as::<f32>().unwrap();
+    let centre = tensor_points(t.centre).unwrap();
+    for (f, h) in host.iter().enumerate() {
+        let cols = h.rotation.to_cols_array_2d();
+        for (k, col) in cols.iter().enumerate() {
+            for (i, &x) in col.iter().enumerate() {
+                assert!(
+                    (rot[f * 9 + i * 3 + k] - x).abs() < 1e-5,
+                    "face {f} r{} [{i}]",
+                    k + 1
+                );
+            }
+        }
+        assert!((len[2 * f] - h.lengths[0]).abs() < 1e-6);
+        assert!((len[2 * f + 1] - h.lengths[1]).abs() < 1e-6);
+        assert!((centre[f] - h.centre).length() < 1e-6);
+    }
+    let n = tensor_points(face_normals_tensor(&pos, &idx)).unwrap();
+    for (a, b) in n.iter().zip(face_normals(&m)) {
+        assert!((*a - b).length() < 1e-5);
+    }
+    // Anchored points: barycentric interpolation plus the normal offset.
+    let s = sample_faces(m.face_count(), BaryLayout::Spread(4)).unwrap();
+    let faces = burn::tensor::Tensor::<1, burn::tensor::Int>::from_data(
+        burn::tensor::TensorData::new(
+            s.face.iter().map(|&f| f as i64).collect::<Vec<_>>(),
+            [s.len()],
+        ),
+        &dev,
+    );
+    let bary = burn::tensor::Tensor::<2>::from_data(
+        burn::tensor::TensorData::new(
+            s.bary.iter().flatten().copied().collect::<Vec<f32>>(),
+            [s.len(), 3],
+        ),
+        &dev,
+    );
+    let delta = burn::tensor::Tensor::<2>::full([s.len(), 1], 0.01, &dev);
+    let x = tensor_points(anchored_points_tensor(&pos, &idx, faces, bary, Some(delta))).unwrap();
+    let host_x = s.positions(&m).unwrap();
+    let normals = face_normals(&m);
+    for i in 0..s.len() {
+        let want = host_x[i] + 0.01 * normals[s.face[i] as usize];
+        assert!((x[i] - want).length() < 1e-5);
+    }
+}
+
+#[test]
+fn tensor_frames_gradients_match_finite_differences() {
+    use burn::tensor::{Tensor, TensorData};
+    let m = bumpy_mesh();
+    let dev = cpu().autodiff();
+    let idx = FaceIndex::new(&m.faces, &dev);
+    let f = m.face_count();
+    // Fixed random weights make a scalar loss of every output.
+    let mut rng = StdRng::seed_from_u64(21);
+    let w_rot: Vec<f32> = (0..f * 9).map(|_| rng.random::<f32>() - 0.5).collect();
+    let w_len: Vec<f32> = (0..f * 2).map(|_| rng.random::<f32>() - 0.5).collect();
+    let w_rot = Tensor::<3>::from_data(TensorData::new(w_rot, [f, 3, 3]), &dev);
+    let w_len = Tensor::<2>::from_data(TensorData::new(w_len, [f, 2]), &dev);
+    let loss = |pos: &Tensor<2>| {
+        let t = face_frames_tensor(pos, &idx);
+        (t.rotation * w_rot.clone()).sum() + (t.lengths * w_len.clone()).sum()
+    };
+    let pos = points_tensor(&m.positions, &dev).require_grad();
+    let grads = loss(&pos).backward();
+    let g = pos
+        .grad(&grads)
+        .unwrap()
+        .into_data()
+        .try_into_vec_as::<f32>()
+        .unwrap();
+    let scalar = |p: &[Vec3]| -> f64 {
+        loss(&points_tensor(p, &dev))
+            .into_data()
+            .try_into_vec_as::<f32>()
+            .unwrap()[0] as f64
+    };
+    let h = 1e-3;
+    for v in [0usize, 7, 20, 41] {
+        for k in 0..3 {
+            let mut plus = m.positions.clone();
+            let mut minus = m.positions.clone();
+            plus[v][k] += h;
+            minus[v][k] -= h;
+            let fd = (scalar(&plus) - scalar(&minus)) / (2.0 * h as f64);
+            let an = g[v * 3 + k] as f64;
+            assert!(
+                (fd - an).abs() < 2e-2 * an.abs().max(1.0),
+                "v{v} k{k}: fd {fd} vs {an}"
+            );
+        }
+    }
+}
+
+#[test]
+fn faces_with_repeated_indices_are_ignored_by_topology() {
+    let m = Mesh::new(
+        vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+        vec![[0, 1, 2], [0, 2, 3], [2, 2, 0]],
+    )
+    .unwrap();
+    assert_eq!(
+        unique_edges(&m),
+        vec![[0, 1], [0, 2], [0, 3], [1, 2], [2, 3]]
+    );
+    let h = hinges(&m);
+    assert_eq!(h.len(), 1);
+    assert_eq!(h[0].faces, [0, 1]);
+    assert_eq!(boundary_loops(&m), vec![vec![0, 1, 2, 3]]);
+    assert!(face_adjacency(&m).row(2).is_empty());
+    assert_eq!(vertex_face_adjacency(&m).row(2), &[0, 1, 2]);
+}
+
+#[test]
+fn obj_accepts_common_variants() {
+    // CRLF line ends, `v/vt/vn` and `v//vn` corners, comments after data, `o` then `g` (the
+    // empty `o` group is dropped), vertex colours after xyz, negative texture indices.
+    let text = "o thing\r\ng body # the body\r\nv 0 0 0 1 0 0\r\nv 1 0 0\r\nv 0 1 0\r\nv 1 1 0\r\n\
+                vn 0 0 1\r\nvt 0 0\r\nvt 1 0\r\nvt 0 1\r\n\
+                f 1/1/1 2/2/1 3/3/1\r\ns off\r\nusemtl skin\r\nf 2/-2/1 4/-2/1 3/-1/1\r\n";
+    let o = parse_obj(text, Path::new("variants.obj")).unwrap();
+    assert_eq!(o.groups, vec!["body".to_string()]);
+    assert_eq!(o.mesh.faces, vec![[0, 1, 2], [1, 3, 2]]);
+    assert_eq!(o.uvs.as_ref().unwrap().faces, vec![[0, 1, 2], [1, 1, 2]]);
+    let o = parse_obj(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//1 3//1\n",
+        Path::new("n.obj"),
+    )
+    .unwrap();
+    assert!(o.uvs.is_none());
+    assert_eq!(o.groups, vec!["default".to_string()]);
+    // A vertex-only file is a valid point set.
+    let o = parse_obj("v 0 0 0\n", Path::new("p.obj")).unwrap();
+    assert_eq!((o.mesh.vertex_count(), o.mesh.face_count()), (1, 0));
+    // Texture index out of range.
+    let e = parse_obj(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n",
+        Path::new("t.obj"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("t.obj") && e.contains("line 5") && e.contains("texture"),
+        "{e}"
+    );
+    // Writing checks its own invariants.
+    let mut bad = ObjMesh::from_mesh(uv_sphere(3, 4, 1.0));
+    bad.face_groups.pop();
+    assert!(obj_string(&bad).is_err());
 }

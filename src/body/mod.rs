@@ -5,6 +5,7 @@
 pub mod amass;
 pub mod kinematics;
 pub mod lbs;
+pub mod makehuman;
 mod model;
 pub mod motion;
 pub mod motion_file;

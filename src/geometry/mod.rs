@@ -3,6 +3,7 @@
 mod closest;
 mod coarsen;
 mod csr;
+pub mod decimate;
 mod frames;
 mod laplacian;
 mod mesh;
@@ -10,6 +11,7 @@ mod nearest;
 mod normals;
 mod obj;
 mod sampling;
+mod tensor;
 mod topology;
 
 pub use closest::{
@@ -17,6 +19,7 @@ pub use closest::{
 };
 pub use coarsen::{
     CoarseHierarchy, CoarseLevel, bfs_distances, coarsen, default_centres, graph_centers,
+    sweep_centres,
 };
 pub use csr::{Csr, CsrMatrix};
 pub use frames::{FaceFrame, face_frame, face_frames};
@@ -30,6 +33,10 @@ pub use obj::{ObjMesh, ObjUvs, obj_string, parse_obj, read_obj, write_mesh_obj, 
 pub use sampling::{
     BaryLayout, DEFAULT_POINTS_PER_FACE, FaceSamples, MAX_LAYOUT_POINTS, sample_faces,
     spread_layout, uniform_barycentric,
+};
+pub use tensor::{
+    FaceIndex, FrameTensors, anchored_points_tensor, face_frames_tensor, face_normals_tensor,
+    points_tensor, tensor_points,
 };
 pub use topology::{
     Edge, EdgeFaces, Hinge, boundary_edges, boundary_loops, connected_components,
