@@ -121,22 +121,38 @@ impl BodySequence {
     /// joint of `model` for this sequence's shape (and each frame's expression), so every posed
     /// vertex of frame t becomes exactly `R v` (the root rotates about `J_0 + trans`).
     pub fn rotate_world(&self, r: DMat3, model: &BodyModel) -> Result<BodySequence> {
+        let ex = self.expression();
+        let shared = model.shaped_joint(0, self.betas(), &[]);
+        let same_j0 = ex.iter().all(|&v| v == 0.0);
+        self.rotate_world_with(r, |k| {
+            if same_j0 {
+                shared
+            } else {
+                model.shaped_joint(0, self.betas(), &ex.row(k).to_vec())
+            }
+        })
+    }
+
+    /// [`BodySequence::rotate_world`] with a given root joint `j0` (for motions whose body
+    /// model is not at hand, e.g. before retargeting).
+    pub fn rotate_world_about(&self, r: DMat3, j0: [f64; 3]) -> Result<BodySequence> {
+        self.rotate_world_with(r, |_| j0)
+    }
+
+    fn rotate_world_with(
+        &self,
+        r: DMat3,
+        j0_of_frame: impl Fn(usize) -> [f64; 3],
+    ) -> Result<BodySequence> {
         let t_n = self.frame_count();
         let rq = DQuat::from_mat3(&r);
         let go = self.global_orient();
         let tr = self.transl();
         let ex = self.expression();
-        let same_j0 = ex.iter().all(|&v| v == 0.0);
-        let j0_shared = model.shaped_joint(0, self.betas(), &[]);
         let mut g = Array2::zeros((t_n, 3));
         let mut t = Array2::zeros((t_n, 3));
         for k in 0..t_n {
-            let j0 = if same_j0 {
-                j0_shared
-            } else {
-                model.shaped_joint(0, self.betas(), &ex.row(k).to_vec())
-            };
-            let j0 = DVec3::from_array(j0);
+            let j0 = DVec3::from_array(j0_of_frame(k));
             let q = axis_angle_to_quat([go[[k, 0]], go[[k, 1]], go[[k, 2]]].map(f64::from));
             let new = quat_to_axis_angle(rq * q);
             let tv = DVec3::new(tr[[k, 0]] as f64, tr[[k, 1]] as f64, tr[[k, 2]] as f64);
