@@ -792,6 +792,172 @@ fn coefficients_are_cut_or_zero_padded_to_the_model() {
     assert!(fit_len(&[1.0], 0, "betas").is_empty());
 }
 
+fn shipped_test_body() -> BodyModel {
+    BodyModel::load_npz(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/body/makehuman-test.npz"),
+    )
+    .unwrap()
+}
+
+/// World rotations of the 22 SMPL body joints of frame `f` (independent of the retargeter).
+fn smpl_world_rotations(f: &BodyParams) -> Vec<glam::DQuat> {
+    use pica::body::retarget::SMPL_BODY_PARENTS;
+    let mut q = Vec::with_capacity(22);
+    for (s, &parent) in SMPL_BODY_PARENTS.iter().enumerate() {
+        let aa = if s == 0 {
+            f.pose.global_orient
+        } else {
+            f.pose.joints[s - 1]
+        };
+        let local = glam::DQuat::from_scaled_axis(DVec3::from_array(aa.map(f64::from)));
+        let world = if parent < 0 {
+            local
+        } else {
+            q[parent as usize] * local
+        };
+        q.push(world);
+    }
+    q
+}
+
+#[test]
+fn retargeted_bones_point_where_the_smpl_bones_point() {
+    use pica::body::retarget::{SMPL_PELVIS, source_bone_direction};
+    let model = shipped_test_body();
+    let retarget = pica::body::Retarget::to_model(&model).unwrap();
+    // An SMPL-X motion (Y-up, as from smpl_params.npz) with typical joint angles.
+    let n = 3;
+    let src = BodySequence::new(
+        "memory",
+        Some(30.0),
+        vec![],
+        random(&[n, 3], 51, 1.5).into_dimensionality().unwrap(),
+        random(&[n, 54, 3], 52, 0.7).into_dimensionality().unwrap(),
+        Array2::zeros((n, 0)),
+        random(&[n, 3], 53, 1.0).into_dimensionality().unwrap(),
+    )
+    .unwrap();
+    let seq = retarget.apply(&src).unwrap().for_model(&model).unwrap();
+    let device = dev();
+    let body = BodyTensors::new(&model, &device);
+    let out = lbs(&body, &PoseBatch::from_sequence(&seq, 0..n, &body).unwrap()).unwrap();
+    let pj = vec_of(out.joints);
+    let j = model.joint_count();
+    let joint = |t: usize, k: usize| {
+        DVec3::new(
+            pj[3 * (t * j + k)] as f64,
+            pj[3 * (t * j + k) + 1] as f64,
+            pj[3 * (t * j + k) + 2] as f64,
+        )
+    };
+    let rest = model.rest_joints();
+    let mut checked = 0;
+    for t in 0..n {
+        let q = smpl_world_rotations(&src.frame(t).unwrap());
+        for k in 1..j {
+            let Some(s) = retarget.source_joint(k) else {
+                continue;
+            };
+            let Some(b) = source_bone_direction(s) else {
+                continue;
+            };
+            let children: Vec<usize> = (0..j).filter(|&c| model.parents[c] == k as i32).collect();
+            if children.is_empty() {
+                continue;
+            }
+            let rest_mean: DVec3 = children
+                .iter()
+                .map(|&c| {
+                    DVec3::new(
+                        rest[[c, 0]] as f64,
+                        rest[[c, 1]] as f64,
+                        rest[[c, 2]] as f64,
+                    )
+                })
+                .sum::<DVec3>()
+                / children.len() as f64;
+            let rest_k = DVec3::new(
+                rest[[k, 0]] as f64,
+                rest[[k, 1]] as f64,
+                rest[[k, 2]] as f64,
+            );
+            if (rest_mean - rest_k).length() < 0.04 {
+                continue; // too short to carry a direction (keeps the parent's alignment)
+            }
+            let posed_mean =
+                children.iter().map(|&c| joint(t, c)).sum::<DVec3>() / children.len() as f64;
+            let got = (posed_mean - joint(t, k)).normalize();
+            let want = q[s] * DVec3::from_array(b);
+            assert!(
+                (got - want).length() < 1e-4,
+                "frame {t} joint {}: {got} vs {want}",
+                model.joint_names[k]
+            );
+            checked += 1;
+        }
+        // The root follows the SMPL pelvis: posed pelvis = transl + J0_smpl.
+        let tr = src.frame(t).unwrap().transl;
+        let want = DVec3::from_array(tr.map(f64::from)) + DVec3::from_array(SMPL_PELVIS);
+        assert!((joint(t, 0) - want).length() < 1e-5);
+    }
+    assert!(checked >= 3 * 14, "only {checked} bones checked");
+
+    // At the SMPL rest (T-) pose the A-posed MakeHuman arms become horizontal.
+    let rest_seq = retarget
+        .apply(&BodySequence::from_params("memory", &BodyParams::rest(55)).unwrap())
+        .unwrap()
+        .for_model(&model)
+        .unwrap();
+    let out = lbs(
+        &body,
+        &PoseBatch::from_sequence(&rest_seq, 0..1, &body).unwrap(),
+    )
+    .unwrap();
+    let pj = vec_of(out.joints);
+    let p = |k: usize| DVec3::new(pj[3 * k] as f64, pj[3 * k + 1] as f64, pj[3 * k + 2] as f64);
+    let name = |n: &str| model.joint_names.iter().position(|x| x == n).unwrap();
+    let upper_arm = (p(name("LeftForeArm")) - p(name("LeftArm"))).normalize();
+    assert!(
+        upper_arm.dot(DVec3::X) > 0.999,
+        "left upper arm {upper_arm}"
+    );
+    let fore_arm = (p(name("RightHand")) - p(name("RightForeArm"))).normalize();
+    assert!(fore_arm.dot(-DVec3::X) > 0.999, "right forearm {fore_arm}");
+}
+
+#[test]
+fn pose_command_drives_the_shipped_body_with_amass_and_smpl_params() {
+    let dir = tmp_dir("cli-shipped");
+    let model_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/body/makehuman-test.npz");
+    let amass = dir.join("amass.npz");
+    write_npz(&amass, &amass_arrays(8, 156, "mocap_framerate", 120.0));
+    let ag = dir.join("smpl_params.npz");
+    write_npz(&ag, &ag_arrays(2));
+    let model = shipped_test_body();
+    for (params, frame) in [(&amass, "1"), (&ag, "1")] {
+        let out = dir.join("posed.obj");
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
+            .args(["body", "pose", "--frame", frame])
+            .arg("--model")
+            .arg(&model_path)
+            .arg("--params")
+            .arg(params)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let got = read_obj_vertices(&out);
+        assert_eq!(got.len(), 3 * model.vertex_count());
+        let seq = load_motion(params, &model).unwrap();
+        let all = pose_all(&model, &seq);
+        let nv = 3 * model.vertex_count();
+        assert!(max_abs_diff(&got, all[nv..2 * nv].iter().copied()) < 1e-5);
+        // Posed, not the template.
+        assert!(max_abs_diff(&got, model.v_template.iter().copied()) > 0.05);
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Bad input: clear errors naming the file and field, never a panic.
 
