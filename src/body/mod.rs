@@ -1,6 +1,13 @@
 //! Parametric body models (SMPL-X layout, generic in joint and blend-shape counts): the model,
 //! per-frame and per-sequence parameters, differentiable linear blend skinning, and loaders for
-//! Animatable Gaussians `smpl_params.npz` and AMASS motions.
+//! Animatable Gaussians `smpl_params.npz`, AMASS motions and pica's own motion files, with
+//! retargeting of SMPL-family motions onto other skeletons (the shipped MakeHuman bodies).
+//!
+//! Typical use: `let seq = load_motion(path, &model)?;` then
+//! `let body = BodyTensors::new(&model, &device);`
+//! `let out = lbs(&body, &PoseBatch::from_sequence(&seq, 0..seq.frame_count(), &body)?)?;`
+//! — `out.vertices`, `out.joints`, `out.transforms` (per-joint `G_k`, `A_k`), `out.skin(..)`
+//! for other points (cloth, Gaussians) skinned with the same transforms.
 
 pub mod amass;
 pub mod kinematics;

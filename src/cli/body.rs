@@ -20,7 +20,8 @@ pub enum BodyCommand {
         #[arg(long)]
         model: PathBuf,
         /// Body parameters: Animatable-Gaussians smpl_params.npz, an AMASS .npz (SMPL-H or
-        /// SMPL-X; rotated to Y-up and resampled to 30 fps) or a pica motion .npz.
+        /// SMPL-X; rotated to Y-up and resampled to 30 fps) or a pica motion .npz. SMPL-family
+        /// motions are retargeted onto the shipped (CMU-MB rigged) MakeHuman bodies.
         #[arg(long)]
         params: Option<PathBuf>,
         /// Frame of --params to pose (after resampling, for AMASS).
