@@ -320,7 +320,19 @@ fn bvh_matches_brute_force_on_random_meshes() {
                 .collect();
             Mesh::new(pos, faces).unwrap()
         } else {
-            random_mesh(&mut rng, n_faces)
+            // Add zero-area faces (a collinear one and a point) to exercise the fallback.
+            let m = random_mesh(&mut rng, n_faces);
+            let mut pos = m.positions.clone();
+            let mut faces = m.faces.clone();
+            let b = pos.len() as u32;
+            pos.extend([
+                Vec3::new(0.2, 1.4, 0.1),
+                Vec3::new(0.4, 1.4, 0.1),
+                Vec3::new(0.9, 1.4, 0.1),
+            ]);
+            pos.extend([Vec3::new(-1.3, 0.2, 0.5); 3]);
+            faces.extend([[b, b + 1, b + 2], [b + 3, b + 4, b + 5]]);
+            Mesh::new(pos, faces).unwrap()
         };
         let bvh = TriangleBvh::new(&m).unwrap();
         let queries: Vec<Vec3> = (0..400)
@@ -569,7 +581,8 @@ fn csr_matrix_assembles_and_applies() {
     assert_eq!(a.apply(&[1.0, 2.0, 3.0]).unwrap(), vec![6.0, 6.0, -1.0]);
     assert!(a.apply(&[1.0]).is_err());
     assert!(CsrMatrix::from_triplets(2, 2, [(2, 0, 1.0)]).is_err());
-    let c = Csr::from_pairs(3, [(2, 5), (0, 1), (2, 4)]);
+    let c = Csr::from_pairs(3, [(2, 5), (0, 1), (2, 4)]).unwrap();
+    assert!(Csr::from_pairs(2, [(2, 0)]).is_err());
     assert_eq!(c.row(0), &[1]);
     assert!(c.row(1).is_empty());
     assert_eq!(c.row(2), &[5, 4]);
@@ -1196,7 +1209,7 @@ fn tensor_frames_and_normals_match_host() {
     let idx = FaceIndex::new(&m.faces, &dev);
     let pos = points_tensor(&m.positions, &dev);
     let host = face_frames(&m);
-    let t = face_frames_tensor(&pos, &idx);
+    let t = face_frames_tensor(&pos, &idx).unwrap();
     let rot = tensor_vec(t.rotation);
     let len = t.lengths.into_data().try_into_vec_as::<f32>().unwrap();
     let centre = tensor_points(t.centre).unwrap();
@@ -1215,7 +1228,7 @@ fn tensor_frames_and_normals_match_host() {
         assert!((len[2 * f + 1] - h.lengths[1]).abs() < 1e-6);
         assert!((centre[f] - h.centre).length() < 1e-6);
     }
-    let n = tensor_points(face_normals_tensor(&pos, &idx)).unwrap();
+    let n = tensor_points(face_normals_tensor(&pos, &idx).unwrap()).unwrap();
     for (a, b) in n.iter().zip(face_normals(&m)) {
         assert!((*a - b).length() < 1e-5);
     }
@@ -1236,7 +1249,17 @@ fn tensor_frames_and_normals_match_host() {
         &dev,
     );
     let delta = burn::tensor::Tensor::<2>::full([s.len(), 1], 0.01, &dev);
-    let x = tensor_points(anchored_points_tensor(&pos, &idx, faces, bary, Some(delta))).unwrap();
+    let bad = anchored_points_tensor(
+        &pos,
+        &idx,
+        faces.clone(),
+        bary.clone().narrow(1, 0, 2),
+        None,
+    );
+    assert!(bad.is_err());
+    assert!(face_frames_tensor(&pos.clone().narrow(0, 0, 5), &idx).is_err());
+    let x = anchored_points_tensor(&pos, &idx, faces, bary, Some(delta)).unwrap();
+    let x = tensor_points(x).unwrap();
     let host_x = s.positions(&m).unwrap();
     let normals = face_normals(&m);
     for i in 0..s.len() {
@@ -1259,7 +1282,7 @@ fn tensor_frames_gradients_match_finite_differences() {
     let w_rot = Tensor::<3>::from_data(TensorData::new(w_rot, [f, 3, 3]), &dev);
     let w_len = Tensor::<2>::from_data(TensorData::new(w_len, [f, 2]), &dev);
     let loss = |pos: &Tensor<2>| {
-        let t = face_frames_tensor(pos, &idx);
+        let t = face_frames_tensor(pos, &idx).unwrap();
         (t.rotation * w_rot.clone()).sum() + (t.lengths * w_len.clone()).sum()
     };
     let pos = points_tensor(&m.positions, &dev).require_grad();
@@ -1348,4 +1371,95 @@ fn obj_accepts_common_variants() {
     let mut bad = ObjMesh::from_mesh(uv_sphere(3, 4, 1.0));
     bad.face_groups.pop();
     assert!(obj_string(&bad).is_err());
+}
+
+/// A unit cube; square `q` is split along one diagonal or the other by bit `q` of `split`.
+fn cube(split: u8) -> Mesh {
+    let pos: Vec<Vec3> = (0..8)
+        .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32))
+        .collect();
+    // Quads with outward CCW order.
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let mut faces = Vec::new();
+    for (qi, [a, b, c, d]) in quads.into_iter().enumerate() {
+        if split >> qi & 1 == 0 {
+            faces.extend([[a, b, c], [a, c, d]]);
+        } else {
+            faces.extend([[a, b, d], [b, c, d]]);
+        }
+    }
+    Mesh::new(pos, faces).unwrap()
+}
+
+#[test]
+fn angle_weighted_normals_ignore_the_triangulation() {
+    let masks = [0u8, 0b010101, 0b000111, 0b111111, 0b100110];
+    for split in masks {
+        let m = cube(split);
+        let n = vertex_normals_angle_weighted(&m);
+        for (p, n) in m.positions.iter().zip(&n) {
+            let want = (*p - Vec3::splat(0.5)).normalize();
+            assert!(
+                (*n - want).length() < 1e-5,
+                "split {split:b}: {n} vs {want} at {p}"
+            );
+        }
+    }
+    // Area weighting does depend on it: some cube corner is off the diagonal direction.
+    let off = masks.iter().any(|&split| {
+        let m = cube(split);
+        m.positions
+            .iter()
+            .zip(vertex_normals(&m))
+            .any(|(p, n)| (n - (*p - Vec3::splat(0.5)).normalize()).length() > 1e-3)
+    });
+    assert!(off);
+}
+
+#[test]
+fn radius_batch_matches_single_queries() {
+    let m = uv_sphere(10, 20, 1.0);
+    let tree = PointTree::new(&m.positions).unwrap();
+    let queries: Vec<Vec3> = m.positions.iter().map(|p| *p * 1.05).collect();
+    let batch = tree.within_batch(&queries, 0.3).unwrap();
+    for (q, b) in queries.iter().zip(&batch) {
+        assert_eq!(*b, tree.within(*q, 0.3));
+        assert!(!b.is_empty() && b.iter().all(|n| n.distance <= 0.3));
+    }
+    assert!(tree.within_batch(&[Vec3::NAN], 0.3).is_err());
+}
+
+#[test]
+fn bowtie_boundary_edges_each_lie_on_one_loop() {
+    // Two triangles sharing only vertex 2, plus a third sharing only vertex 0 with the first.
+    let m = Mesh::new(
+        vec![
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::new(0.5, 1.0, 0.0),
+            Vec3::new(0.0, 2.0, 0.0),
+            Vec3::new(1.0, 2.0, 0.0),
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::new(0.0, -1.0, 0.0),
+        ],
+        vec![[0, 1, 2], [2, 4, 3], [0, 5, 6]],
+    )
+    .unwrap();
+    let loops = boundary_loops(&m);
+    let mut seen: Vec<[u32; 2]> = loops
+        .iter()
+        .flat_map(|l| (0..l.len()).map(move |i| [l[i], l[(i + 1) % l.len()]]))
+        .collect();
+    seen.sort_unstable();
+    let mut want = boundary_edges(&m);
+    want.sort_unstable();
+    assert_eq!(seen, want);
+    assert_eq!(loops.iter().map(Vec::len).sum::<usize>(), 9);
 }
