@@ -4,7 +4,9 @@
 use glam::{DVec3, Vec3};
 use indicatif::ProgressBar;
 use pica::body::BodyModel;
-use pica::body::makehuman::surface::{ClosestPoint, closest_on_triangle, convex_vertex_combination};
+use pica::body::makehuman::surface::{
+    ClosestPoint, closest_on_triangle, convex_vertex_combination,
+};
 use pica::body::makehuman::{self, Garment, ImportOptions, targets::MACRO_SHAPES};
 use pica::geometry::Mesh;
 use pica::geometry::decimate::{decimate, enclosed_volume, surface_area};
@@ -217,7 +219,9 @@ fn closest_point_tree_matches_brute_force() {
     let tree = ClosestPoint::new(&m);
     let mut state = 12345u64;
     let mut rnd = || {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((state >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0
     };
     for _ in 0..200 {
@@ -230,7 +234,11 @@ fn closest_point_tree_matches_brute_force() {
                 (a * w[0] + b * w[1] + c * w[2] - q).length_squared()
             })
             .fold(f32::INFINITY, f32::min);
-        assert!((got.dist2 - brute).abs() <= 1e-6 * (1.0 + brute), "{} vs {brute}", got.dist2);
+        assert!(
+            (got.dist2 - brute).abs() <= 1e-6 * (1.0 + brute),
+            "{} vs {brute}",
+            got.dist2
+        );
         let s: f32 = got.bary.iter().sum();
         assert!((s - 1.0).abs() < 1e-5 && got.bary.iter().all(|&w| w >= 0.0));
     }
@@ -239,8 +247,14 @@ fn closest_point_tree_matches_brute_force() {
 #[test]
 fn closest_point_on_triangle_regions() {
     let (a, b, c) = (Vec3::ZERO, Vec3::X, Vec3::Y);
-    assert_eq!(closest_on_triangle(Vec3::new(-1.0, -1.0, 0.0), a, b, c), [1.0, 0.0, 0.0]);
-    assert_eq!(closest_on_triangle(Vec3::new(2.0, -0.5, 0.0), a, b, c), [0.0, 1.0, 0.0]);
+    assert_eq!(
+        closest_on_triangle(Vec3::new(-1.0, -1.0, 0.0), a, b, c),
+        [1.0, 0.0, 0.0]
+    );
+    assert_eq!(
+        closest_on_triangle(Vec3::new(2.0, -0.5, 0.0), a, b, c),
+        [0.0, 1.0, 0.0]
+    );
     let w = closest_on_triangle(Vec3::new(0.5, -1.0, 3.0), a, b, c);
     assert!((w[0] - 0.5).abs() < 1e-6 && (w[1] - 0.5).abs() < 1e-6 && w[2] == 0.0);
     let w = closest_on_triangle(Vec3::new(0.2, 0.3, 5.0), a, b, c);
@@ -279,7 +293,12 @@ fn interior_points_become_exact_sparse_convex_vertex_combinations() {
 
 /// Quad faces of an axis-aligned box `[-hx,hx]×[-hy,hy]×[-hz,hz]` (decimetres) with `n` cells
 /// per unit, shared vertices, outward winding; vertices appended to `v` (returns the quads).
-fn box_quads(v: &mut Vec<[f64; 3]>, centre: [f64; 3], half: [f64; 3], cells: [usize; 3]) -> Vec<[u32; 4]> {
+fn box_quads(
+    v: &mut Vec<[f64; 3]>,
+    centre: [f64; 3],
+    half: [f64; 3],
+    cells: [usize; 3],
+) -> Vec<[u32; 4]> {
     let mut index: HashMap<[i64; 3], u32> = HashMap::new();
     let mut id = |p: [f64; 3], v: &mut Vec<[f64; 3]>| {
         let key = p.map(|x| (x * 1e6).round() as i64);
@@ -297,8 +316,10 @@ fn box_quads(v: &mut Vec<[f64; 3]>, centre: [f64; 3], half: [f64; 3], cells: [us
                     let corner = |di: usize, dj: usize| {
                         let mut p = [0.0; 3];
                         p[axis] = centre[axis] + side * half[axis];
-                        p[u] = centre[u] - half[u] + 2.0 * half[u] * (i + di) as f64 / cells[u] as f64;
-                        p[w] = centre[w] - half[w] + 2.0 * half[w] * (j + dj) as f64 / cells[w] as f64;
+                        p[u] =
+                            centre[u] - half[u] + 2.0 * half[u] * (i + di) as f64 / cells[u] as f64;
+                        p[w] =
+                            centre[w] - half[w] + 2.0 * half[w] * (j + dj) as f64 / cells[w] as f64;
                         p
                     };
                     let c = [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)];
@@ -366,7 +387,12 @@ fn gz(path: &Path, text: &str) {
     e.finish().unwrap();
 }
 
-fn write_obj_groups(path: &Path, v: &[[f64; 3]], vt: &[[f64; 2]], groups: &[(String, Vec<String>)]) {
+fn write_obj_groups(
+    path: &Path,
+    v: &[[f64; 3]],
+    vt: &[[f64; 2]],
+    groups: &[(String, Vec<String>)],
+) {
     let mut s = String::from("# fake hm08\n");
     for p in v {
         s += &format!("v {} {} {}\n", p[0], p[1], p[2]);
@@ -394,7 +420,10 @@ fn fake_mpfb2() -> FakeMpfb2 {
     let body_vertices = v.clone();
     let face = |q: &[u32]| {
         "f ".to_string()
-            + &q.iter().map(|i| (i + 1).to_string()).collect::<Vec<_>>().join(" ")
+            + &q.iter()
+                .map(|i| (i + 1).to_string())
+                .collect::<Vec<_>>()
+                .join(" ")
     };
     let mut groups: Vec<(String, Vec<String>)> = Vec::new();
     // Split the body group in two runs (the real file reopens groups too).
@@ -402,9 +431,15 @@ fn fake_mpfb2() -> FakeMpfb2 {
     groups.push(("body".into(), b1.iter().map(|q| face(q)).collect()));
     // Joint cubes inside the body.
     let cube_root = box_quads(&mut v, [0.0, -1.0, 0.2], [0.1; 3], [1, 1, 1]);
-    groups.push(("joint-root".into(), cube_root.iter().map(|q| face(q)).collect()));
+    groups.push((
+        "joint-root".into(),
+        cube_root.iter().map(|q| face(q)).collect(),
+    ));
     let cube_mid = box_quads(&mut v, [0.3, 1.0, -0.1], [0.1; 3], [1, 1, 1]);
-    groups.push(("joint-mid".into(), cube_mid.iter().map(|q| face(q)).collect()));
+    groups.push((
+        "joint-mid".into(),
+        cube_mid.iter().map(|q| face(q)).collect(),
+    ));
     groups.push(("body".into(), b2.iter().map(|q| face(q)).collect()));
     // An eye (excluded).
     let eye = box_quads(&mut v, [0.5, 2.5, 1.2], [0.1; 3], [1, 1, 1]);
@@ -429,7 +464,13 @@ fn fake_mpfb2() -> FakeMpfb2 {
             let (c, d) = (b + 8, a + 8);
             let (ta, tb) = (k + 1, k + 2);
             let (tc, td) = (tb + 9, ta + 9);
-            format!("f {}/{ta} {}/{td} {}/{tc} {}/{tb}", a + 1, d + 1, c + 1, b + 1)
+            format!(
+                "f {}/{ta} {}/{td} {}/{tc} {}/{tb}",
+                a + 1,
+                d + 1,
+                c + 1,
+                b + 1
+            )
         })
         .collect();
     groups.push(("helper-skirt".into(), skirt));
@@ -484,7 +525,10 @@ fn fake_mpfb2() -> FakeMpfb2 {
         .collect();
     std::fs::write(
         dir.join("rigs/standard/weights.tiny.json"),
-        format!(r#"{{"license": "CC0", "weights": {{{}}}}}"#, table.join(", ")),
+        format!(
+            r#"{{"license": "CC0", "weights": {{{}}}}}"#,
+            table.join(", ")
+        ),
     )
     .unwrap();
 
@@ -494,7 +538,9 @@ fn fake_mpfb2() -> FakeMpfb2 {
         for f in d.plus.iter().chain(d.minus) {
             let text = if f.ends_with("caucasian-male-young.target.gz") {
                 format!("# test\n0 0.3 0 0\n{} 5 5 5\n", v.len() - 1)
-            } else if f.ends_with("height/male-young-averagemuscle-averageweight-maxheight.target.gz") {
+            } else if f
+                .ends_with("height/male-young-averagemuscle-averageweight-maxheight.target.gz")
+            {
                 "1 0 .4 0\n".to_string()
             } else {
                 String::new()
@@ -562,9 +608,17 @@ fn converter_reads_a_fake_mpfb2_folder_end_to_end() {
     // Its unique nearest weighted vertex is (1, 2.5, 1) dm, weighted to `spine` only.
     let top = b.weights.row(u);
     assert_eq!(top.to_vec(), [0.0, 1.0, 0.0, 0.0], "{top}");
-    let capped = fake.body_vertices.iter().position(|p| *p == [0.0, 3.0, 1.0]).unwrap();
+    let capped = fake
+        .body_vertices
+        .iter()
+        .position(|p| *p == [0.0, 3.0, 1.0])
+        .unwrap();
     assert_eq!(b.weights.row(capped).to_vec(), [0.0, 0.25, 0.75, 0.0]);
-    let low = fake.body_vertices.iter().position(|p| p[1] == -3.0).unwrap();
+    let low = fake
+        .body_vertices
+        .iter()
+        .position(|p| p[1] == -3.0)
+        .unwrap();
     assert_eq!(b.weights[[low, 0]], 1.0);
     // Shapes: gender = ½·(⅓·0.3 dm) on vertex 0 in x; height = ½·(½·0.4 dm) on vertex 1 in y.
     assert_eq!(b.num_betas(), 4);
@@ -577,11 +631,20 @@ fn converter_reads_a_fake_mpfb2_folder_end_to_end() {
     assert_eq!(imp.garments.len(), 1);
     let skirt = &imp.garments[0];
     assert_eq!(skirt.name, "skirt");
-    assert_eq!((skirt.mesh.vertex_count(), skirt.mesh.face_count()), (16, 16));
+    assert_eq!(
+        (skirt.mesh.vertex_count(), skirt.mesh.face_count()),
+        (16, 16)
+    );
     let (uvs, uv_faces) = skirt.uv.as_ref().unwrap();
     assert_eq!(uvs.len(), 18, "the seam column is duplicated in UV space");
     assert_eq!(uv_faces.len(), 16);
-    assert!(skirt.mesh.positions.iter().all(|p| (p.x.hypot(p.z) - 0.16).abs() < 1e-6));
+    assert!(
+        skirt
+            .mesh
+            .positions
+            .iter()
+            .all(|p| (p.x.hypot(p.z) - 0.16).abs() < 1e-6)
+    );
 }
 
 #[test]
@@ -621,15 +684,27 @@ fn decimated_import_keeps_joints_weights_and_shapes_consistent() {
     };
     let imp = makehuman::import(&fake.dir, &opts, &ProgressBar::hidden()).unwrap();
     let b = &imp.body;
-    assert!(b.vertex_count() <= 30 && b.vertex_count() >= 20, "{}", b.vertex_count());
+    assert!(
+        b.vertex_count() <= 30 && b.vertex_count() >= 20,
+        "{}",
+        b.vertex_count()
+    );
     assert_eq!(imp.full_body_vertices, full.body.vertex_count());
+    // A box decimates along its creases at zero quadric error: the surface does not move.
+    let (max_dev, _) = imp.decimation_deviation.unwrap();
+    assert!(max_dev < 1e-5, "{max_dev}");
+    assert!(full.decimation_deviation.is_none());
     let (one, _, more, oriented) = edge_census(&b.template_mesh());
     assert_eq!((one, more), (0, 0));
     assert!(oriented);
     let j = b.rest_joints();
     for (k, jp) in imp.joints.iter().enumerate() {
         let got = DVec3::new(j[[k, 0]] as f64, j[[k, 1]] as f64, j[[k, 2]] as f64);
-        assert!((got - jp.head).length() < 1e-6, "joint {k}: {got} vs {}", jp.head);
+        assert!(
+            (got - jp.head).length() < 1e-6,
+            "joint {k}: {got} vs {}",
+            jp.head
+        );
     }
     for r in b.weights.rows() {
         assert!((r.sum() - 1.0).abs() < 1e-5 && r.iter().all(|&x| x >= 0.0));
@@ -648,7 +723,9 @@ fn decimated_import_keeps_joints_weights_and_shapes_consistent() {
             }
             for s in 0..4 {
                 for k in 0..3 {
-                    assert!((b.shapedirs[[v, k, s]] - full.body.shapedirs[[src, k, s]]).abs() < 1e-6);
+                    assert!(
+                        (b.shapedirs[[v, k, s]] - full.body.shapedirs[[src, k, s]]).abs() < 1e-6
+                    );
                 }
             }
         }
@@ -674,31 +751,51 @@ fn bad_input_gives_errors_that_name_the_file_and_field() {
     // Unknown parent.
     let rig = fake.dir.join("rigs/standard/rig.tiny.json");
     let text = std::fs::read_to_string(&rig).unwrap();
-    std::fs::write(&rig, text.replace(r#""parent": "head""#, r#""parent": "nobody""#)).unwrap();
-    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden).unwrap_err().to_string();
+    std::fs::write(
+        &rig,
+        text.replace(r#""parent": "head""#, r#""parent": "nobody""#),
+    )
+    .unwrap();
+    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("tip.parent") && e.contains("nobody"), "{e}");
     std::fs::write(&rig, &text).unwrap();
     // Bad weight pair.
     let wp = fake.dir.join("rigs/standard/weights.tiny.json");
     let wt = std::fs::read_to_string(&wp).unwrap();
     std::fs::write(&wp, wt.replacen("2.0]", "-2.0]", 1)).unwrap();
-    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden).unwrap_err().to_string();
-    assert!(e.contains("weights.tiny.json") && e.contains("weights.root["), "{e}");
+    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("weights.tiny.json") && e.contains("weights.root["),
+        "{e}"
+    );
     std::fs::write(&wp, &wt).unwrap();
     // Malformed target line.
     let tp = fake.dir.join("targets").join(MACRO_SHAPES[0].plus[2]);
     gz(&tp, "0 0.3 zero 0\n");
-    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden).unwrap_err().to_string();
-    assert!(e.contains("caucasian-male-young") && e.contains("line 1"), "{e}");
+    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("caucasian-male-young") && e.contains("line 1"),
+        "{e}"
+    );
     // No body group.
     let obj = fake.dir.join("3dobjs/base.obj");
     let o = std::fs::read_to_string(&obj).unwrap();
     std::fs::write(&obj, o.replace("g body", "g torso")).unwrap();
-    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden).unwrap_err().to_string();
+    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("base.obj") && e.contains("g body"), "{e}");
     // Face index out of range.
     std::fs::write(&obj, format!("{o}g body\nf 1 2 99999\n")).unwrap();
-    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden).unwrap_err().to_string();
+    let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("base.obj") && e.contains("line"), "{e}");
 }
 
@@ -711,16 +808,22 @@ fn asset(p: &str) -> PathBuf {
 
 /// Strategy head positions computed from the wheel by `scripts/makehuman_heads.py`.
 fn reference_heads() -> HashMap<String, DVec3> {
-    let text =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/makehuman_cmu_mb_heads.json"))
-            .unwrap();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/makehuman_cmu_mb_heads.json"),
+    )
+    .unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v["heads"]
         .as_object()
         .unwrap()
         .iter()
         .map(|(k, p)| {
-            let a: Vec<f64> = p.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            let a: Vec<f64> = p
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
             (k.clone(), DVec3::new(a[0], a[1], a[2]))
         })
         .collect()
@@ -728,12 +831,19 @@ fn reference_heads() -> HashMap<String, DVec3> {
 
 fn check_shipped_body(file: &str, vertices: std::ops::RangeInclusive<usize>) {
     let b = BodyModel::load_npz(asset(file)).unwrap(); // validates faces, shapes, tree
-    assert!(vertices.contains(&b.vertex_count()), "{file}: {}", b.vertex_count());
+    assert!(
+        vertices.contains(&b.vertex_count()),
+        "{file}: {}",
+        b.vertex_count()
+    );
     assert_eq!(b.joint_count(), 31);
     assert_eq!(b.num_betas(), 4);
     assert!(b.posedirs.is_none());
     for (v, r) in b.weights.rows().into_iter().enumerate() {
-        assert!((r.sum() - 1.0).abs() < 1e-5 && r.iter().all(|&x| x >= 0.0), "{file}: row {v}");
+        assert!(
+            (r.sum() - 1.0).abs() < 1e-5 && r.iter().all(|&x| x >= 0.0),
+            "{file}: row {v}"
+        );
     }
     for r in b.j_regressor.rows() {
         assert!((r.sum() - 1.0).abs() < 1e-5 && r.iter().all(|&x| x >= 0.0));
@@ -744,20 +854,38 @@ fn check_shipped_body(file: &str, vertices: std::ops::RangeInclusive<usize>) {
     assert_eq!((one, more), (0, 0), "{file}: closed and edge-manifold");
     assert!(oriented);
     assert_eq!(euler_characteristic(&m), 2);
-    assert!(enclosed_volume(&m) > 0.03, "outward faces, a human-sized volume");
+    assert!(
+        enclosed_volume(&m) > 0.03,
+        "outward faces, a human-sized volume"
+    );
     // Metres, Y up: about 1.67 m tall, feet at about −0.82 m.
     let ys: Vec<f32> = m.positions.iter().map(|p| p.y).collect();
-    let (ymin, ymax) = ys.iter().fold((f32::MAX, f32::MIN), |(a, b), &y| (a.min(y), b.max(y)));
-    assert!((ymax - ymin - 1.666).abs() < 0.02, "{file}: height {}", ymax - ymin);
+    let (ymin, ymax) = ys
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &y| (a.min(y), b.max(y)));
+    assert!(
+        (ymax - ymin - 1.666).abs() < 0.02,
+        "{file}: height {}",
+        ymax - ymin
+    );
     // Joints: inside the bounding box and where the rig's strategies put them (within 1 mm).
-    let (lo, hi) = m.positions.iter().fold((Vec3::MAX, Vec3::MIN), |(l, h), p| (l.min(*p), h.max(*p)));
+    let (lo, hi) = m
+        .positions
+        .iter()
+        .fold((Vec3::MAX, Vec3::MIN), |(l, h), p| (l.min(*p), h.max(*p)));
     let heads = reference_heads();
     let j = b.rest_joints();
     for (k, name) in b.joint_names.iter().enumerate() {
         let p = Vec3::new(j[[k, 0]], j[[k, 1]], j[[k, 2]]);
-        assert!(p.cmpge(lo).all() && p.cmple(hi).all(), "{file}: {name} outside the body box");
+        assert!(
+            p.cmpge(lo).all() && p.cmple(hi).all(),
+            "{file}: {name} outside the body box"
+        );
         let want = heads[name];
-        assert!((p.as_dvec3() - want).length() < 1e-3, "{file}: {name} {p} vs {want}");
+        assert!(
+            (p.as_dvec3() - want).length() < 1e-3,
+            "{file}: {name} {p} vs {want}"
+        );
     }
     assert_eq!(b.joint_names[0], "Hips");
 }
@@ -781,16 +909,27 @@ fn shipped_garments_are_open_manifold_strips_with_uvs() {
         ("garments/tights-low.obj", 300..=1500, 3),
     ] {
         let g = Garment::read_obj(&asset(file), file).unwrap();
-        assert!(vertices.contains(&g.mesh.vertex_count()), "{file}: {}", g.mesh.vertex_count());
+        assert!(
+            vertices.contains(&g.mesh.vertex_count()),
+            "{file}: {}",
+            g.mesh.vertex_count()
+        );
         let (one, _, more, oriented) = edge_census(&g.mesh);
         assert!(one > 0 && more == 0 && oriented, "{file}");
         // Rims (boundary loops): waist and hem for the skirt; waist and two ankles for tights.
         let boundary_vertices = one; // each boundary loop has as many vertices as edges
         let loops = euler_characteristic(&g.mesh);
         // A sphere with `rims` holes has χ = 2 − rims.
-        assert_eq!(loops, 2 - rims, "{file}: {boundary_vertices} boundary edges");
+        assert_eq!(
+            loops,
+            2 - rims,
+            "{file}: {boundary_vertices} boundary edges"
+        );
         let (uvs, uv_faces) = g.uv.as_ref().expect("garments carry UVs");
         assert_eq!(uv_faces.len(), g.mesh.face_count());
-        assert!(uvs.iter().all(|t| t.iter().all(|x| (-1e-4..=1.0 + 1e-4).contains(x))));
+        assert!(
+            uvs.iter()
+                .all(|t| t.iter().all(|x| (-1e-4..=1.0 + 1e-4).contains(x)))
+        );
     }
 }

@@ -49,7 +49,8 @@ pub const DEFAULT_RIG: &str = "cmu_mb";
 pub const BODY_GROUP: &str = "body";
 /// The clothing helper groups exported as garment templates, with the garment names used for
 /// the output files.
-pub const GARMENT_GROUPS: &[(&str, &str)] = &[("helper-skirt", "skirt"), ("helper-tights", "tights")];
+pub const GARMENT_GROUPS: &[(&str, &str)] =
+    &[("helper-skirt", "skirt"), ("helper-tights", "tights")];
 /// `base.obj` units (decimetres) to metres.
 pub const METRES_PER_UNIT: f64 = 0.1;
 
@@ -108,6 +109,9 @@ pub struct MakeHumanImport {
     pub full_body_vertices: usize,
     /// Body vertices that had no skin weight and took their nearest weighted neighbour's.
     pub filled_weight_rows: usize,
+    /// After decimation: distance from each full-body vertex to the decimated surface, as
+    /// (largest, mean) in metres.
+    pub decimation_deviation: Option<(f64, f64)>,
 }
 
 /// Paths inside an mpfb2 directory.
@@ -115,7 +119,9 @@ fn base_obj_path(dir: &Path) -> PathBuf {
     dir.join("3dobjs").join("base.obj")
 }
 fn rig_path(dir: &Path, rig: &str) -> PathBuf {
-    dir.join("rigs").join("standard").join(format!("rig.{rig}.json"))
+    dir.join("rigs")
+        .join("standard")
+        .join(format!("rig.{rig}.json"))
 }
 fn weights_path(dir: &Path, rig: &str) -> PathBuf {
     dir.join("rigs")
@@ -136,7 +142,10 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
         Error::format(
             &obj_path,
             format!("g {BODY_GROUP}"),
-            format!("a `{BODY_GROUP}` face group (file has: {})", obj.groups.join(", ")),
+            format!(
+                "a `{BODY_GROUP}` face group (file has: {})",
+                obj.groups.join(", ")
+            ),
         )
     })?;
     let body_vertices = obj.vertices_of(body_g);
@@ -183,6 +192,7 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
     let nj = rig.bones.len();
 
     // The body mesh that ships and its per-vertex attributes.
+    let mut deviation = None;
     let (mesh, weights, shapedirs) = match opts.target_vertices {
         None => {
             let mut sd = Array3::<f32>::zeros((full.vertex_count(), 3, ns));
@@ -234,6 +244,14 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
                     }
                 }
             }
+            let dec_tree = ClosestPoint::new(&mesh);
+            let d: Vec<f64> = full
+                .positions
+                .iter()
+                .map(|p| (dec_tree.query(*p).expect("faces").dist2 as f64).sqrt())
+                .collect();
+            let max = d.iter().copied().fold(0.0, f64::max);
+            deviation = Some((max, d.iter().sum::<f64>() / d.len() as f64));
             (mesh, weights, sd)
         }
     };
@@ -293,6 +311,7 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
         garments,
         full_body_vertices: full.vertex_count(),
         filled_weight_rows,
+        decimation_deviation: deviation,
     })
 }
 
@@ -394,15 +413,23 @@ fn read_weights(
     let nj = rig.bones.len();
     let mut w = Array2::<f64>::zeros((nv, nj));
     for (bone, list) in table {
-        let j = rig.bones.iter().position(|b| &b.name == bone).ok_or_else(|| {
+        let j = rig
+            .bones
+            .iter()
+            .position(|b| &b.name == bone)
+            .ok_or_else(|| {
+                Error::format(
+                    path,
+                    format!("weights.{bone}"),
+                    "a bone of the rig with the same name",
+                )
+            })?;
+        let list = list.as_array().ok_or_else(|| {
             Error::format(
                 path,
                 format!("weights.{bone}"),
-                "a bone of the rig with the same name",
+                "a list of [vertex, weight] pairs",
             )
-        })?;
-        let list = list.as_array().ok_or_else(|| {
-            Error::format(path, format!("weights.{bone}"), "a list of [vertex, weight] pairs")
         })?;
         for (i, pair) in list.iter().enumerate() {
             let bad = || {
@@ -416,8 +443,14 @@ fn read_weights(
                 )
             };
             let a = pair.as_array().filter(|a| a.len() == 2).ok_or_else(bad)?;
-            let v = a[0].as_u64().filter(|&v| (v as usize) < to_body.len()).ok_or_else(bad)?;
-            let x = a[1].as_f64().filter(|x| x.is_finite() && *x >= 0.0).ok_or_else(bad)?;
+            let v = a[0]
+                .as_u64()
+                .filter(|&v| (v as usize) < to_body.len())
+                .ok_or_else(bad)?;
+            let x = a[1]
+                .as_f64()
+                .filter(|x| x.is_finite() && *x >= 0.0)
+                .ok_or_else(bad)?;
             let b = to_body[v as usize];
             if b != u32::MAX {
                 w[[b as usize, j]] += x;

@@ -62,6 +62,13 @@ pub fn run(args: ImportMakeHumanArgs) -> anyhow::Result<()> {
         imported.full_body_vertices
     );
     println!("faces      {}", body.faces.len());
+    if let Some((max, mean)) = imported.decimation_deviation {
+        println!(
+            "deviation  full-body vertices to decimated surface: mean {:.2} mm, max {:.2} mm",
+            mean * 1e3,
+            max * 1e3
+        );
+    }
     println!(
         "joints     {} (largest regressor residual {:.3} mm)",
         body.joint_count(),

@@ -103,9 +103,9 @@ impl GroupedObj {
                     let mut all_uv = true;
                     for corner in it {
                         let mut parts = corner.split('/');
-                        let v = parts.next().and_then(|s| {
-                            resolve_index(s, obj.positions.len())
-                        });
+                        let v = parts
+                            .next()
+                            .and_then(|s| resolve_index(s, obj.positions.len()));
                         let Some(v) = v else {
                             return Err(Error::format(
                                 path,

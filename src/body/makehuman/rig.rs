@@ -79,7 +79,11 @@ impl Rig {
                 .get("head")
                 .ok_or_else(|| Error::format(path, field("head"), "an object"))?;
             let strategy = head.get("strategy").and_then(Value::as_str).unwrap_or("");
-            let index = |v: &Value| v.as_u64().filter(|&i| i <= u32::MAX as u64).map(|i| i as u32);
+            let index = |v: &Value| {
+                v.as_u64()
+                    .filter(|&i| i <= u32::MAX as u64)
+                    .map(|i| i as u32)
+            };
             let head_strategy = match strategy {
                 "CUBE" => HeadStrategy::Cube(
                     head.get("cube_name")
@@ -89,11 +93,11 @@ impl Rig {
                         })?
                         .to_string(),
                 ),
-                "VERTEX" => HeadStrategy::Vertex(
-                    head.get("vertex_index").and_then(index).ok_or_else(|| {
-                        Error::format(path, field("head.vertex_index"), "a vertex index")
-                    })?,
-                ),
+                "VERTEX" => {
+                    HeadStrategy::Vertex(head.get("vertex_index").and_then(index).ok_or_else(
+                        || Error::format(path, field("head.vertex_index"), "a vertex index"),
+                    )?)
+                }
                 "MEAN" => {
                     let list = head
                         .get("vertex_indices")
@@ -176,7 +180,9 @@ impl Rig {
             return Err(Error::format(
                 path,
                 "parent",
-                format!("a tree reaching every bone from the root; unreachable (cycle): {missing:?}"),
+                format!(
+                    "a tree reaching every bone from the root; unreachable (cycle): {missing:?}"
+                ),
             ));
         }
         let index_of: BTreeMap<&str, usize> = order

@@ -227,7 +227,11 @@ pub struct VertexCombination {
 /// Directions tried for the chord through a joint: 3 axes, 6 face and 4 body diagonals.
 fn chord_directions() -> Vec<DVec3> {
     let mut d = vec![DVec3::X, DVec3::Y, DVec3::Z];
-    for (a, b) in [(DVec3::X, DVec3::Y), (DVec3::Y, DVec3::Z), (DVec3::Z, DVec3::X)] {
+    for (a, b) in [
+        (DVec3::X, DVec3::Y),
+        (DVec3::Y, DVec3::Z),
+        (DVec3::Z, DVec3::X),
+    ] {
         d.push((a + b).normalize());
         d.push((a - b).normalize());
     }
@@ -274,7 +278,11 @@ fn line_triangle(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<(f6
 /// When no line hits the surface on both sides (`p` outside a closed mesh, or the mesh open
 /// around it), falls back to the barycentric weights of the closest surface point and reports
 /// its distance as the residual.
-pub fn convex_vertex_combination(mesh: &Mesh, tree: &ClosestPoint<'_>, p: DVec3) -> VertexCombination {
+pub fn convex_vertex_combination(
+    mesh: &Mesh,
+    tree: &ClosestPoint<'_>,
+    p: DVec3,
+) -> VertexCombination {
     let tris: Vec<[DVec3; 3]> = (0..mesh.face_count())
         .map(|f| mesh.triangle(f).map(Vec3::as_dvec3))
         .collect();

@@ -15,7 +15,9 @@ pub fn read_target(path: &Path, vertex_count: usize) -> Result<Target> {
         let mut s = String::new();
         flate2::read::GzDecoder::new(&bytes[..])
             .read_to_string(&mut s)
-            .map_err(|e| Error::format(path, "gzip stream", format!("gzip-compressed text: {e}")))?;
+            .map_err(|e| {
+                Error::format(path, "gzip stream", format!("gzip-compressed text: {e}"))
+            })?;
         s
     } else {
         String::from_utf8(bytes)
