@@ -4,12 +4,10 @@
 use glam::{DVec3, Vec3};
 use indicatif::ProgressBar;
 use pica::body::BodyModel;
-use pica::body::makehuman::surface::{
-    ClosestPoint, closest_on_triangle, convex_vertex_combination,
-};
+use pica::body::makehuman::surface::convex_vertex_combination;
 use pica::body::makehuman::{self, Garment, ImportOptions, targets::MACRO_SHAPES};
-use pica::geometry::Mesh;
 use pica::geometry::decimate::{decimate, enclosed_volume, surface_area};
+use pica::geometry::{Mesh, TriangleBvh};
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -214,57 +212,9 @@ fn decimation_rejects_non_manifold_input_and_tiny_targets() {
 // Surface queries
 
 #[test]
-fn closest_point_tree_matches_brute_force() {
-    let m = icosphere(3);
-    let tree = ClosestPoint::new(&m);
-    let mut state = 12345u64;
-    let mut rnd = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((state >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0
-    };
-    for _ in 0..200 {
-        let q = Vec3::new(rnd(), rnd(), rnd()) * 1.6;
-        let got = tree.query(q).unwrap();
-        let brute = (0..m.face_count())
-            .map(|f| {
-                let [a, b, c] = m.triangle(f);
-                let w = closest_on_triangle(q, a, b, c);
-                (a * w[0] + b * w[1] + c * w[2] - q).length_squared()
-            })
-            .fold(f32::INFINITY, f32::min);
-        assert!(
-            (got.dist2 - brute).abs() <= 1e-6 * (1.0 + brute),
-            "{} vs {brute}",
-            got.dist2
-        );
-        let s: f32 = got.bary.iter().sum();
-        assert!((s - 1.0).abs() < 1e-5 && got.bary.iter().all(|&w| w >= 0.0));
-    }
-}
-
-#[test]
-fn closest_point_on_triangle_regions() {
-    let (a, b, c) = (Vec3::ZERO, Vec3::X, Vec3::Y);
-    assert_eq!(
-        closest_on_triangle(Vec3::new(-1.0, -1.0, 0.0), a, b, c),
-        [1.0, 0.0, 0.0]
-    );
-    assert_eq!(
-        closest_on_triangle(Vec3::new(2.0, -0.5, 0.0), a, b, c),
-        [0.0, 1.0, 0.0]
-    );
-    let w = closest_on_triangle(Vec3::new(0.5, -1.0, 3.0), a, b, c);
-    assert!((w[0] - 0.5).abs() < 1e-6 && (w[1] - 0.5).abs() < 1e-6 && w[2] == 0.0);
-    let w = closest_on_triangle(Vec3::new(0.2, 0.3, 5.0), a, b, c);
-    assert!((w[0] - 0.5).abs() < 1e-6 && (w[1] - 0.2).abs() < 1e-6 && (w[2] - 0.3).abs() < 1e-6);
-}
-
-#[test]
 fn interior_points_become_exact_sparse_convex_vertex_combinations() {
     let m = icosphere(3);
-    let tree = ClosestPoint::new(&m);
+    let tree = TriangleBvh::new(&m).unwrap();
     for p in [
         DVec3::ZERO,
         DVec3::new(0.3, -0.2, 0.5),
@@ -418,10 +368,11 @@ fn fake_mpfb2() -> FakeMpfb2 {
     // Body: a 2 × 6 × 2 dm box, 2×12×2 cells.
     let body = box_quads(&mut v, [0.0; 3], [1.0, 3.0, 1.0], [2, 12, 2]);
     let body_vertices = v.clone();
+    // Every face carries texture indices, as in base.obj (the other groups use vt 1).
     let face = |q: &[u32]| {
         "f ".to_string()
             + &q.iter()
-                .map(|i| (i + 1).to_string())
+                .map(|i| format!("{}/1", i + 1))
                 .collect::<Vec<_>>()
                 .join(" ")
     };
@@ -635,9 +586,13 @@ fn converter_reads_a_fake_mpfb2_folder_end_to_end() {
         (skirt.mesh.vertex_count(), skirt.mesh.face_count()),
         (16, 16)
     );
-    let (uvs, uv_faces) = skirt.uv.as_ref().unwrap();
-    assert_eq!(uvs.len(), 18, "the seam column is duplicated in UV space");
-    assert_eq!(uv_faces.len(), 16);
+    let uv = skirt.uv.as_ref().unwrap();
+    assert_eq!(
+        uv.coords.len(),
+        18,
+        "the seam column is duplicated in UV space"
+    );
+    assert_eq!(uv.faces.len(), 16);
     assert!(
         skirt
             .mesh
@@ -671,7 +626,7 @@ fn imported_body_and_garments_round_trip_through_files() {
     for (a, b) in g2.mesh.positions.iter().zip(&g.mesh.positions) {
         assert!((*a - *b).length() < 1e-6);
     }
-    assert_eq!(g2.uv.as_ref().unwrap().1, g.uv.as_ref().unwrap().1);
+    assert_eq!(g2.uv, g.uv);
 }
 
 #[test]
@@ -792,7 +747,7 @@ fn bad_input_gives_errors_that_name_the_file_and_field() {
         .to_string();
     assert!(e.contains("base.obj") && e.contains("g body"), "{e}");
     // Face index out of range.
-    std::fs::write(&obj, format!("{o}g body\nf 1 2 99999\n")).unwrap();
+    std::fs::write(&obj, format!("{o}g body\nf 1/1 2/1 99999/1\n")).unwrap();
     let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden)
         .unwrap_err()
         .to_string();
@@ -925,11 +880,12 @@ fn shipped_garments_are_open_manifold_strips_with_uvs() {
             2 - rims,
             "{file}: {boundary_vertices} boundary edges"
         );
-        let (uvs, uv_faces) = g.uv.as_ref().expect("garments carry UVs");
-        assert_eq!(uv_faces.len(), g.mesh.face_count());
+        let uv = g.uv.as_ref().expect("garments carry UVs");
+        assert_eq!(uv.faces.len(), g.mesh.face_count());
         assert!(
-            uvs.iter()
-                .all(|t| t.iter().all(|x| (-1e-4..=1.0 + 1e-4).contains(x)))
+            uv.coords
+                .iter()
+                .all(|t| (-1e-4..=1.0 + 1e-4).contains(&t.x) && (-1e-4..=1.0 + 1e-4).contains(&t.y))
         );
     }
 }

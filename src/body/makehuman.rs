@@ -24,23 +24,23 @@
 //! are transferred from the full body by closest point and barycentric interpolation; the
 //! joint regressor is rebuilt on the decimated surface from the same head positions.
 
-pub mod obj;
 pub mod rig;
 pub mod surface;
 pub mod targets;
 
 use crate::body::BodyModel;
-use crate::geometry::Mesh;
 use crate::geometry::decimate::decimate;
+use crate::geometry::{
+    Mesh, ObjMesh, ObjUvs, TriangleBvh, closest_point_on_triangle, read_obj, write_obj,
+};
 use crate::{Error, Result};
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec2};
 use indicatif::ProgressBar;
 use ndarray::{Array2, Array3};
-use obj::{GroupedObj, fan_triangles};
 use rig::{HeadStrategy, Rig};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use surface::{ClosestPoint, closest_on_triangle, convex_vertex_combination, interpolate_row};
+use surface::{convex_vertex_combination, interpolate_row};
 
 /// The rig used by default: `cmu_mb`, 31 bones, the CMU motion-capture skeleton (compact, with
 /// hands but no finger chains, and the skeleton of the CMU clips inside AMASS).
@@ -93,8 +93,8 @@ pub struct JointPlacement {
 pub struct Garment {
     pub name: String,
     pub mesh: Mesh,
-    /// Texture coordinates and, per face, the uv index of each corner.
-    pub uv: Option<(Vec<[f32; 2]>, Vec<[u32; 3]>)>,
+    /// Texture coordinates with their own per-face corner indices (seams do not split vertices).
+    pub uv: Option<ObjUvs>,
 }
 
 /// The result of an import.
@@ -134,26 +134,15 @@ fn weights_path(dir: &Path, rig: &str) -> PathBuf {
 pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Result<MakeHumanImport> {
     let obj_path = base_obj_path(dir);
     progress.set_message("reading base.obj");
-    let obj = GroupedObj::read(&obj_path)?;
-    let nv_all = obj.positions.len();
+    let obj = read_obj(&obj_path)?;
+    let nv_all = obj.mesh.vertex_count();
 
-    // Body group → compact vertex indices.
-    let body_g = obj.group(BODY_GROUP).ok_or_else(|| {
-        Error::format(
-            &obj_path,
-            format!("g {BODY_GROUP}"),
-            format!(
-                "a `{BODY_GROUP}` face group (file has: {})",
-                obj.groups.join(", ")
-            ),
-        )
-    })?;
-    let body_vertices = obj.vertices_of(body_g);
+    // Body group → compact vertex indices (ascending original order), metres.
+    let (full, body_vertices) = group_in_metres(&obj, BODY_GROUP, &obj_path)?;
     let mut to_body = vec![u32::MAX; nv_all];
     for (i, &v) in body_vertices.iter().enumerate() {
         to_body[v as usize] = i as u32;
     }
-    let full = group_mesh(&obj, body_g, &body_vertices, &to_body, &obj_path)?;
 
     progress.set_message("reading rig");
     let rig_file = rig_path(dir, &opts.rig);
@@ -212,7 +201,7 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
             let dec = decimate(&full, target, |n| progress.set_position(n as u64))?;
             progress.set_message("transferring weights and shapes");
             let mesh = dec.mesh;
-            let tree = ClosestPoint::new(&full);
+            let tree = TriangleBvh::new(&full)?;
             // Per source vertex: J weights then 3·S shape offsets.
             let width = nj + 3 * ns;
             let mut src = vec![0.0f32; full.vertex_count() * width];
@@ -232,7 +221,7 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
             let mut sd = Array3::<f32>::zeros((nvd, 3, ns));
             let mut row = vec![0.0f32; width];
             for (v, p) in mesh.positions.iter().enumerate() {
-                let at = tree.query(*p).expect("body has faces");
+                let at = tree.closest_point(*p).expect("finite positions");
                 interpolate_row(&full, &src, width, &at, &mut row);
                 let sum: f32 = row[..nj].iter().sum();
                 for j in 0..nj {
@@ -244,11 +233,16 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
                     }
                 }
             }
-            let dec_tree = ClosestPoint::new(&mesh);
+            let dec_tree = TriangleBvh::new(&mesh)?;
             let d: Vec<f64> = full
                 .positions
                 .iter()
-                .map(|p| (dec_tree.query(*p).expect("faces").dist2 as f64).sqrt())
+                .map(|p| {
+                    dec_tree
+                        .closest_point(*p)
+                        .expect("finite positions")
+                        .distance as f64
+                })
                 .collect();
             let max = d.iter().copied().fold(0.0, f64::max);
             deviation = Some((max, d.iter().sum::<f64>() / d.len() as f64));
@@ -258,7 +252,7 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
 
     progress.set_message("placing joints");
     let decimated = opts.target_vertices.is_some();
-    let tree = ClosestPoint::new(&mesh);
+    let tree = TriangleBvh::new(&mesh)?;
     let mut j_regressor = Array2::<f32>::zeros((nj, mesh.vertex_count()));
     let mut joints = Vec::with_capacity(nj);
     for (j, bone) in rig.bones.iter().enumerate() {
@@ -300,8 +294,8 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
 
     let mut garments = Vec::new();
     for (group, name) in GARMENT_GROUPS {
-        if let Some(g) = obj.group(group) {
-            garments.push(garment_from_group(&obj, g, name, &obj_path)?);
+        if !obj.faces_in_group(group).is_empty() {
+            garments.push(garment_from_group(&obj, group, name, &obj_path)?);
         }
     }
     Ok(MakeHumanImport {
@@ -333,59 +327,50 @@ fn body_combination(vs: &[u32], to_body: &[u32]) -> Option<Vec<(u32, f64)>> {
     Some(out)
 }
 
-/// The triangulated mesh (metres) of one group, over `vertices` (sorted) remapped by `remap`.
-fn group_mesh(
-    obj: &GroupedObj,
-    group: usize,
-    vertices: &[u32],
-    remap: &[u32],
-    path: &Path,
-) -> Result<Mesh> {
-    let positions: Vec<Vec3> = vertices
-        .iter()
-        .map(|&v| (DVec3::from_array(obj.positions[v as usize]) * METRES_PER_UNIT).as_vec3())
-        .collect();
-    let faces: Vec<[u32; 3]> = obj
-        .polygons_of(group)
-        .flat_map(|p| fan_triangles(&p.vertices).collect::<Vec<_>>())
-        .map(|t| t.map(|v| remap[v as usize]))
-        .collect();
-    if faces.is_empty() {
+/// The mesh of one group in metres and the original index of each of its vertices.
+fn group_in_metres(obj: &ObjMesh, group: &str, path: &Path) -> Result<(Mesh, Vec<u32>)> {
+    if obj.faces_in_group(group).is_empty() {
         return Err(Error::format(
             path,
-            format!("g {}", obj.groups[group]),
-            "a group with at least one face",
+            format!("g {group}"),
+            format!(
+                "a `{group}` face group with faces (file has: {})",
+                obj.groups.join(", ")
+            ),
         ));
     }
-    Mesh::new(positions, faces)
+    let (mesh, kept) = obj.group_mesh(group)?;
+    let positions = mesh
+        .positions
+        .iter()
+        .map(|p| (p.as_dvec3() * METRES_PER_UNIT).as_vec3())
+        .collect();
+    Ok((mesh.with_positions(positions)?, kept))
 }
 
-fn garment_from_group(obj: &GroupedObj, group: usize, name: &str, path: &Path) -> Result<Garment> {
-    let vertices = obj.vertices_of(group);
-    let mut remap = vec![u32::MAX; obj.positions.len()];
-    for (i, &v) in vertices.iter().enumerate() {
-        remap[v as usize] = i as u32;
-    }
-    let mesh = group_mesh(obj, group, &vertices, &remap, path)?;
-    let has_uv = obj.polygons_of(group).all(|p| p.uvs.is_some()) && !obj.uvs.is_empty();
-    let uv = has_uv.then(|| {
-        let mut uv_remap = vec![u32::MAX; obj.uvs.len()];
-        let mut uvs = Vec::new();
-        let mut uv_faces = Vec::with_capacity(mesh.face_count());
-        for p in obj.polygons_of(group) {
-            let corners = p.uvs.as_ref().expect("checked");
-            for t in fan_triangles(corners) {
-                uv_faces.push(t.map(|u| {
-                    if uv_remap[u as usize] == u32::MAX {
-                        uv_remap[u as usize] = uvs.len() as u32;
-                        let [x, y] = obj.uvs[u as usize];
-                        uvs.push([x as f32, y as f32]);
+fn garment_from_group(obj: &ObjMesh, group: &str, name: &str, path: &Path) -> Result<Garment> {
+    let (mesh, _) = group_in_metres(obj, group, path)?;
+    // `group_mesh` keeps the group's faces in file order, as `faces_in_group` lists them.
+    let faces = obj.faces_in_group(group);
+    let uv = obj.uvs.as_ref().map(|uv| {
+        let mut remap = vec![u32::MAX; uv.coords.len()];
+        let mut coords = Vec::new();
+        let uv_faces = faces
+            .iter()
+            .map(|&f| {
+                uv.faces[f].map(|t| {
+                    if remap[t as usize] == u32::MAX {
+                        remap[t as usize] = coords.len() as u32;
+                        coords.push(uv.coords[t as usize]);
                     }
-                    uv_remap[u as usize]
-                }));
-            }
+                    remap[t as usize]
+                })
+            })
+            .collect();
+        ObjUvs {
+            coords,
+            faces: uv_faces,
         }
-        (uvs, uv_faces)
     });
     Ok(Garment {
         name: name.to_string(),
@@ -493,73 +478,25 @@ fn read_weights(
 }
 
 impl Garment {
-    /// Writes the garment as a Wavefront OBJ (metres, triangles, `vt` when it has UVs).
+    /// Writes the garment as a Wavefront OBJ (metres, triangles, `vt` when it has UVs), in one
+    /// group named after the garment.
     pub fn write_obj(&self, path: &Path) -> Result<()> {
-        use std::io::Write;
-        crate::io::write_atomic_with(path, |w| {
-            writeln!(w, "# pica garment template `{}`", self.name)?;
-            writeln!(
-                w,
-                "# from the MakeHuman hm08 base mesh (CC0 1.0), see assets/LICENSES.md; metres, Y up"
-            )?;
-            for p in &self.mesh.positions {
-                writeln!(w, "v {:.6} {:.6} {:.6}", p.x, p.y, p.z)?;
-            }
-            match &self.uv {
-                Some((uvs, uv_faces)) => {
-                    for t in uvs {
-                        writeln!(w, "vt {:.6} {:.6}", t[0], t[1])?;
-                    }
-                    for (f, t) in self.mesh.faces.iter().zip(uv_faces) {
-                        writeln!(
-                            w,
-                            "f {}/{} {}/{} {}/{}",
-                            f[0] + 1,
-                            t[0] + 1,
-                            f[1] + 1,
-                            t[1] + 1,
-                            f[2] + 1,
-                            t[2] + 1
-                        )?;
-                    }
-                }
-                None => {
-                    for f in &self.mesh.faces {
-                        writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
-                    }
-                }
-            }
-            Ok(())
-        })
+        let obj = ObjMesh {
+            mesh: self.mesh.clone(),
+            uvs: self.uv.clone(),
+            groups: vec![self.name.clone()],
+            face_groups: vec![0; self.mesh.face_count()],
+        };
+        write_obj(path, &obj)
     }
 
-    /// Reads a garment OBJ written by [`Garment::write_obj`] (or any single-object OBJ).
+    /// Reads a garment OBJ (all its faces, whatever their groups).
     pub fn read_obj(path: &Path, name: &str) -> Result<Garment> {
-        let obj = GroupedObj::read(path)?;
-        let all: Vec<u32> = (0..obj.positions.len() as u32).collect();
-        let mut positions = Vec::new();
-        let mut faces = Vec::new();
-        let mut uv_faces = Vec::new();
-        let has_uv = !obj.polygons.is_empty() && obj.polygons.iter().all(|p| p.uvs.is_some());
-        for &v in &all {
-            positions.push(DVec3::from_array(obj.positions[v as usize]).as_vec3());
-        }
-        for p in &obj.polygons {
-            faces.extend(fan_triangles(&p.vertices));
-            if let Some(t) = &p.uvs {
-                uv_faces.extend(fan_triangles(t));
-            }
-        }
-        let uv = has_uv.then(|| {
-            (
-                obj.uvs.iter().map(|t| [t[0] as f32, t[1] as f32]).collect(),
-                uv_faces,
-            )
-        });
+        let obj = read_obj(path)?;
         Ok(Garment {
             name: name.to_string(),
-            mesh: Mesh::new(positions, faces)?,
-            uv,
+            mesh: obj.mesh,
+            uv: obj.uvs,
         })
     }
 
@@ -570,35 +507,31 @@ impl Garment {
     pub fn decimated(&self, target_vertices: usize) -> Result<Garment> {
         let dec = decimate(&self.mesh, target_vertices, |_| {})?;
         let mesh = dec.mesh;
-        let uv = self.uv.as_ref().map(|(uvs, uv_faces)| {
-            let tree = ClosestPoint::new(&self.mesh);
-            let mut out_uvs: Vec<[f32; 2]> = Vec::new();
+        let tree = TriangleBvh::new(&self.mesh)?;
+        let uv = self.uv.as_ref().map(|src_uv| {
+            let mut coords: Vec<Vec2> = Vec::new();
             let mut index: std::collections::HashMap<[u32; 2], u32> = Default::default();
-            let mut out_faces = Vec::with_capacity(mesh.face_count());
+            let mut faces = Vec::with_capacity(mesh.face_count());
             for fi in 0..mesh.face_count() {
                 let tri = mesh.triangle(fi);
                 let centre = (tri[0] + tri[1] + tri[2]) / 3.0;
                 let mut corners = [0u32; 3];
                 for (k, &p) in tri.iter().enumerate() {
                     let probe = p + 0.2 * (centre - p);
-                    let at = tree.query(probe).expect("garment has faces");
+                    let at = tree.closest_point(probe).expect("finite positions");
                     let src = self.mesh.triangle(at.face as usize);
-                    let w = closest_on_triangle(p, src[0], src[1], src[2]);
-                    let t = uv_faces[at.face as usize];
-                    let mut uvp = [0.0f32; 2];
-                    for c in 0..3 {
-                        uvp[0] += w[c] * uvs[t[c] as usize][0];
-                        uvp[1] += w[c] * uvs[t[c] as usize][1];
-                    }
-                    let key = [uvp[0].to_bits(), uvp[1].to_bits()];
+                    let (_, w) = closest_point_on_triangle(p, src[0], src[1], src[2]);
+                    let t = src_uv.faces[at.face as usize];
+                    let uvp: Vec2 = (0..3).map(|c| w[c] * src_uv.coords[t[c] as usize]).sum();
+                    let key = [uvp.x.to_bits(), uvp.y.to_bits()];
                     corners[k] = *index.entry(key).or_insert_with(|| {
-                        out_uvs.push(uvp);
-                        (out_uvs.len() - 1) as u32
+                        coords.push(uvp);
+                        (coords.len() - 1) as u32
                     });
                 }
-                out_faces.push(corners);
+                faces.push(corners);
             }
-            (out_uvs, out_faces)
+            ObjUvs { coords, faces }
         });
         Ok(Garment {
             name: self.name.clone(),

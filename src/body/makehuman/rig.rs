@@ -7,7 +7,7 @@
 //! metres) is MPFB's position for its own default character, not for the bare base mesh, so it
 //! is read only for reference.
 
-use super::obj::GroupedObj;
+use crate::geometry::ObjMesh;
 use crate::{Error, Result};
 use glam::DVec3;
 use serde_json::Value;
@@ -219,8 +219,8 @@ impl Rig {
 
     /// Head positions in the OBJ's own units and axes, by each bone's strategy.
     /// `source` names the OBJ in errors.
-    pub fn head_positions(&self, obj: &GroupedObj, source: &Path) -> Result<Vec<DVec3>> {
-        let nv = obj.positions.len();
+    pub fn head_positions(&self, obj: &ObjMesh, source: &Path) -> Result<Vec<DVec3>> {
+        let nv = obj.mesh.vertex_count();
         let mean = |idx: &[u32], what: &str| -> Result<DVec3> {
             if let Some(&bad) = idx.iter().find(|&&i| i as usize >= nv) {
                 return Err(Error::format(
@@ -231,7 +231,7 @@ impl Rig {
             }
             let sum: DVec3 = idx
                 .iter()
-                .map(|&i| DVec3::from_array(obj.positions[i as usize]))
+                .map(|&i| obj.mesh.positions[i as usize].as_dvec3())
                 .sum();
             Ok(sum / idx.len() as f64)
         };
@@ -239,14 +239,18 @@ impl Rig {
             .iter()
             .map(|b| match &b.head {
                 HeadStrategy::Cube(group) => {
-                    let g = obj.group(group).ok_or_else(|| {
-                        Error::format(
+                    let faces = obj.faces_in_group(group);
+                    if faces.is_empty() {
+                        return Err(Error::format(
                             source,
                             format!("g {group}"),
                             format!("the joint-cube group that bone {} is placed by", b.name),
-                        )
-                    })?;
-                    mean(&obj.vertices_of(g), &format!("g {group}"))
+                        ));
+                    }
+                    let mut vs: Vec<u32> = faces.iter().flat_map(|&f| obj.mesh.faces[f]).collect();
+                    vs.sort_unstable();
+                    vs.dedup();
+                    mean(&vs, &format!("g {group}"))
                 }
                 HeadStrategy::Vertex(v) => mean(&[*v], &format!("bone {} head", b.name)),
                 HeadStrategy::Mean(v) => mean(v, &format!("bone {} head", b.name)),
