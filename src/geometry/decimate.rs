@@ -100,7 +100,7 @@ impl Quadric {
         );
         let det = a.determinant();
         let scale = (q[0] + q[4] + q[7]).powi(3);
-        if !(det.abs() > 1e-10 * scale.max(f64::MIN_POSITIVE)) {
+        if det.is_nan() || det.abs() <= 1e-10 * scale.max(f64::MIN_POSITIVE) {
             return None;
         }
         let x = a.inverse() * DVec3::new(-q[3], -q[6], -q[8]);
@@ -345,7 +345,7 @@ pub fn decimate(
                 }
             }
             collapses += 1;
-            if collapses % 256 == 0 {
+            if collapses.is_multiple_of(256) {
                 progress(collapses);
             }
         }

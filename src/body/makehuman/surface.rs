@@ -117,9 +117,8 @@ pub fn convex_vertex_combination(mesh: &Mesh, tree: &TriangleBvh, p: DVec3) -> V
         let alpha = if len > 0.0 { -tb / len } else { 0.5 };
         let mut weights: Vec<(u32, f64)> = Vec::with_capacity(6);
         for (f, w, s) in [(fa, wa, alpha), (fb, wb, 1.0 - alpha)] {
-            for k in 0..3 {
-                let v = mesh.faces[f][k];
-                let x = s * w[k];
+            for (&v, wk) in mesh.faces[f].iter().zip(w) {
+                let x = s * wk;
                 if x <= 0.0 {
                     continue;
                 }
