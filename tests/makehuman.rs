@@ -889,3 +889,51 @@ fn shipped_garments_are_open_manifold_strips_with_uvs() {
         );
     }
 }
+
+/// The two shipped sizes skin alike: posed and shaped with the same parameters, every vertex of
+/// the test body lies close to the posed demo body's surface (weights, regressor and shape
+/// directions were transferred consistently), while the pose really moves the limbs.
+#[test]
+fn shipped_bodies_pose_and_shape_consistently() {
+    use pica::body::{BodyParams, posed_mesh};
+    #[allow(deprecated)]
+    let device = burn::tensor::Device::ndarray();
+    let test = BodyModel::load_npz(asset("body/makehuman-test.npz")).unwrap();
+    let demo = BodyModel::load_npz(asset("body/makehuman-demo.npz")).unwrap();
+    assert_eq!(test.joint_names, demo.joint_names);
+    let joint = |name: &str| test.joint_names.iter().position(|n| n == name).unwrap();
+    let mut params = BodyParams::rest(test.joint_count());
+    params.betas = vec![0.6, 0.4, -0.3, 0.2];
+    params.transl = [0.1, 0.0, -0.2];
+    params.pose.global_orient = [0.0, 0.4, 0.0];
+    for (name, aa) in [
+        ("LeftForeArm", [0.0, 0.0, 1.2]),
+        ("RightArm", [0.0, 0.0, -0.8]),
+        ("LeftLeg", [1.0, 0.0, 0.0]),
+        ("Neck", [0.3, 0.2, 0.0]),
+    ] {
+        params.pose.joints[joint(name) - 1] = aa;
+    }
+    let rest_test = test.template_mesh();
+    let posed_test = posed_mesh(&test, &params, &device).unwrap();
+    let posed_demo = posed_mesh(&demo, &params, &device).unwrap();
+    // The pose moves the left hand by more than 20 cm.
+    let hand = rest_test
+        .positions
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.x.total_cmp(&b.1.x))
+        .unwrap()
+        .0;
+    assert!((posed_test.positions[hand] - rest_test.positions[hand]).length() > 0.2);
+    let tree = TriangleBvh::new(&posed_demo).unwrap();
+    let d: Vec<f32> = posed_test
+        .positions
+        .iter()
+        .map(|p| tree.closest_point(*p).unwrap().distance)
+        .collect();
+    let mean = d.iter().sum::<f32>() / d.len() as f32;
+    let max = d.iter().copied().fold(0.0, f32::max);
+    // Measured: mean 0.85 mm, max 3.8 mm.
+    assert!(mean < 0.002 && max < 0.01, "mean {mean} m, max {max} m");
+}

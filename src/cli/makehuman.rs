@@ -74,6 +74,14 @@ pub fn run(args: ImportMakeHumanArgs) -> anyhow::Result<()> {
         body.joint_count(),
         worst * 1e3
     );
+    for j in imported.joints.iter().filter(|j| j.residual > 1e-3) {
+        println!(
+            "warning    joint {} is {:.1} mm from its rig head (outside the body surface: \
+             written as its closest surface point)",
+            j.name,
+            j.residual * 1e3
+        );
+    }
     println!("shapes     {}", imported.shape_names.join("; "));
     if imported.filled_weight_rows > 0 {
         println!(
