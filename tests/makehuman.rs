@@ -937,3 +937,86 @@ fn shipped_bodies_pose_and_shape_consistently() {
     // Measured: mean 0.85 mm, max 3.8 mm.
     assert!(mean < 0.002 && max < 0.01, "mean {mean} m, max {max} m");
 }
+
+/// An open cylinder (radius 1, y ∈ [−1, 1]) with a UV seam at angle 0: u = angle / 2π,
+/// v = (y + 1) / 2.
+fn seamed_cylinder(around: usize, rows: usize) -> Garment {
+    let mut p = Vec::new();
+    for r in 0..=rows {
+        for k in 0..around {
+            let a = std::f32::consts::TAU * k as f32 / around as f32;
+            p.push(Vec3::new(
+                a.cos(),
+                -1.0 + 2.0 * r as f32 / rows as f32,
+                a.sin(),
+            ));
+        }
+    }
+    let mut coords = Vec::new();
+    for r in 0..=rows {
+        for k in 0..=around {
+            coords.push(glam::Vec2::new(
+                k as f32 / around as f32,
+                r as f32 / rows as f32,
+            ));
+        }
+    }
+    let (mut faces, mut uv_faces) = (Vec::new(), Vec::new());
+    for r in 0..rows {
+        for k in 0..around {
+            let v = |r: usize, k: usize| (r * around + k % around) as u32;
+            let t = |r: usize, k: usize| (r * (around + 1) + k) as u32;
+            faces.push([v(r, k), v(r + 1, k), v(r + 1, k + 1)]);
+            uv_faces.push([t(r, k), t(r + 1, k), t(r + 1, k + 1)]);
+            faces.push([v(r, k), v(r + 1, k + 1), v(r, k + 1)]);
+            uv_faces.push([t(r, k), t(r + 1, k + 1), t(r, k + 1)]);
+        }
+    }
+    Garment {
+        name: "cylinder".into(),
+        mesh: Mesh::new(p, faces).unwrap(),
+        uv: Some(pica::geometry::ObjUvs {
+            coords,
+            faces: uv_faces,
+        }),
+    }
+}
+
+#[test]
+fn decimated_garment_keeps_its_rims_and_reads_uvs_from_the_right_side_of_the_seam() {
+    let g = seamed_cylinder(32, 12);
+    let low = g.decimated(150).unwrap();
+    assert_eq!(low.mesh.vertex_count(), 150);
+    let (one, _, more, oriented) = edge_census(&low.mesh);
+    assert_eq!((one, more), (64, 0), "both rims keep their 32 edges");
+    assert!(oriented);
+    let uv = low.uv.as_ref().unwrap();
+    assert_eq!(uv.faces.len(), low.mesh.face_count());
+    let mut seam_faces = 0;
+    for (f, t) in uv.faces.iter().enumerate() {
+        let corners = low.mesh.triangle(f);
+        let us: Vec<f32> = t.iter().map(|&i| uv.coords[i as usize].x).collect();
+        let span = us.iter().copied().fold(f32::MIN, f32::max)
+            - us.iter().copied().fold(f32::MAX, f32::min);
+        assert!(span < 0.5, "face {f} wraps around the seam in UV: {us:?}");
+        for (k, p) in corners.iter().enumerate() {
+            let c = uv.coords[t[k] as usize];
+            assert!(
+                (c.y - (p.y + 1.0) / 2.0).abs() < 0.02,
+                "v of face {f} corner {k}: {} vs {p}",
+                c.y
+            );
+            let angle = p.z.atan2(p.x).rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU;
+            let d = (c.x - angle).rem_euclid(1.0);
+            assert!(
+                d.min(1.0 - d) < 0.02,
+                "u of face {f} corner {k}: {} vs {angle}",
+                c.x
+            );
+            if angle < 1e-4 && c.x > 0.5 {
+                seam_faces += 1;
+            }
+        }
+    }
+    assert!(seam_faces > 0, "seam corners on the far side read u = 1");
+}

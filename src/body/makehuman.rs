@@ -34,7 +34,7 @@ use crate::geometry::{
     Mesh, ObjMesh, ObjUvs, TriangleBvh, closest_point_on_triangle, read_obj, write_obj,
 };
 use crate::{Error, Result};
-use glam::{DVec3, Vec2};
+use glam::{DVec3, Vec2, Vec3};
 use indicatif::ProgressBar;
 use ndarray::{Array2, Array3};
 use rig::{HeadStrategy, Rig};
@@ -199,6 +199,13 @@ pub fn import(dir: &Path, opts: &ImportOptions, progress: &ProgressBar) -> Resul
             progress.set_length((full.vertex_count().saturating_sub(target)) as u64);
             progress.set_position(0);
             let dec = decimate(&full, target, |n| progress.set_position(n as u64))?;
+            if !dec.reached_target {
+                tracing::warn!(
+                    "body decimation stopped at {} vertices (target {target}): every further \
+                     collapse would break manifoldness or flip a face",
+                    dec.mesh.vertex_count()
+                );
+            }
             progress.set_message("transferring weights and shapes");
             let mesh = dec.mesh;
             let tree = TriangleBvh::new(&full)?;
@@ -501,14 +508,28 @@ impl Garment {
     }
 
     /// A decimated copy with at most `target_vertices` vertices (boundaries kept). UVs are
-    /// carried per corner: each corner takes the UV of its position interpolated in the
-    /// original face that lies closest to a point nudged from the corner into its new face, so
-    /// corners on either side of a UV seam read their own side of it.
+    /// carried per corner: a point nudged from the corner into its new face picks the UV chart;
+    /// the corner then takes the UV interpolated at its own closest point in the original face,
+    /// among those around that point (both sides of a seam), whose UV is nearest to the chart's,
+    /// so corners on either side of a UV seam read their own side of it.
     pub fn decimated(&self, target_vertices: usize) -> Result<Garment> {
         let dec = decimate(&self.mesh, target_vertices, |_| {})?;
         let mesh = dec.mesh;
         let tree = TriangleBvh::new(&self.mesh)?;
         let uv = self.uv.as_ref().map(|src_uv| {
+            let mut vertex_faces: Vec<Vec<u32>> = vec![Vec::new(); self.mesh.vertex_count()];
+            for (f, face) in self.mesh.faces.iter().enumerate() {
+                for &v in face {
+                    vertex_faces[v as usize].push(f as u32);
+                }
+            }
+            // UV of the point of original face `f` closest to `x`.
+            let uv_in_face = |f: u32, x: Vec3| -> Vec2 {
+                let src = self.mesh.triangle(f as usize);
+                let (_, w) = closest_point_on_triangle(x, src[0], src[1], src[2]);
+                let t = src_uv.faces[f as usize];
+                (0..3).map(|c| w[c] * src_uv.coords[t[c] as usize]).sum()
+            };
             let mut coords: Vec<Vec2> = Vec::new();
             let mut index: std::collections::HashMap<[u32; 2], u32> = Default::default();
             let mut faces = Vec::with_capacity(mesh.face_count());
@@ -517,12 +538,30 @@ impl Garment {
                 let centre = (tri[0] + tri[1] + tri[2]) / 3.0;
                 let mut corners = [0u32; 3];
                 for (k, &p) in tri.iter().enumerate() {
+                    // The UV chart: read at a point nudged into the new face.
                     let probe = p + 0.2 * (centre - p);
                     let at = tree.closest_point(probe).expect("finite positions");
-                    let src = self.mesh.triangle(at.face as usize);
-                    let (_, w) = closest_point_on_triangle(p, src[0], src[1], src[2]);
-                    let t = src_uv.faces[at.face as usize];
-                    let uvp: Vec2 = (0..3).map(|c| w[c] * src_uv.coords[t[c] as usize]).sum();
+                    let chart = uv_in_face(at.face, probe);
+                    // The UV at the corner itself: among the original faces around its closest
+                    // point (on both sides of a seam), the one whose UV agrees with the chart.
+                    let near = tree.closest_point(p).expect("finite positions");
+                    let scale = 1e-6 * (1.0 + p.length());
+                    let mut best: Option<(f32, Vec2)> = None;
+                    for &v in &self.mesh.faces[near.face as usize] {
+                        for &cand in &vertex_faces[v as usize] {
+                            let src = self.mesh.triangle(cand as usize);
+                            let (q, _) = closest_point_on_triangle(p, src[0], src[1], src[2]);
+                            if (q - p).length() > near.distance + scale {
+                                continue;
+                            }
+                            let uv = uv_in_face(cand, p);
+                            let gap = (uv - chart).length();
+                            if best.is_none_or(|(g, _)| gap < g) {
+                                best = Some((gap, uv));
+                            }
+                        }
+                    }
+                    let uvp = best.map_or(chart, |(_, uv)| uv);
                     let key = [uvp.x.to_bits(), uvp.y.to_bits()];
                     corners[k] = *index.entry(key).or_insert_with(|| {
                         coords.push(uvp);
