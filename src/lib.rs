@@ -11,7 +11,9 @@ pub mod capture;
 pub mod cloth;
 pub mod config;
 mod error;
+pub mod export;
 pub mod geometry;
 pub mod io;
+pub mod splat;
 
 pub use error::{Error, Result};

@@ -1,5 +1,7 @@
 //! Cameras and multi-view captures.
 
+pub mod calibration;
 mod camera;
 
+pub use calibration::Calibration;
 pub use camera::Camera;
