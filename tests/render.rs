@@ -1,5 +1,8 @@
 //! 3DGS PLY io, spherical harmonics, ActorsHQ calibration.csv and `pica render`.
 
+// Index loops over channels and coefficients read closer to the equations here.
+#![allow(clippy::needless_range_loop)]
+
 use glam::{DMat3, DVec3, Quat, Vec3};
 use pica::capture::calibration::{CalibrationRow, rotation_matrix, rotation_vector};
 use pica::capture::{Calibration, Camera};
@@ -679,7 +682,7 @@ fn calibration_csv_round_trips() {
             name: format!("Cam{:03}", i + 1),
             width: if i % 2 == 0 { 4112 } else { 3008 },
             height: if i % 2 == 0 { 3008 } else { 4112 },
-            rotation_c2w: rng.unit_vector() * rng.uniform(0.0, 3.14),
+            rotation_c2w: rng.unit_vector() * rng.uniform(0.0, 3.1),
             center: DVec3::new(
                 rng.uniform(-5.0, 5.0),
                 rng.uniform(0.0, 2.0),

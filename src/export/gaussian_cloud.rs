@@ -209,7 +209,9 @@ impl GaussianCloud {
     /// The colour of every Gaussian seen from `eye` (world space): SH evaluated along
     /// `mean − eye`, `max(0, 0.5 + Σ c·Y)` (gsplat `rasterization`, `sh_degree` set).
     pub fn colors_from(&self, eye: Vec3) -> Vec<[f32; 3]> {
+        use rayon::prelude::*;
         (0..self.len())
+            .into_par_iter()
             .map(|i| {
                 let dir = Vec3::from_array(self.means[i]) - eye;
                 sh_to_rgb(self.sh_degree, self.sh_of(i), dir)
