@@ -142,8 +142,7 @@ pub fn render_cloud(
     let pixels = out
         .features
         .into_data()
-        .convert::<f32>()
-        .to_vec::<f32>()
+        .try_into_vec_as::<f32>()
         .map_err(|e| anyhow::anyhow!("reading the rendered image: {e:?}"))?;
     Ok((pixels, out.num_intersections))
 }
