@@ -461,34 +461,149 @@ pub fn parse_gaussian_ply(path: &Path, bytes: &[u8]) -> Result<GaussianCloud> {
 
     let n = vertex.count;
     let k = degree.num_coeffs();
-    let rest_per_channel = k - 1;
     let mut means = vec![[0.0f32; 3]; n];
     let mut log_scales = vec![[0.0f32; 3]; n];
     let mut rotations = vec![[0.0f32; 4]; n];
     let mut logits = vec![0.0f32; n];
     let mut sh = vec![0.0f32; n * k * 3];
-    for i in 0..n {
-        for (p, slot) in vertex.properties.iter().zip(&slots) {
-            let what = || format!("vertex {i} property {}", p.name);
-            let (Some(slot), PropertyKind::Scalar(ty)) = (slot, p.kind) else {
-                reader.skip(p.kind, &what)?;
-                continue;
-            };
-            let v = reader.scalar(ty, &what)? as f32;
-            match *slot {
-                Slot::Mean(c) => means[i][c] = v,
-                Slot::LogScale(c) => log_scales[i][c] = v,
-                Slot::Rotation(c) => rotations[i][c] = v,
-                Slot::Opacity => logits[i] = v,
-                Slot::Dc(c) => sh[i * k * 3 + c] = v,
-                Slot::Rest(j) => {
-                    let (c, kk) = (j / rest_per_channel, 1 + j % rest_per_channel);
-                    sh[(i * k + kk) * 3 + c] = v;
+    let mut all = Columns {
+        means: &mut means,
+        log_scales: &mut log_scales,
+        rotations: &mut rotations,
+        logits: &mut logits,
+        sh: &mut sh,
+        k,
+    };
+    let fixed_record = vertex
+        .properties
+        .iter()
+        .try_fold(0usize, |size, p| match p.kind {
+            PropertyKind::Scalar(t) => Some(size + t.size()),
+            PropertyKind::List { .. } => None,
+        });
+    match (header.format, fixed_record) {
+        (PlyFormat::BinaryLittleEndian | PlyFormat::BinaryBigEndian, Some(record)) => {
+            read_fixed_records(&reader, vertex, &slots, record, &mut all)?
+        }
+        _ => {
+            for i in 0..n {
+                for (p, slot) in vertex.properties.iter().zip(&slots) {
+                    let what = || format!("vertex {i} property {}", p.name);
+                    let (Some(slot), PropertyKind::Scalar(ty)) = (slot, p.kind) else {
+                        reader.skip(p.kind, &what)?;
+                        continue;
+                    };
+                    all.store(i, *slot, reader.scalar(ty, &what)? as f32);
                 }
             }
         }
     }
     GaussianCloud::new(means, log_scales, rotations, logits, degree, sh)
+}
+
+/// Mutable views of the cloud's arrays for a run of vertices starting at index 0 of each slice.
+struct Columns<'a> {
+    means: &'a mut [[f32; 3]],
+    log_scales: &'a mut [[f32; 3]],
+    rotations: &'a mut [[f32; 4]],
+    logits: &'a mut [f32],
+    sh: &'a mut [f32],
+    /// SH coefficients per channel, `(l+1)²`.
+    k: usize,
+}
+
+impl Columns<'_> {
+    #[inline]
+    fn store(&mut self, i: usize, slot: Slot, v: f32) {
+        let k = self.k;
+        match slot {
+            Slot::Mean(c) => self.means[i][c] = v,
+            Slot::LogScale(c) => self.log_scales[i][c] = v,
+            Slot::Rotation(c) => self.rotations[i][c] = v,
+            Slot::Opacity => self.logits[i] = v,
+            Slot::Dc(c) => self.sh[i * k * 3 + c] = v,
+            Slot::Rest(j) => {
+                // Channel-major on disk: f_rest_{c·(K−1) + kk−1}.
+                let (c, kk) = (j / (k - 1), 1 + j % (k - 1));
+                self.sh[(i * k + kk) * 3 + c] = v;
+            }
+        }
+    }
+}
+
+/// Binary vertices whose properties are all scalars: fixed-size records, decoded in parallel.
+fn read_fixed_records(
+    reader: &BodyReader<'_>,
+    vertex: &Element,
+    slots: &[Option<Slot>],
+    record: usize,
+    out: &mut Columns<'_>,
+) -> Result<()> {
+    let n = vertex.count;
+    let body = &reader.bytes[reader.pos..];
+    if body.len() / record.max(1) < n {
+        // Name the first value that is missing, as the sequential reader would.
+        let i = body.len() / record.max(1);
+        let mut offset = i * record;
+        let mut missing = &vertex.properties[0];
+        for p in &vertex.properties {
+            let PropertyKind::Scalar(t) = p.kind else {
+                unreachable!("fixed records only")
+            };
+            missing = p;
+            if offset + t.size() > body.len() {
+                break;
+            }
+            offset += t.size();
+        }
+        return Err(reader.truncated(&format!("vertex {i} property {}", missing.name)));
+    }
+    let little = reader.format == PlyFormat::BinaryLittleEndian;
+    let mut fields = Vec::new();
+    let mut offset = 0;
+    for (p, slot) in vertex.properties.iter().zip(slots) {
+        let PropertyKind::Scalar(t) = p.kind else {
+            unreachable!("fixed records only")
+        };
+        if let Some(slot) = slot {
+            fields.push((offset, t, *slot));
+        }
+        offset += t.size();
+    }
+    use rayon::prelude::*;
+    const CHUNK: usize = 4096;
+    let k = out.k;
+    out.means
+        .par_chunks_mut(CHUNK)
+        .zip(out.log_scales.par_chunks_mut(CHUNK))
+        .zip(out.rotations.par_chunks_mut(CHUNK))
+        .zip(out.logits.par_chunks_mut(CHUNK))
+        .zip(out.sh.par_chunks_mut(CHUNK * k * 3))
+        .enumerate()
+        .for_each(
+            |(chunk, ((((means, log_scales), rotations), logits), sh))| {
+                let mut cols = Columns {
+                    means,
+                    log_scales,
+                    rotations,
+                    logits,
+                    sh,
+                    k,
+                };
+                let first = chunk * CHUNK;
+                for local in 0..cols.logits.len() {
+                    let rec = &body[(first + local) * record..(first + local + 1) * record];
+                    for &(off, t, slot) in &fields {
+                        cols.store(
+                            local,
+                            slot,
+                            t.decode(&rec[off..off + t.size()], little) as f32,
+                        );
+                    }
+                }
+            },
+        );
+    Ok(())
 }
 
 /// The canonical vertex property names for SH `degree`, in file order.
