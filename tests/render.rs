@@ -521,6 +521,13 @@ fn ply_errors_name_the_file_and_the_property() {
         "{e}"
     );
 
+    // A compressed (chunked) PLY is named as such.
+    let e = ply_error(
+        b"ply\nformat binary_little_endian 1.0\nelement chunk 0\nproperty float min_x\n\
+          element vertex 0\nproperty uint packed_position\nproperty uint packed_rotation\nend_header\n",
+    );
+    assert!(e.contains("compressed"), "{e}");
+
     // Missing file.
     let e = read_gaussian_ply("/nonexistent/dir/x.ply")
         .unwrap_err()

@@ -399,6 +399,14 @@ pub fn parse_gaussian_ply(path: &Path, bytes: &[u8]) -> Result<GaussianCloud> {
         }
     }
     let has = |name: &str| vertex.properties.iter().any(|p| p.name == name);
+    if has("packed_position") && !has("x") {
+        return Err(Error::format(
+            path,
+            "property packed_position",
+            "an uncompressed 3DGS PLY; this is a compressed (SuperSplat/PlayCanvas chunked) PLY, \
+             decompress it first (e.g. SuperSplat's export to .ply)",
+        ));
+    }
     for name in REQUIRED {
         if !has(name) {
             return Err(Error::format(
