@@ -855,3 +855,139 @@ fn png_writer_quantises_and_round_trips() {
     assert_eq!(img.as_raw(), &[0, 128, 255, 255, 0, 0]);
     assert!(pica::export::write_png_rgb(&path, 3, 1, &pixels).is_err());
 }
+
+// ---------------------------------------------------------------------------------------------
+// Spherical harmonics on Burn tensors
+// ---------------------------------------------------------------------------------------------
+
+mod sh_tensor {
+    use super::Rng;
+    use burn::tensor::{Tensor, TensorData};
+    use glam::Vec3;
+    use pica::splat::sh::{ShDegree, sh_to_rgb, sh_to_rgb_tensor};
+
+    fn values(t: Tensor<2>) -> Vec<f32> {
+        t.into_data().try_into_vec_as::<f32>().unwrap()
+    }
+
+    /// Random scene: coefficients with a large DC so no channel hits the clamp.
+    fn scene(rng: &mut Rng, n: usize, k: usize) -> (Vec<f32>, Vec<f32>) {
+        let coeffs = (0..n * k * 3)
+            .map(|i| {
+                if i % (k * 3) < 3 {
+                    2.0
+                } else {
+                    rng.uniform(-0.5, 0.5) as f32
+                }
+            })
+            .collect();
+        let dirs = (0..n)
+            .flat_map(|_| {
+                (rng.unit_vector() * rng.uniform(0.5, 3.0))
+                    .as_vec3()
+                    .to_array()
+            })
+            .collect();
+        (coeffs, dirs)
+    }
+
+    #[test]
+    fn tensor_sh_matches_host_sh_for_every_degree() {
+        let device = pica::backend::device(pica::config::BackendKind::Ndarray).unwrap();
+        let mut rng = Rng(30);
+        let n = 23;
+        for degree in ShDegree::ALL {
+            // Store degree-3 coefficients; lower degrees must ignore the extra ones.
+            let (mut coeffs, dirs) = scene(&mut rng, n, 16);
+            coeffs[2] = -9.0; // blue DC of Gaussian 0: below zero, checks the clamp
+            let c = Tensor::<3>::from_data(TensorData::new(coeffs.clone(), [n, 16, 3]), &device);
+            let d = Tensor::<2>::from_data(TensorData::new(dirs.clone(), [n, 3]), &device);
+            let got = values(sh_to_rgb_tensor(degree, c, d).unwrap());
+            for i in 0..n {
+                let cs: Vec<[f32; 3]> = (0..16)
+                    .map(|k| std::array::from_fn(|ch| coeffs[(i * 16 + k) * 3 + ch]))
+                    .collect();
+                let dir = Vec3::from_slice(&dirs[i * 3..i * 3 + 3]);
+                let want = sh_to_rgb(degree, &cs, dir);
+                for ch in 0..3 {
+                    assert!(
+                        (got[i * 3 + ch] - want[ch]).abs() < 1e-5,
+                        "degree {degree:?} i {i}"
+                    );
+                }
+            }
+            assert_eq!(got[2], 0.0, "clamped channel");
+        }
+        let c = Tensor::<3>::zeros([2, 3, 3], &device);
+        let d = Tensor::<2>::zeros([2, 3], &device);
+        assert!(
+            sh_to_rgb_tensor(ShDegree::D1, c, d).is_err(),
+            "K = 3 < 4 rejected"
+        );
+    }
+
+    #[test]
+    fn tensor_sh_gradients_match_finite_differences() {
+        let device = pica::backend::device(pica::config::BackendKind::Ndarray)
+            .unwrap()
+            .autodiff();
+        let mut rng = Rng(31);
+        let (n, k, degree) = (4, 16, ShDegree::D3);
+        let (coeffs, dirs) = scene(&mut rng, n, k);
+        let weights: Vec<f32> = (0..n * 3).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+        // L = Σ w · rgb, evaluated on the host in f64-accumulated f32 for the differences.
+        let loss_host = |coeffs: &[f32], dirs: &[f32]| -> f64 {
+            (0..n)
+                .map(|i| {
+                    let cs: Vec<[f32; 3]> = (0..k)
+                        .map(|kk| std::array::from_fn(|ch| coeffs[(i * k + kk) * 3 + ch]))
+                        .collect();
+                    let rgb = sh_to_rgb(degree, &cs, Vec3::from_slice(&dirs[i * 3..i * 3 + 3]));
+                    (0..3)
+                        .map(|ch| weights[i * 3 + ch] as f64 * rgb[ch] as f64)
+                        .sum::<f64>()
+                })
+                .sum()
+        };
+        let c = Tensor::<3>::from_data(TensorData::new(coeffs.clone(), [n, k, 3]), &device)
+            .require_grad();
+        let d =
+            Tensor::<2>::from_data(TensorData::new(dirs.clone(), [n, 3]), &device).require_grad();
+        let w = Tensor::<2>::from_data(TensorData::new(weights.clone(), [n, 3]), &device);
+        let loss = (sh_to_rgb_tensor(degree, c.clone(), d.clone()).unwrap() * w).sum();
+        let grads = loss.backward();
+        let gc = c
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_into_vec_as::<f32>()
+            .unwrap();
+        let gd = d
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_into_vec_as::<f32>()
+            .unwrap();
+        let h = 1e-2f32;
+        for (j, &g) in gc.iter().enumerate() {
+            let (mut p, mut m) = (coeffs.clone(), coeffs.clone());
+            p[j] += h;
+            m[j] -= h;
+            let fd = (loss_host(&p, &dirs) - loss_host(&m, &dirs)) / (2.0 * h as f64);
+            assert!(
+                (g as f64 - fd).abs() < 2e-3 * fd.abs().max(0.1),
+                "coeff {j}: {g} vs {fd}"
+            );
+        }
+        for (j, &g) in gd.iter().enumerate() {
+            let (mut p, mut m) = (dirs.clone(), dirs.clone());
+            p[j] += h;
+            m[j] -= h;
+            let fd = (loss_host(&coeffs, &p) - loss_host(&coeffs, &m)) / (2.0 * h as f64);
+            assert!(
+                (g as f64 - fd).abs() < 5e-3 * fd.abs().max(0.1),
+                "dir {j}: {g} vs {fd}"
+            );
+        }
+    }
+}

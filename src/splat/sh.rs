@@ -165,3 +165,83 @@ pub fn rgb_to_dc(rgb: [f32; 3]) -> [f32; 3] {
 pub fn dc_to_rgb(dc: [f32; 3]) -> [f32; 3] {
     dc.map(|v| SH_COLOR_OFFSET + SH_C0 * v)
 }
+
+/// Differentiable batch version of [`sh_to_rgb`] on Burn tensors: `coeffs [N, K, 3]` with
+/// `K ≥ degree.num_coeffs()` (extra coefficients ignored), view directions `dirs [N, 3]` (any
+/// non-zero length; normalised here as gsplat does), result `[N, 3]` =
+/// `max(0, 0.5 + Σ_k c_k Y_k(d/|d|))`. Gradients reach the coefficients and the directions (so a
+/// view direction `mean − eye` carries them on to the means).
+pub fn sh_to_rgb_tensor(
+    degree: ShDegree,
+    coeffs: burn::tensor::Tensor<3>,
+    dirs: burn::tensor::Tensor<2>,
+) -> Result<burn::tensor::Tensor<2>> {
+    use burn::tensor::Tensor;
+    let [n, k, ch] = coeffs.dims();
+    let kk = degree.num_coeffs();
+    if ch != 3 || k < kk || dirs.dims() != [n, 3] {
+        return Err(Error::invalid(
+            "SH inputs",
+            format!(
+                "coeffs [N, ≥{kk}, 3] and dirs [N, 3] for degree {}, got {:?} and {:?}",
+                degree.value(),
+                coeffs.dims(),
+                dirs.dims()
+            ),
+        ));
+    }
+    let norm = dirs
+        .clone()
+        .powi_scalar(2)
+        .sum_dim(1)
+        .sqrt()
+        .clamp_min(1e-12);
+    let d = dirs / norm;
+    let axis = |i: usize| d.clone().slice([0..n, i..i + 1]);
+    let (x, y, z) = (axis(0), axis(1), axis(2));
+    let ones = x.ones_like();
+    let mut basis: Vec<Tensor<2>> = vec![ones.mul_scalar(SH_C0)];
+    if degree >= ShDegree::D1 {
+        basis.push(y.clone().mul_scalar(-SH_C1));
+        basis.push(z.clone().mul_scalar(SH_C1));
+        basis.push(x.clone().mul_scalar(-SH_C1));
+    }
+    if degree >= ShDegree::D2 {
+        let (xx, yy, zz) = (
+            x.clone() * x.clone(),
+            y.clone() * y.clone(),
+            z.clone() * z.clone(),
+        );
+        let (xy, yz, xz) = (
+            x.clone() * y.clone(),
+            y.clone() * z.clone(),
+            x.clone() * z.clone(),
+        );
+        basis.push(xy.clone().mul_scalar(SH_C2[0]));
+        basis.push(yz.mul_scalar(SH_C2[1]));
+        basis.push((zz.clone().mul_scalar(2.0) - xx.clone() - yy.clone()).mul_scalar(SH_C2[2]));
+        basis.push(xz.mul_scalar(SH_C2[3]));
+        basis.push((xx.clone() - yy.clone()).mul_scalar(SH_C2[4]));
+        if degree >= ShDegree::D3 {
+            let four_zz = zz.clone().mul_scalar(4.0) - xx.clone() - yy.clone();
+            basis
+                .push((y.clone() * (xx.clone().mul_scalar(3.0) - yy.clone())).mul_scalar(SH_C3[0]));
+            basis.push((xy * z.clone()).mul_scalar(SH_C3[1]));
+            basis.push((y.clone() * four_zz.clone()).mul_scalar(SH_C3[2]));
+            basis.push(
+                (z.clone()
+                    * (zz.mul_scalar(2.0)
+                        - xx.clone().mul_scalar(3.0)
+                        - yy.clone().mul_scalar(3.0)))
+                .mul_scalar(SH_C3[3]),
+            );
+            basis.push((x.clone() * four_zz).mul_scalar(SH_C3[4]));
+            basis.push((z * (xx.clone() - yy.clone())).mul_scalar(SH_C3[5]));
+            basis.push((x * (xx - yy.mul_scalar(3.0))).mul_scalar(SH_C3[6]));
+        }
+    }
+    let basis = Tensor::cat(basis, 1).reshape([n, kk, 1]);
+    let used = coeffs.slice([0..n, 0..kk, 0..3]);
+    let sum = (used * basis).sum_dim(1).reshape([n, 3]);
+    Ok(sum.add_scalar(SH_COLOR_OFFSET).clamp_min(0.0))
+}
