@@ -573,6 +573,47 @@ fn baked_colour_export_round_trips_through_ply() {
             }
         }
     }
+    // The same export from tensors (the splat op's layout) gives the same cloud.
+    let device = pica::backend::device(pica::config::BackendKind::Ndarray).unwrap();
+    let t2 = |v: Vec<f32>, w: usize| {
+        burn::tensor::Tensor::<2>::from_data(
+            burn::tensor::TensorData::new(v.clone(), [v.len() / w, w]),
+            &device,
+        )
+    };
+    let from_tensors = GaussianCloud::from_baked_tensors(
+        t2(means.iter().flat_map(|m| m.to_array()).collect(), 3),
+        t2(scales.iter().flat_map(|m| m.to_array()).collect(), 3),
+        t2(
+            rotations
+                .iter()
+                .flat_map(|q| [q.w, q.x, q.y, q.z])
+                .collect(),
+            4,
+        ),
+        burn::tensor::Tensor::<1>::from_data(
+            burn::tensor::TensorData::new(opacities.to_vec(), [2]),
+            &device,
+        ),
+        t2(colors.iter().flatten().copied().collect(), 3),
+    )
+    .unwrap();
+    assert_eq!(from_tensors, cloud);
+    assert!(
+        GaussianCloud::from_baked_tensors(
+            t2(vec![0.0; 6], 3),
+            t2(vec![0.1; 6], 3),
+            t2(vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0], 3),
+            burn::tensor::Tensor::<1>::from_data(
+                burn::tensor::TensorData::new(vec![0.5f32; 2], [2]),
+                &device
+            ),
+            t2(vec![0.5; 6], 3),
+        )
+        .is_err(),
+        "quaternions [N,3] rejected"
+    );
+
     // Bad inputs are rejected.
     assert!(
         GaussianCloud::from_baked_colors(&means, &scales, &rotations, &[0.5, 1.0], &colors)
@@ -635,6 +676,9 @@ fn calibration_readme_row_projects_the_origin_to_the_expected_pixel() {
     assert!((cam.fy as f64 - 1.773863 * 3008.0).abs() < 1e-2);
     assert!((cam.center() - Vec3::new(1.0, 0.0, 230.0)).length() < 1e-4);
     // At 4x (the 4x folder's 1028×752) the same row gives the same view, a quarter the size.
+    let all = cal.cameras(1).unwrap();
+    assert_eq!(all.len(), 1);
+    assert_eq!(all[0], ("Cam001", cam));
     let small = cal.camera("Cam001", 4).unwrap();
     assert_eq!((small.width, small.height), (1028, 752));
     let q = small.project(Vec3::ZERO).unwrap();

@@ -193,6 +193,14 @@ impl Calibration {
         row.camera_scaled(factor)
     }
 
+    /// Every camera, in file order, for images downscaled by `factor`.
+    pub fn cameras(&self, factor: u32) -> Result<Vec<(&str, Camera)>> {
+        self.rows
+            .iter()
+            .map(|r| Ok((r.name.as_str(), r.camera_scaled(factor)?)))
+            .collect()
+    }
+
     /// Reads `path`. Errors name the file, the line and the column.
     pub fn read(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();

@@ -135,6 +135,59 @@ impl GaussianCloud {
         )
     }
 
+    /// [`GaussianCloud::from_baked_colors`] from Burn tensors (detached and read to the host):
+    /// `means [N,3]`, activated `scales [N,3]`, quaternions `(w, x, y, z) [N,4]` (normalised
+    /// here), `opacities [N]` in (0, 1), `colors [N,3]` in [0, 1] — the layout the splat op takes.
+    pub fn from_baked_tensors(
+        means: burn::tensor::Tensor<2>,
+        scales: burn::tensor::Tensor<2>,
+        quats_wxyz: burn::tensor::Tensor<2>,
+        opacities: burn::tensor::Tensor<1>,
+        colors: burn::tensor::Tensor<2>,
+    ) -> Result<Self> {
+        fn host<const D: usize>(
+            what: &str,
+            t: burn::tensor::Tensor<D>,
+            width: usize,
+        ) -> Result<Vec<f32>> {
+            let dims = t.dims();
+            if dims.len() != if width == 0 { 1 } else { 2 } || (width > 0 && dims[1] != width) {
+                return Err(Error::invalid(
+                    format!("Gaussian {what}"),
+                    format!(
+                        "a tensor of shape [N{}], got {dims:?}",
+                        if width > 0 {
+                            format!(", {width}")
+                        } else {
+                            String::new()
+                        }
+                    ),
+                ));
+            }
+            t.detach()
+                .into_data()
+                .try_into_vec_as::<f32>()
+                .map_err(|e| {
+                    Error::invalid(
+                        format!("Gaussian {what}"),
+                        format!("readable f32 data: {e:?}"),
+                    )
+                })
+        }
+        let m = host("means", means, 3)?;
+        let s = host("scales", scales, 3)?;
+        let q = host("rotations", quats_wxyz, 4)?;
+        let o = host("opacities", opacities, 0)?;
+        let c = host("colours", colors, 3)?;
+        let v3 = |v: &[f32]| v.chunks_exact(3).map(Vec3::from_slice).collect::<Vec<_>>();
+        let quats: Vec<Quat> = q
+            .chunks_exact(4)
+            .map(|q| Quat::from_xyzw(q[1], q[2], q[3], q[0]).normalize())
+            .collect();
+        let rgb: Vec<[f32; 3]> = c.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        Self::from_baked_colors(&v3(&m), &v3(&s), &quats, &o, &rgb)
+    }
+
     /// Number of Gaussians.
     pub fn len(&self) -> usize {
         self.means.len()
