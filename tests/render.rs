@@ -496,7 +496,17 @@ fn ply_errors_name_the_file_and_the_property() {
 
     // Truncated body.
     let e = ply_error(&good[..good.len() - 40]);
-    assert!(e.contains("vertex 1 property") && e.contains("ends"), "{e}");
+    assert!(
+        e.contains("2 vertices") && e.contains("bytes follow the header"),
+        "{e}"
+    );
+
+    // A vertex count the file cannot hold is refused before any allocation.
+    let huge = text.replace("element vertex 2\n", "element vertex 4000000000000\n");
+    let mut bytes = huge.into_bytes();
+    bytes.extend(&good[header_len(&good)..]);
+    let e = ply_error(&bytes);
+    assert!(e.contains("4000000000000 vertices"), "{e}");
 
     // Not a PLY, no vertices, unknown format, header never ends.
     assert!(ply_error(b"hello").contains("magic"));

@@ -468,6 +468,29 @@ pub fn parse_gaussian_ply(path: &Path, bytes: &[u8]) -> Result<GaussianCloud> {
     }
 
     let n = vertex.count;
+    // Refuse counts the remaining bytes cannot hold before allocating for them (a corrupt or
+    // hostile header must not exhaust memory): every value takes at least its binary size, or
+    // one character plus a separator in ASCII.
+    let min_vertex_bytes: usize = vertex
+        .properties
+        .iter()
+        .map(|p| match (header.format, p.kind) {
+            (PlyFormat::Ascii, _) => 2,
+            (_, PropertyKind::Scalar(t)) => t.size(),
+            (_, PropertyKind::List { count, .. }) => count.size(),
+        })
+        .sum();
+    let remaining = bytes.len().saturating_sub(reader.pos) + 1;
+    if n.saturating_mul(min_vertex_bytes) > remaining {
+        return Err(Error::format(
+            path,
+            "element vertex",
+            format!(
+                "{n} vertices of at least {min_vertex_bytes} bytes each, but only {} bytes follow the header",
+                remaining - 1
+            ),
+        ));
+    }
     let k = degree.num_coeffs();
     let mut means = vec![[0.0f32; 3]; n];
     let mut log_scales = vec![[0.0f32; 3]; n];
@@ -549,23 +572,8 @@ fn read_fixed_records(
 ) -> Result<()> {
     let n = vertex.count;
     let body = &reader.bytes[reader.pos..];
-    if body.len() / record.max(1) < n {
-        // Name the first value that is missing, as the sequential reader would.
-        let i = body.len() / record.max(1);
-        let mut offset = i * record;
-        let mut missing = &vertex.properties[0];
-        for p in &vertex.properties {
-            let PropertyKind::Scalar(t) = p.kind else {
-                unreachable!("fixed records only")
-            };
-            missing = p;
-            if offset + t.size() > body.len() {
-                break;
-            }
-            offset += t.size();
-        }
-        return Err(reader.truncated(&format!("vertex {i} property {}", missing.name)));
-    }
+    // The caller checked that the body holds n records of `record` bytes.
+    debug_assert!(body.len() >= n * record);
     let little = reader.format == PlyFormat::BinaryLittleEndian;
     let mut fields = Vec::new();
     let mut offset = 0;
