@@ -1045,3 +1045,73 @@ mod sh_tensor {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Files from an independent writer (plyfile 1.1.2, scripts/make_render_fixtures.py)
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn reads_plyfile_written_fixtures_and_matches_numpy_sh_colours() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/render");
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
+    let floats = |v: &serde_json::Value| -> Vec<f32> {
+        fn walk(v: &serde_json::Value, out: &mut Vec<f32>) {
+            match v {
+                serde_json::Value::Array(a) => a.iter().for_each(|x| walk(x, out)),
+                x => out.push(x.as_f64().unwrap() as f32),
+            }
+        }
+        let mut out = Vec::new();
+        walk(v, &mut out);
+        out
+    };
+    for file in ["plyfile_deg3.ply", "plyfile_deg1_ascii.ply"] {
+        let want = &expected[file];
+        let cloud = read_gaussian_ply(dir.join(file)).unwrap();
+        assert_eq!(
+            cloud.sh_degree().value() as u64,
+            want["degree"].as_u64().unwrap(),
+            "{file}"
+        );
+        let flat3 = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
+        assert_eq!(flat3(cloud.means()), floats(&want["means"]), "{file} means");
+        assert_eq!(
+            flat3(cloud.log_scales()),
+            floats(&want["log_scales"]),
+            "{file} scales"
+        );
+        let rots: Vec<f32> = cloud.rotations().iter().flatten().copied().collect();
+        assert_eq!(rots, floats(&want["rotations"]), "{file} rotations");
+        assert_eq!(
+            cloud.opacity_logits(),
+            floats(&want["opacity_logits"]).as_slice()
+        );
+        assert_eq!(
+            cloud.sh(),
+            floats(&want["sh"]).as_slice(),
+            "{file} SH [N,K,3]"
+        );
+        let eye = floats(&want["eye"]);
+        let rgb = cloud.colors_from(Vec3::new(eye[0], eye[1], eye[2]));
+        for (got, want) in flat3(&rgb).iter().zip(floats(&want["rgb"])) {
+            assert!(
+                (got - want).abs() < 1e-5,
+                "{file}: colour {got} vs numpy {want}"
+            );
+        }
+        // And our writer's canonical output reads back to the same cloud.
+        let out = scratch("plyfile_fixture").join(file);
+        write_gaussian_ply(&out, &cloud).unwrap();
+        assert_eq!(read_gaussian_ply(&out).unwrap(), cloud);
+    }
+    // Our binary writer and plyfile agree byte for byte on the degree-3 file's body.
+    let cloud = read_gaussian_ply(dir.join("plyfile_deg3.ply")).unwrap();
+    let ours = scratch("plyfile_bytes").join("ours.ply");
+    write_gaussian_ply(&ours, &cloud).unwrap();
+    let (a, b) = (
+        std::fs::read(&ours).unwrap(),
+        std::fs::read(dir.join("plyfile_deg3.ply")).unwrap(),
+    );
+    assert_eq!(a[header_len(&a)..], b[header_len(&b)..]);
+}
