@@ -686,6 +686,12 @@ fn calibration_readme_row_projects_the_origin_to_the_expected_pixel() {
     assert!((cam.fy as f64 - 1.773863 * 3008.0).abs() < 1e-2);
     assert!((cam.center() - Vec3::new(1.0, 0.0, 230.0)).length() < 1e-4);
     // At 4x (the 4x folder's 1028×752) the same row gives the same view, a quarter the size.
+    // Windows line ends and a byte-order mark are accepted.
+    let windows = format!("\u{feff}{}", README_CSV.replace('\n', "\r\n"));
+    assert_eq!(
+        Calibration::parse(Path::new("w.csv"), &windows).unwrap(),
+        cal
+    );
     let all = cal.cameras(1).unwrap();
     assert_eq!(all.len(), 1);
     assert_eq!(all[0], ("Cam001", cam));

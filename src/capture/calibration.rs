@@ -210,6 +210,8 @@ impl Calibration {
 
     /// Parses the text of a calibration file; `path` is used in error messages only.
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        // A UTF-8 byte-order mark (spreadsheet exports) is not part of the header.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text
             .lines()
             .enumerate()
