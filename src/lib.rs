@@ -15,5 +15,6 @@ pub mod export;
 pub mod geometry;
 pub mod io;
 pub mod splat;
+pub mod synth;
 
 pub use error::{Error, Result};

@@ -1,5 +1,45 @@
 //! Triangle meshes and the geometric queries every other layer needs.
 
+mod closest;
+mod coarsen;
+mod csr;
+pub mod decimate;
+mod frames;
+mod laplacian;
 mod mesh;
+mod nearest;
+mod normals;
+mod obj;
+mod sampling;
+mod tensor;
+mod topology;
 
+pub use closest::{
+    ClosestPoint, TriangleBvh, closest_point_brute_force, closest_point_on_triangle,
+};
+pub use coarsen::{
+    CoarseHierarchy, CoarseLevel, bfs_distances, coarsen, default_centres, graph_centers,
+    sweep_centres,
+};
+pub use csr::{Csr, CsrMatrix};
+pub use frames::{FaceFrame, face_frame, face_frames};
+pub use laplacian::{
+    cotangent_laplacian, graph_laplacian, uniform_laplacian, vertex_areas, vertex_areas_mixed,
+};
 pub use mesh::Mesh;
+pub use nearest::{Neighbour, PointTree};
+pub use normals::{face_areas, face_cross, face_normals, surface_area, vertex_normals};
+pub use obj::{ObjMesh, ObjUvs, obj_string, parse_obj, read_obj, write_mesh_obj, write_obj};
+pub use sampling::{
+    BaryLayout, DEFAULT_POINTS_PER_FACE, FaceSamples, MAX_LAYOUT_POINTS, sample_faces,
+    spread_layout, uniform_barycentric,
+};
+pub use tensor::{
+    FaceIndex, FrameTensors, anchored_points_tensor, face_frames_tensor, face_normals_tensor,
+    points_tensor, tensor_points,
+};
+pub use topology::{
+    Edge, EdgeFaces, Hinge, boundary_edges, boundary_loops, connected_components,
+    edges_to_adjacency, face_adjacency, hinges, unique_edges, vertex_face_adjacency,
+    vertex_vertex_adjacency,
+};
