@@ -1121,3 +1121,320 @@ fn reads_plyfile_written_fixtures_and_matches_numpy_sh_colours() {
     );
     assert_eq!(a[header_len(&a)..], b[header_len(&b)..]);
 }
+
+// ---------------------------------------------------------------------------------------------
+// `pica render` end to end (the binary, the splat op, SH, calibration and PNG together)
+// ---------------------------------------------------------------------------------------------
+
+fn pica(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
+        .args(args)
+        .output()
+        .expect("run the pica binary")
+}
+
+fn pica_ok(args: &[&str]) {
+    let out = pica(args);
+    assert!(
+        out.status.success(),
+        "pica {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn read_png(path: &Path) -> image::RgbImage {
+    image::open(path).unwrap().to_rgb8()
+}
+
+/// Three small Gaussians (red, green, blue) at known world points, DC colour only.
+fn three_gaussians() -> (Vec<Vec3>, [[f32; 3]; 3], GaussianCloud) {
+    let means = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(0.5, 0.3, 0.0),
+        Vec3::new(-0.6, -0.25, 0.5),
+    ];
+    let colors = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let cloud = GaussianCloud::from_baked_colors(
+        &means,
+        &[Vec3::splat(0.04); 3],
+        &[
+            Quat::IDENTITY,
+            Quat::from_rotation_z(0.3),
+            Quat::from_rotation_x(1.0),
+        ],
+        &[0.95; 3],
+        &colors,
+    )
+    .unwrap();
+    (means, colors, cloud)
+}
+
+#[test]
+fn render_from_calibration_puts_each_gaussian_at_its_projected_pixel() {
+    let dir = scratch("render_calibration");
+    let (means, colors, cloud) = three_gaussians();
+    let ply = dir.join("three.ply");
+    write_gaussian_ply(&ply, &cloud).unwrap();
+    // Camera at z = −3 looking along +z (identity camera-to-world), 96×64 px, f = 96 px.
+    let csv = dir.join("calibration.csv");
+    std::fs::write(
+        &csv,
+        "name,w,h,rx,ry,rz,tx,ty,tz,fx,fy,px,py\nCam001,96,64,0,0,0,0,0,-3,1.0,1.5,0.5,0.5\n",
+    )
+    .unwrap();
+    let png = dir.join("out.png");
+    let (ply_s, csv_s, png_s) = (
+        ply.to_str().unwrap(),
+        csv.to_str().unwrap(),
+        png.to_str().unwrap(),
+    );
+    pica_ok(&[
+        "render",
+        "--ply",
+        ply_s,
+        "--calibration",
+        csv_s,
+        "--camera",
+        "Cam001",
+        "--out",
+        png_s,
+    ]);
+    let img = read_png(&png);
+    assert_eq!(img.dimensions(), (96, 64));
+
+    for (m, rgb) in means.iter().zip(colors) {
+        // Projection by hand: x_cam = X − (0,0,−3); u = 96·x/z + 48, v = 96·y/z + 32.
+        let z = m.z + 3.0;
+        let (u, v) = (96.0 * m.x / z + 48.0, 96.0 * m.y / z + 32.0);
+        let px = img.get_pixel(u.floor() as u32, v.floor() as u32).0;
+        for c in 0..3 {
+            if rgb[c] == 1.0 {
+                assert!(
+                    px[c] > 150,
+                    "gaussian at {m} should be bright at ({u}, {v}), got {px:?}"
+                );
+            } else {
+                assert!(
+                    px[c] < 40,
+                    "gaussian at {m}: channel {c} should stay dark, got {px:?}"
+                );
+            }
+        }
+    }
+    // Pixels far from every mean show the (black) background.
+    for (x, y) in [(2, 2), (93, 2), (2, 61), (93, 61)] {
+        assert_eq!(img.get_pixel(x, y).0, [0, 0, 0]);
+    }
+    // Bright pixels only where the means project: count of lit pixels is small.
+    let lit = img.pixels().filter(|p| p.0.iter().any(|&c| c > 60)).count();
+    assert!((3..=60).contains(&lit), "{lit} lit pixels");
+
+    // Background option and downscaling.
+    let png2 = dir.join("bg.png");
+    pica_ok(&[
+        "render",
+        "--ply",
+        ply_s,
+        "--calibration",
+        csv_s,
+        "--camera",
+        "Cam001",
+        "--scale",
+        "2",
+        "--background",
+        "0,0,1",
+        "--out",
+        png2.to_str().unwrap(),
+    ]);
+    let img2 = read_png(&png2);
+    assert_eq!(img2.dimensions(), (48, 32));
+    assert_eq!(img2.get_pixel(1, 1).0, [0, 0, 255]);
+    let red = img2.get_pixel(24, 16).0;
+    // Red Gaussian over a blue background: red = α, blue = T = 1 − α.
+    let sum = red[0] as i32 + red[2] as i32;
+    assert!(red[0] > 150 && (253..=257).contains(&sum), "{red:?}");
+}
+
+#[test]
+fn render_evaluates_sh_along_the_view_direction() {
+    let dir = scratch("render_sh");
+    // One large Gaussian whose red channel follows Y_1,0 = C1·z: 0.5 + C1 seen along +z,
+    // 0.5 − C1 seen along −z.
+    let k = ShDegree::D1.num_coeffs();
+    let mut sh = vec![0.0f32; k * 3];
+    sh[2 * 3] = 1.0; // coefficient 2 (l=1, m=0), red
+    let cloud = GaussianCloud::new(
+        vec![[0.0, 0.0, 0.0]],
+        vec![[(0.3f32).ln(); 3]],
+        vec![[1.0, 0.0, 0.0, 0.0]],
+        vec![pica::export::gaussian_cloud::logit(0.99)],
+        ShDegree::D1,
+        sh,
+    )
+    .unwrap();
+    let ply = dir.join("sh.ply");
+    write_gaussian_ply(&ply, &cloud).unwrap();
+    let c1 = (3.0 / (4.0 * std::f32::consts::PI)).sqrt();
+    for (eye, want) in [("0,0,-4", 0.5 + c1), ("0,0,4", 0.5 - c1)] {
+        let png = dir.join("sh.png");
+        pica_ok(&[
+            "render",
+            "--ply",
+            ply.to_str().unwrap(),
+            "--eye",
+            eye,
+            "--target",
+            "0,0,0",
+            "--fov",
+            "40",
+            "--width",
+            "32",
+            "--height",
+            "32",
+            "--out",
+            png.to_str().unwrap(),
+        ]);
+        let img = read_png(&png);
+        let centre = img.get_pixel(16, 16).0;
+        // Centre pixel: α ≈ 0.99, so red ≈ 0.99·want; green = blue = 0.99·0.5.
+        let red = centre[0] as f32 / 255.0;
+        assert!(
+            (red - 0.99 * want).abs() < 0.03,
+            "eye {eye}: red {red}, want ≈ {}",
+            0.99 * want
+        );
+        assert!(
+            (centre[1] as f32 / 255.0 - 0.495).abs() < 0.03,
+            "{centre:?}"
+        );
+    }
+}
+
+#[test]
+fn look_at_and_the_same_camera_written_as_calibration_render_alike() {
+    let dir = scratch("render_lookat");
+    let (_, _, cloud) = three_gaussians();
+    let ply = dir.join("three.ply");
+    write_gaussian_ply(&ply, &cloud).unwrap();
+    let (eye, target) = (Vec3::new(1.5, 1.0, -2.5), Vec3::new(0.0, 0.1, 0.1));
+    let cam = Camera::look_at(eye, target, Vec3::Y, 50f32.to_radians(), 80, 60).unwrap();
+    let csv = dir.join("calibration.csv");
+    Calibration::from_cameras([("Look", &cam)])
+        .unwrap()
+        .write(&csv)
+        .unwrap();
+    let (a, b) = (dir.join("a.png"), dir.join("b.png"));
+    pica_ok(&[
+        "render",
+        "--ply",
+        ply.to_str().unwrap(),
+        "--eye",
+        "1.5,1,-2.5",
+        "--target",
+        "0,0.1,0.1",
+        "--fov",
+        "50",
+        "--width",
+        "80",
+        "--height",
+        "60",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    pica_ok(&[
+        "render",
+        "--ply",
+        ply.to_str().unwrap(),
+        "--calibration",
+        csv.to_str().unwrap(),
+        "--camera",
+        "Look",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    let (ia, ib) = (read_png(&a), read_png(&b));
+    assert_eq!(ia.dimensions(), ib.dimensions());
+    let max_diff = ia
+        .as_raw()
+        .iter()
+        .zip(ib.as_raw())
+        .map(|(x, y)| (*x as i32 - *y as i32).abs())
+        .max()
+        .unwrap();
+    assert!(max_diff <= 2, "images differ by {max_diff}");
+    assert!(ia.as_raw().iter().any(|&v| v > 100), "something is visible");
+}
+
+#[test]
+fn render_reports_bad_arguments_clearly() {
+    let dir = scratch("render_errors");
+    let (_, _, cloud) = three_gaussians();
+    let ply = dir.join("three.ply");
+    write_gaussian_ply(&ply, &cloud).unwrap();
+    let csv = dir.join("calibration.csv");
+    std::fs::write(
+        &csv,
+        "name,w,h,rx,ry,rz,tx,ty,tz,fx,fy,px,py\nCam001,96,64,0,0,0,0,0,-3,1,1.5,0.5,0.5\n",
+    )
+    .unwrap();
+    let out_png = dir.join("never.png");
+    let (p, c, o) = (
+        ply.to_str().unwrap(),
+        csv.to_str().unwrap(),
+        out_png.to_str().unwrap(),
+    );
+    let err = |args: &[&str]| {
+        let out = pica(args);
+        assert!(!out.status.success(), "pica {args:?} should fail");
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let e = err(&[
+        "render",
+        "--ply",
+        p,
+        "--calibration",
+        c,
+        "--camera",
+        "Cam404",
+        "--out",
+        o,
+    ]);
+    assert!(e.contains("Cam404") && e.contains("Cam001"), "{e}");
+    let e = err(&[
+        "render",
+        "--ply",
+        "/nonexistent.ply",
+        "--calibration",
+        c,
+        "--camera",
+        "Cam001",
+        "--out",
+        o,
+    ]);
+    assert!(e.contains("/nonexistent.ply"), "{e}");
+    let e = err(&[
+        "render", "--ply", p, "--eye", "0,0", "--target", "0,0,0", "--out", o,
+    ]);
+    assert!(e.contains("x,y,z"), "{e}");
+    let e = err(&[
+        "render", "--ply", p, "--eye", "0,0,1", "--target", "0,0,1", "--out", o,
+    ]);
+    assert!(e.contains("eye and target"), "{e}");
+    let e = err(&["render", "--ply", p, "--out", o]);
+    assert!(e.contains("--calibration") || e.contains("--eye"), "{e}");
+    let e = err(&[
+        "render",
+        "--ply",
+        p,
+        "--eye",
+        "0,0,-3",
+        "--target",
+        "0,0,0",
+        "--background",
+        "2,0,0",
+        "--out",
+        o,
+    ]);
+    assert!(e.contains("--background"), "{e}");
+    assert!(!out_png.exists(), "no output on error");
+}

@@ -2,6 +2,7 @@
 
 mod body;
 mod makehuman;
+mod render;
 
 use clap::{Parser, Subcommand};
 
@@ -21,6 +22,8 @@ pub enum Command {
     /// Body models: inspect, pose, import the CC0 MakeHuman body.
     #[command(subcommand)]
     Body(body::BodyCommand),
+    /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.
+    Render(render::RenderArgs),
 }
 
 pub fn init_logging(verbose: u8) {
@@ -41,5 +44,6 @@ pub fn init_logging(verbose: u8) {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Body(cmd) => body::run(cmd),
+        Command::Render(args) => render::run(args),
     }
 }
