@@ -1,6 +1,7 @@
 //! clap subcommands. Each submodule owns one command group and stays thin.
 
 mod body;
+mod cloth;
 mod makehuman;
 mod render;
 
@@ -22,6 +23,9 @@ pub enum Command {
     /// Body models: inspect, pose, import the CC0 MakeHuman body.
     #[command(subcommand)]
     Body(body::BodyCommand),
+    /// Cloth physics: evaluation (HOOD metrics).
+    #[command(subcommand)]
+    Cloth(cloth::ClothCommand),
     /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.
     Render(render::RenderArgs),
 }
@@ -44,6 +48,7 @@ pub fn init_logging(verbose: u8) {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Body(cmd) => body::run(cmd),
+        Command::Cloth(cmd) => cloth::run(cmd),
         Command::Render(args) => render::run(args),
     }
 }
