@@ -11,6 +11,7 @@ pub mod capture;
 pub mod cloth;
 pub mod config;
 mod error;
+pub mod export;
 pub mod geometry;
 pub mod io;
 pub mod splat;
