@@ -42,8 +42,11 @@ fn scene(n: usize) -> Data {
         background: vec![0.0, 0.0, 0.0],
     };
     for _ in 0..n {
-        d.means
-            .extend([(next() - 0.5) * 1.6, (next() - 0.5) * 2.0, (next() - 0.5) * 1.0]);
+        d.means.extend([
+            (next() - 0.5) * 1.6,
+            (next() - 0.5) * 2.0,
+            (next() - 0.5) * 1.0,
+        ]);
         d.quats
             .extend([next() - 0.5, next() - 0.5, next() - 0.5, next() - 0.5]);
         for _ in 0..3 {
@@ -138,8 +141,11 @@ fn main() {
                 means: t2(&d.means, 3).require_grad(),
                 quats: t2(&d.quats, 4).require_grad(),
                 scales: t2(&d.scales, 3).require_grad(),
-                opacities: Tensor::<1>::from_data(TensorData::new(d.opacities.clone(), [n]), &device)
-                    .require_grad(),
+                opacities: Tensor::<1>::from_data(
+                    TensorData::new(d.opacities.clone(), [n]),
+                    &device,
+                )
+                .require_grad(),
                 features: t2(&d.features, 3).require_grad(),
             };
             let bg = Tensor::<1>::zeros([3], &device);

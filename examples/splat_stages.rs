@@ -53,7 +53,11 @@ fn main() {
     let (mut means, mut quats, mut scales, mut opacities, mut features) =
         (vec![], vec![], vec![], vec![], vec![]);
     for _ in 0..n {
-        means.extend([(next() - 0.5) * 1.6, (next() - 0.5) * 2.0, (next() - 0.5) * 1.0]);
+        means.extend([
+            (next() - 0.5) * 1.6,
+            (next() - 0.5) * 2.0,
+            (next() - 0.5) * 1.0,
+        ]);
         quats.extend([next() - 0.5, next() - 0.5, next() - 0.5, next() - 0.5]);
         for _ in 0..3 {
             scales.push((0.004f32.ln() + next() * 10f32.ln()).exp());
@@ -91,19 +95,46 @@ fn main() {
     let opts = Default::default();
     let reps = 10;
     let rows = [
-        ("project", measure(reps, || drop(project::project_forward(&scene, &p, RasterMode::Classic)))),
-        ("bin", measure(reps, || drop(bins::bin_tiles(&projected, grid)))),
-        ("pack", measure(reps, || drop(raster::pack(&projected, &b, 3, values)))),
-        ("raster fwd", measure(reps, || drop(raster::rasterize_forward(&packed, &b, grid, w, h, &bg)))),
+        (
+            "project",
+            measure(reps, || {
+                drop(project::project_forward(&scene, &p, RasterMode::Classic))
+            }),
+        ),
+        (
+            "bin",
+            measure(reps, || drop(bins::bin_tiles(&projected, grid))),
+        ),
+        (
+            "pack",
+            measure(reps, || drop(raster::pack(&projected, &b, 3, values))),
+        ),
+        (
+            "raster fwd",
+            measure(reps, || {
+                drop(raster::rasterize_forward(&packed, &b, grid, w, h, &bg))
+            }),
+        ),
         (
             "raster bwd",
             measure(reps, || {
                 drop(raster::rasterize_backward(
-                    &packed, &b, grid, w, h, &bg, &out.final_t, &out.pixel_ends, &v,
+                    &packed,
+                    &b,
+                    grid,
+                    w,
+                    h,
+                    &bg,
+                    &out.final_t,
+                    &out.pixel_ends,
+                    &v,
                 ))
             }),
         ),
-        ("forward", measure(reps, || drop(cpu::forward(&scene, &p, opts)))),
+        (
+            "forward",
+            measure(reps, || drop(cpu::forward(&scene, &p, opts))),
+        ),
         (
             "fwd+bwd",
             measure(reps, || {

@@ -60,11 +60,11 @@ pub mod isect {
     pub const OPACITY: usize = 5;
     /// Number of lanes of a per-intersection *gradient* record before its channel lanes.
     pub const GRAD_LANES: usize = 6;
-    /// `2·Σxx·σmax` and `2·Σyy·σmax` with `σmax = ln(o / ALPHA_THRESHOLD) + REACH_MARGIN`: a pixel
-    /// row with `dy² > REACH_Y2` (or a pixel with `dx² > REACH_X2`) has `σ ≥ dy²/(2Σyy) > σmax`,
-    /// so `α < ALPHA_THRESHOLD` there and the Gaussian is skipped without evaluating it.
-    pub const REACH_X2: usize = 6;
-    pub const REACH_Y2: usize = 7;
+    /// `σmax = ln(o / ALPHA_THRESHOLD) + REACH_MARGIN`: where `σ > σmax`, `α < ALPHA_THRESHOLD`
+    /// for sure, so the rasterizer only visits pixels inside the ellipse `σ ≤ σmax`.
+    pub const SIGMA_MAX: usize = 6;
+    /// `√(2·Σyy·σmax)`: the ellipse's vertical half-extent in pixels (`Σ` = dilated 2-D covariance).
+    pub const REACH_Y: usize = 7;
     /// Number of geometry lanes.
     pub const GEOM_LANES: usize = 8;
 }

@@ -103,6 +103,18 @@ pub struct SplatOutput {
     pub num_intersections: usize,
 }
 
+/// The backends [`SplatBackend`] is implemented for (ndarray, with or without autodiff).
+fn check_backend(device: &burn::tensor::Device) -> Result<()> {
+    use burn::backend::DispatchDevice;
+    match device.clone().without_autodiff().as_dispatch() {
+        DispatchDevice::NdArray(_) => Ok(()),
+        other => Err(Error::Backend(format!(
+            "the Gaussian rasterizer runs on the ndarray backend only so far (got {other:?}); \
+             set runtime.backend = \"ndarray\""
+        ))),
+    }
+}
+
 /// Renders `gaussians` from `camera` over `background` (`[C]`).
 pub fn render(
     gaussians: &Gaussians,
@@ -115,6 +127,7 @@ pub fn render(
     let n = gaussians.len();
     let c = gaussians.channels();
     let device = gaussians.means.device();
+    check_backend(&device)?;
     let mut probe = Tensor::<1>::zeros([n], &device);
     if device.is_autodiff() {
         probe = probe.require_grad();

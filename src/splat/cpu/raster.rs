@@ -60,9 +60,9 @@ pub fn pack<F: Real>(
                 let (a, b, c) = (rec[proj::CONIC_A], rec[proj::CONIC_B], rec[proj::CONIC_C]);
                 let det = a * c - b * b;
                 let sigma_max = (rec[proj::OPACITY] / alpha_min).ln() + margin;
-                let reach = F::c(2.0) * sigma_max / det;
-                out[isect::REACH_X2] = reach * c;
-                out[isect::REACH_Y2] = reach * a;
+                out[isect::SIGMA_MAX] = sigma_max;
+                // Σyy = a / det(conic).
+                out[isect::REACH_Y] = (F::c(2.0) * sigma_max * a / det).sqrt();
                 values_of(g, &mut vs[k * channels..(k + 1) * channels]);
             }
         });
@@ -95,21 +95,102 @@ fn sigma_at<F: Real>(g: &[F], dx: F, dy: F) -> F {
         + g[isect::CONIC_B] * dx * dy
 }
 
-/// The tile-local pixel box `[x0, x1) × [y0, y1)` outside which a record has
-/// `α < ALPHA_THRESHOLD` (from its `REACH_*` lanes: `|dx| ≤ √REACH_X2`, `|dy| ≤ √REACH_Y2`,
-/// widened to whole pixels), clipped to the tile `tw × th`. Pixels outside it would be skipped
-/// by the exact test anyway, so the rasterizer visits only the box.
-#[inline]
-fn reach_box<F: Real>(g: &[F], ox: F, oy: F, tw: u32, th: u32) -> (u32, u32, u32, u32) {
-    let half = F::c(0.5);
-    let rx = g[isect::REACH_X2].sqrt();
-    let ry = g[isect::REACH_Y2].sqrt();
-    // Tile-local pixel x has centre ox + x + ½; keep x with |m − centre| ≤ r.
-    let cx = g[isect::MEAN_X] - ox - half;
-    let cy = g[isect::MEAN_Y] - oy - half;
-    let lo = |v: F, n: u32| v.floor().max(F::zero()).min(F::c(n as f64)).to_u32().unwrap_or(0);
-    let hi = |v: F, n: u32| (v.ceil() + F::one()).max(F::zero()).min(F::c(n as f64)).to_u32().unwrap_or(0);
-    (lo(cx - rx, tw), hi(cx + rx, tw), lo(cy - ry, th), hi(cy + ry, th))
+/// Per-tile pixel-centre coordinates and tile geometry, shared by forward and backward.
+struct TileFrame<F> {
+    /// Pixel centres `x + ½` (image coordinates) of the tile's columns and rows.
+    px: Vec<F>,
+    py: Vec<F>,
+    x0: u32,
+    y0: u32,
+    tw: u32,
+    th: u32,
+}
+
+impl<F: Real> TileFrame<F> {
+    fn new(t: usize, grid: TileGrid, width: u32, height: u32) -> Self {
+        let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
+        Self {
+            px: (x0..x1).map(|x| F::c(x as f64 + 0.5)).collect(),
+            py: (y0..y1).map(|y| F::c(y as f64 + 0.5)).collect(),
+            x0,
+            y0,
+            tw: x1 - x0,
+            th: y1 - y0,
+        }
+    }
+
+    /// Tile-local rows `[r0, r1)` a record can reach (`|dy| ≤ REACH_Y`, widened to whole pixels).
+    #[inline]
+    fn rows(&self, g: &[F]) -> (u32, u32) {
+        let c = g[isect::MEAN_Y] - F::c(self.y0 as f64 + 0.5);
+        let r = g[isect::REACH_Y];
+        (clip_floor(c - r, self.th), clip_ceil(c + r, self.th))
+    }
+
+    /// Tile-local columns `[x0, x1)` of row `dy = mean_y − py` inside the ellipse `σ ≤ σmax`:
+    /// `σ = ½a(dx + b·dy/a)² + ½(det/a)·dy²`, so `|dx + b·dy/a| ≤ √((2σmax − det·dy²/a)/a)`,
+    /// widened to whole pixels. Every pixel outside has `σ > σmax`, i.e. `α < ALPHA_THRESHOLD`.
+    #[inline(always)]
+    fn columns(&self, e: &Ellipse<F>, dy: F) -> (u32, u32) {
+        let rhs = (e.two_sigma_max - e.det_over_a * dy * dy) * e.inv_a;
+        if rhs < F::zero() {
+            return (0, 0);
+        }
+        let r = rhs.sqrt();
+        let centre = e.centre_x + e.b_over_a * dy;
+        (
+            clip_floor(centre - r, self.tw),
+            clip_ceil(centre + r, self.tw),
+        )
+    }
+}
+
+/// Per-record constants of [`TileFrame::columns`], computed once per record and tile.
+struct Ellipse<F> {
+    two_sigma_max: F,
+    det_over_a: F,
+    inv_a: F,
+    b_over_a: F,
+    /// Mean x in tile-local pixel-index units (pixel x has centre `x + ½`).
+    centre_x: F,
+}
+
+impl<F: Real> Ellipse<F> {
+    #[inline(always)]
+    fn new(g: &[F], frame: &TileFrame<F>) -> Self {
+        let (a, b, c) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
+        let inv_a = F::one() / a;
+        Self {
+            two_sigma_max: F::c(2.0) * g[isect::SIGMA_MAX],
+            det_over_a: (a * c - b * b) * inv_a,
+            inv_a,
+            b_over_a: b * inv_a,
+            centre_x: g[isect::MEAN_X] - F::c(frame.x0 as f64 + 0.5),
+        }
+    }
+}
+
+/// `floor(v)` clipped to `[0, n]` (v finite).
+#[inline(always)]
+fn clip_floor<F: Real>(v: F, n: u32) -> u32 {
+    clip(v.floor(), n)
+}
+
+/// `ceil(v) + 1` clipped to `[0, n]` (an exclusive end).
+#[inline(always)]
+fn clip_ceil<F: Real>(v: F, n: u32) -> u32 {
+    clip(v.ceil() + F::one(), n)
+}
+
+#[inline(always)]
+fn clip<F: Real>(v: F, n: u32) -> u32 {
+    if v <= F::zero() {
+        0
+    } else if v >= F::c(n as f64) {
+        n
+    } else {
+        v.to_u32().unwrap_or(0)
+    }
 }
 
 /// What the forward pass produces and the backward pass reads.
@@ -143,7 +224,6 @@ pub fn rasterize_forward<F: Real>(
     let tiles: Vec<(Vec<F>, Vec<F>, Vec<u32>)> = (0..grid.count())
         .into_par_iter()
         .map(|t| {
-            let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
             let range = bins.range(t);
             let geom = &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES];
             let vals = &packed.values[range.start * ch..range.end * ch];
@@ -152,34 +232,34 @@ pub fn rasterize_forward<F: Real>(
             let mut final_t = vec![F::one(); tp];
             let mut ends = vec![0u32; tp];
             // Pixels that are inside the image but not yet finished.
-            let (tw, th) = (x1 - x0, y1 - y0);
+            let frame = TileFrame::<F>::new(t, grid, width, height);
             let mut done = vec![true; tp];
-            for y in 0..th {
-                for x in 0..tw {
+            for y in 0..frame.th {
+                for x in 0..frame.tw {
                     done[(y * TILE_SIZE + x) as usize] = false;
                 }
             }
-            let mut active = (tw * th) as usize;
-            let (ox, oy) = (F::c(x0 as f64), F::c(y0 as f64));
-            let half = F::c(0.5);
-            // Record-major: each record (in depth order) updates the pixels of its box, so every
-            // pixel still sees its Gaussians front to back.
+            let mut active = (frame.tw * frame.th) as usize;
+            // Record-major: each record (in depth order) updates the pixels of its ellipse, so
+            // every pixel still sees its Gaussians front to back.
             for k in 0..count {
                 if active == 0 {
                     break;
                 }
                 let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
                 let v_k = &vals[k * ch..(k + 1) * ch];
-                let (bx0, bx1, by0, by1) = reach_box(g, ox, oy, tw, th);
                 let opac = g[isect::OPACITY];
-                for y in by0..by1 {
-                    let dy = g[isect::MEAN_Y] - (oy + F::c(y as f64) + half);
-                    for x in bx0..bx1 {
+                let (r0, r1) = frame.rows(g);
+                let ellipse = Ellipse::new(g, &frame);
+                for y in r0..r1 {
+                    let dy = g[isect::MEAN_Y] - frame.py[y as usize];
+                    let (c0, c1) = frame.columns(&ellipse, dy);
+                    for x in c0..c1 {
                         let local = (y * TILE_SIZE + x) as usize;
                         if done[local] {
                             continue;
                         }
-                        let dx = g[isect::MEAN_X] - (ox + F::c(x as f64) + half);
+                        let dx = g[isect::MEAN_X] - frame.px[x as usize];
                         let sigma = sigma_at(g, dx, dy);
                         let alpha = (opac * (-sigma).exp()).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
@@ -283,53 +363,59 @@ pub fn rasterize_backward<F: Real>(
             if range.is_empty() && n_bg == 0 {
                 return v_bg;
             }
-            let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
             let geom = &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES];
             let vals = &packed.values[range.start * ch..range.end * ch];
-            let (tw, th) = (x1 - x0, y1 - y0);
-            let (ox, oy) = (F::c(x0 as f64), F::c(y0 as f64));
-            // Per-pixel state of the back-to-front walk: transmittance before the current
-            // Gaussian, and Σ_{j behind} v_j·α_j·T_j per channel.
-            let mut t_cur = vec![F::zero(); tp];
-            let mut buffer = vec![F::zero(); tp * ch];
+            let frame = TileFrame::<F>::new(t, grid, width, height);
+            // Tile-local copies of the per-pixel inputs, and the state of the back-to-front
+            // walk: transmittance before the current Gaussian, Σ_{j behind} v_j·α_j·T_j.
+            let mut t_final = vec![F::zero(); tp];
+            let mut ends = vec![0u32; tp];
+            let mut v_loc = vec![F::zero(); tp * stride];
+            let mut bg_dot = vec![F::zero(); tp];
             let mut last = 0usize;
-            for y in 0..th {
-                for x in 0..tw {
+            for y in 0..frame.th {
+                for x in 0..frame.tw {
                     let local = (y * TILE_SIZE + x) as usize;
-                    let pix = (y0 + y) as usize * w + (x0 + x) as usize;
-                    let t_final = final_t[pix];
-                    t_cur[local] = t_final;
-                    let v_pix = &v_rendered[pix * stride..(pix + 1) * stride];
-                    for c in 0..n_bg {
-                        v_bg[c] += t_final * v_pix[c];
-                    }
+                    let pix = (frame.y0 + y) as usize * w + (frame.x0 + x) as usize;
+                    let tf = final_t[pix];
+                    t_final[local] = tf;
+                    ends[local] = pixel_ends[pix];
                     last = last.max(pixel_ends[pix] as usize);
+                    let v_pix = &v_rendered[pix * stride..(pix + 1) * stride];
+                    v_loc[local * stride..(local + 1) * stride].copy_from_slice(v_pix);
+                    for c in 0..n_bg {
+                        v_bg[c] += tf * v_pix[c];
+                        bg_dot[local] += background[c] * v_pix[c];
+                    }
                 }
             }
+            let mut t_cur = t_final.clone();
+            let mut buffer = vec![F::zero(); tp * ch];
             for k in (0..last).rev() {
                 let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
                 let v_k = &vals[k * ch..(k + 1) * ch];
-                let (bx0, bx1, by0, by1) = reach_box(g, ox, oy, tw, th);
                 let opac = g[isect::OPACITY];
                 let (a, b, c) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
                 let out = &mut tile_grads[k * lanes..(k + 1) * lanes];
-                for y in by0..by1 {
-                    let dy = g[isect::MEAN_Y] - (oy + F::c(y as f64) + half);
-                    for x in bx0..bx1 {
-                        let pix = (y0 + y) as usize * w + (x0 + x) as usize;
-                        if k as u32 >= pixel_ends[pix] {
+                let (r0, r1) = frame.rows(g);
+                let ellipse = Ellipse::new(g, &frame);
+                for y in r0..r1 {
+                    let dy = g[isect::MEAN_Y] - frame.py[y as usize];
+                    let (c0, c1) = frame.columns(&ellipse, dy);
+                    for x in c0..c1 {
+                        let local = (y * TILE_SIZE + x) as usize;
+                        if k as u32 >= ends[local] {
                             continue;
                         }
-                        let dx = g[isect::MEAN_X] - (ox + F::c(x as f64) + half);
+                        let dx = g[isect::MEAN_X] - frame.px[x as usize];
                         let sigma = sigma_at(g, dx, dy);
                         let vis = (-sigma).exp();
                         let alpha = (opac * vis).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
                             continue;
                         }
-                        let local = (y * TILE_SIZE + x) as usize;
-                        let v_pix = &v_rendered[pix * stride..(pix + 1) * stride];
-                        let t_final = final_t[pix];
+                        let v_pix = &v_loc[local * stride..(local + 1) * stride];
+                        let tf = t_final[local];
                         let ra = F::one() / (F::one() - alpha);
                         let t_k = t_cur[local] * ra;
                         t_cur[local] = t_k;
@@ -341,12 +427,8 @@ pub fn rasterize_backward<F: Real>(
                             v_alpha += (v_k[j] * t_k - buf[j] * ra) * v_pix[j];
                             buf[j] += v_k[j] * fac;
                         }
-                        let mut bg_dot = F::zero();
-                        for j in 0..n_bg {
-                            bg_dot += background[j] * v_pix[j];
-                        }
-                        v_alpha += t_final * ra * v_pix[ch];
-                        v_alpha -= t_final * ra * bg_dot;
+                        v_alpha += tf * ra * v_pix[ch];
+                        v_alpha -= tf * ra * bg_dot[local];
                         if opac * vis <= max_alpha {
                             let v_sigma = -opac * vis * v_alpha;
                             out[isect::CONIC_A] += half * v_sigma * dx * dx;
