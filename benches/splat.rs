@@ -1,6 +1,9 @@
 //! Rasterizer benchmark: forward and forward+backward through the Burn op (ndarray autodiff
 //! device, as training uses it) and through the raw CPU path, for 2k / 20k / 200k Gaussians at
-//! 256×192 and 512×512, with the number of tile intersections per pixel.
+//! 256×192 and 512×512, with the number of tile intersections per pixel, then a per-stage
+//! breakdown for 20k at 256×192. Besides wall time it reports the process CPU time per run
+//! (user + system over all threads, from `/proc/self/stat`): on a machine shared with other
+//! jobs, wall time is inflated while CPU time stays close to the work done.
 //!
 //! Run: `cargo bench --bench splat` (release profile), or quicker to build:
 //! `cargo bench --bench splat --profile dev` (our crate at opt-level 2, deps at 1).
@@ -10,7 +13,7 @@
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::Vec3;
 use pica::capture::Camera;
-use pica::splat::cpu::{self, CameraParams, Scene};
+use pica::splat::cpu::{self, CameraParams, RasterMode, Scene, TileGrid, bins, project, raster};
 use pica::splat::{Gaussians, RenderOptions, render};
 use std::time::{Duration, Instant};
 
@@ -70,22 +73,38 @@ fn camera(width: u32, height: u32) -> Camera {
     .expect("valid camera")
 }
 
-fn median(mut v: Vec<Duration>) -> f64 {
-    v.sort();
-    v[v.len() / 2].as_secs_f64() * 1e3
+/// Process CPU time (user + system, all threads) in seconds, or NaN off Linux.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let fields: Vec<&str> = stat
+        .rsplit_once(')')
+        .map(|(_, rest)| rest.split_whitespace().collect())
+        .unwrap_or_default();
+    let tick = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok());
+    match (tick(11), tick(12)) {
+        (Some(u), Some(s)) => (u + s) / 100.0, // clock ticks (USER_HZ = 100)
+        _ => f64::NAN,
+    }
 }
 
-fn time(reps: usize, mut f: impl FnMut()) -> f64 {
-    f(); // warm-up
-    median(
-        (0..reps)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed()
-            })
-            .collect(),
-    )
+/// Median wall milliseconds and mean CPU milliseconds per run of `f` (after a warm-up run).
+fn time(reps: usize, mut f: impl FnMut()) -> (f64, f64) {
+    f();
+    let cpu0 = cpu_seconds();
+    let mut walls: Vec<Duration> = (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed()
+        })
+        .collect();
+    let cpu = (cpu_seconds() - cpu0) * 1e3 / reps as f64;
+    walls.sort();
+    (walls[walls.len() / 2].as_secs_f64() * 1e3, cpu)
+}
+
+fn fmt((wall, cpu): (f64, f64)) -> String {
+    format!("{wall:7.1} /{cpu:7.1}")
 }
 
 fn main() {
@@ -101,9 +120,10 @@ fn main() {
         "splat benchmark, {} rayon threads, median of {reps} runs",
         rayon::current_num_threads()
     );
+    println!("times in ms as wall / CPU (all threads)");
     println!(
-        "{:>8} {:>9} {:>9} {:>8} | {:>9} {:>9} | {:>9} {:>9}",
-        "N", "image", "isects", "isect/px", "cpu fwd", "cpu f+b", "op fwd", "op f+b"
+        "{:>7} {:>8} {:>8} {:>8} | {:>15} {:>15} | {:>15} {:>15}",
+        "N", "image", "isects", "isect/px", "cpu-path fwd", "cpu-path f+b", "op fwd", "op f+b"
     );
     let opts = RenderOptions::default();
     for &(w, h) in &[(256u32, 192u32), (512, 512)] {
@@ -160,16 +180,89 @@ fn main() {
                 std::hint::black_box(loss.backward());
             });
             println!(
-                "{:>8} {:>9} {:>9} {:>8.2} | {:>7.1}ms {:>7.1}ms | {:>7.1}ms {:>7.1}ms",
+                "{:>7} {:>8} {:>8} {:>8.2} | {:>15} {:>15} | {:>15} {:>15}",
                 n,
                 format!("{w}x{h}"),
                 isects,
                 isects as f64 / (w * h) as f64,
-                cpu_fwd,
-                cpu_fb,
-                op_fwd,
-                op_fb
+                fmt(cpu_fwd),
+                fmt(cpu_fb),
+                fmt(op_fwd),
+                fmt(op_fb)
             );
         }
+    }
+    stages(reps);
+}
+
+/// Per-stage times of the CPU path for 20k Gaussians at 256×192.
+fn stages(reps: usize) {
+    let (n, w, h) = (20_000, 256, 192);
+    let d = scene(n);
+    let s = Scene {
+        means: &d.means,
+        quats: &d.quats,
+        scales: &d.scales,
+        opacities: &d.opacities,
+        features: &d.features,
+        channels: 3,
+        background: &d.background,
+    };
+    let p = CameraParams::<f32>::from_camera(&camera(w, h));
+    let grid = TileGrid::new(w, h);
+    let values = |g: usize, out: &mut [f32]| out.copy_from_slice(&d.features[3 * g..3 * g + 3]);
+    let projected = project::project_forward(&s, &p, RasterMode::Classic);
+    let b = bins::bin_tiles(&projected, grid);
+    let packed = raster::pack(&projected, &b, 3, values);
+    let out = raster::rasterize_forward(&packed, &b, grid, w, h, &d.background);
+    let v = vec![0.1f32; out.rendered.len()];
+    println!("stages, {n} Gaussians at {w}x{h} (wall / CPU ms):");
+    let rows = [
+        (
+            "project",
+            time(reps, || {
+                drop(project::project_forward(&s, &p, RasterMode::Classic))
+            }),
+        ),
+        (
+            "tile bins + sort",
+            time(reps, || drop(bins::bin_tiles(&projected, grid))),
+        ),
+        (
+            "pack records",
+            time(reps, || drop(raster::pack(&projected, &b, 3, values))),
+        ),
+        (
+            "rasterize fwd",
+            time(reps, || {
+                drop(raster::rasterize_forward(
+                    &packed,
+                    &b,
+                    grid,
+                    w,
+                    h,
+                    &d.background,
+                ))
+            }),
+        ),
+        (
+            "rasterize bwd",
+            time(reps, || {
+                drop(raster::rasterize_backward(
+                    &packed,
+                    &b,
+                    grid,
+                    w,
+                    h,
+                    &d.background,
+                    &out.final_t,
+                    &out.pixel_ends,
+                    &v,
+                ))
+            }),
+        ),
+    ];
+    for (name, t) in rows {
+        println!("  {name:>16}: {}", fmt(t));
     }
 }
