@@ -12,6 +12,20 @@
 //!
 //! Invalid Gaussians — any non-finite value, a non-positive scale, a zero quaternion — are
 //! culled (contribute nothing, get zero gradients); they never produce a NaN image.
+//!
+//! Use (on `Device::ndarray().autodiff()` for training):
+//! ```text
+//! let out = splat::render(&gaussians, &camera, background, RenderOptions::default())?;
+//! let loss = (out.features - target).abs().mean();
+//! let grads = loss.backward();
+//! let v_means = gaussians.means.grad(&grads);          // also quats, scales, opacities, features
+//! let grad2d = out.grad2d_probe.grad(&grads);           // ‖∂L/∂mean2d‖ per Gaussian, pixels
+//! ```
+//!
+//! For a GPU port: the op is [`op::SplatBackend`]; its forward returns the buffers the backward
+//! consumes ([`op::SplatForwardPrimitive`]: projected records `[N, constants::proj::LANES]`,
+//! `gid_from_isect`, `tile_offsets`, final transmittance, per-pixel end index), one CubeCL
+//! kernel per [`cpu`] stage fills the same buffers, and the `Autodiff` impl is shared.
 
 mod autodiff;
 pub mod constants;

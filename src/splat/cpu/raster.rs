@@ -9,9 +9,15 @@
 //!
 //! Layout: the rasterizer reads *packed per-intersection records in tile order* (geometry lanes
 //! `isect::*` and the channel values), so one tile streams through one contiguous range. Tiles
-//! run in parallel; each pixel stops early. The backward pass writes per-intersection gradient
-//! records (each intersection belongs to exactly one tile, so tiles write disjoint ranges) that
-//! are then reduced per Gaussian in intersection order — deterministic for any thread count.
+//! run in parallel (rayon). Inside a tile the loop is record-major, like a GPU block walking its
+//! batch: each record, in depth order, updates only the pixels inside its ellipse `σ ≤ σmax`
+//! (where `α ≥ ALPHA_THRESHOLD` is possible; see `isect::SIGMA_MAX`), so every pixel still sees
+//! its Gaussians front to back with exactly the per-pixel arithmetic above; finished pixels are
+//! skipped and the tile stops when all are finished. The backward pass walks each tile's records
+//! back to front the same way, recovering `T` before each Gaussian as `T/(1 − α)` (as gsplat),
+//! and writes per-intersection gradient records (each intersection belongs to exactly one tile,
+//! so tiles write disjoint ranges) that are then reduced per Gaussian in intersection order —
+//! deterministic for any thread count.
 
 use super::bins::{TileBins, TileGrid};
 use super::real::Real;
