@@ -344,17 +344,18 @@ fn autodiff_op_matches_f64_backward() {
         let ch = c + usize::from(opts.depth);
         let v: Vec<f32> = weights(5, h * w * ch).iter().map(|&x| x as f32).collect();
         let va: Vec<f32> = weights(6, h * w).iter().map(|&x| x as f32).collect();
-        let mut v_full = vec![0.0f64; h * w * (ch + 1)];
+        let layout = cpu::OutputLayout::new(h * w, c, ch);
+        let mut v_full = vec![0.0f64; layout.len()];
         for p in 0..h * w {
             for k in 0..ch {
-                v_full[p * (ch + 1) + k] = v[p * ch + k] as f64;
+                v_full[layout.channel(p, k)] = v[p * ch + k] as f64;
             }
-            v_full[p * (ch + 1) + ch] = va[p] as f64;
+            v_full[layout.alpha(p)] = va[p] as f64;
         }
         let want = cpu::backward(&data.scene(), &cam, opts, fwd.view(), &v_full);
         let got = op_grads(&data, &camera, opts, &v, &va);
         let rendered_ref: Vec<f64> = (0..h * w)
-            .flat_map(|p| (0..c).map(move |k| p * (ch + 1) + k))
+            .flat_map(|p| (0..c).map(move |k| layout.channel(p, k)))
             .map(|i| fwd.rendered[i])
             .collect();
         assert_close("image", &got.rendered, &rendered_ref, 1e-5);
@@ -623,7 +624,7 @@ fn single_gaussian_matches_closed_form() {
     let (img, _) = run_f32(&data, &camera, opts);
     let sxx = (30.0 * s / d).powi(2) + 0.3;
     let syy = (26.0 * s / d).powi(2) + 0.3;
-    let stride = 4;
+    let layout = cpu::OutputLayout::new((w * h) as usize, 2, 3);
     for y in 0..h as usize {
         for x in 0..w as usize {
             let dx = 18.2f32 as f64 - (x as f64 + 0.5);
@@ -632,19 +633,24 @@ fn single_gaussian_matches_closed_form() {
             if a < 1.0 / 255.0 {
                 a = 0.0;
             }
-            let p = (y * w as usize + x) * stride;
+            let p = y * w as usize + x;
+            let lanes = [
+                layout.channel(p, 0),
+                layout.channel(p, 1),
+                layout.channel(p, 2),
+                layout.alpha(p),
+            ];
             let want = [
                 0.9 * a + 0.1 * (1.0 - a),
                 0.2 * a + 0.6 * (1.0 - a),
                 a * d,
                 a,
             ];
-            for k in 0..stride {
+            for (k, (&i, want)) in lanes.iter().zip(want).enumerate() {
                 assert!(
-                    (img[p + k] as f64 - want[k]).abs() < 2e-6,
-                    "pixel ({x},{y}) lane {k}: {} vs {}",
-                    img[p + k],
-                    want[k]
+                    (img[i] as f64 - want).abs() < 2e-6,
+                    "pixel ({x},{y}) lane {k}: {} vs {want}",
+                    img[i],
                 );
             }
         }

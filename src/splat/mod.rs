@@ -156,19 +156,21 @@ pub fn render(
         grad2d_probe: probe.clone().into_dispatch(),
     };
     let fwd = <Dispatch as SplatBackend>::splat_forward(inputs, *camera, options);
-    let rendered = Tensor::<3>::from_dispatch(fwd.rendered);
+    let rendered = Tensor::<1>::from_dispatch(fwd.rendered);
     let projected = Tensor::<2>::from_dispatch(fwd.projected);
     let gid_from_isect = Tensor::<1, Int>::from_dispatch(fwd.gid_from_isect);
     let (h, w) = (camera.height as usize, camera.width as usize);
-    let ch = options.raster_channels(c);
-
-    let features = rendered.clone().slice([0..h, 0..w, 0..c]);
+    let hw = h * w;
+    // Each output is a contiguous block of the flat buffer (cpu::OutputLayout), so these slices
+    // and reshapes are views.
+    let features = rendered.clone().slice([0..hw * c]).reshape([h, w, c]);
+    let alpha_start = hw * options.raster_channels(c);
     let alpha = rendered
         .clone()
-        .slice([0..h, 0..w, ch..ch + 1])
+        .slice([alpha_start..alpha_start + hw])
         .reshape([h, w]);
     let (depth, accumulated_depth) = if options.depth {
-        let acc = rendered.slice([0..h, 0..w, c..c + 1]).reshape([h, w]);
+        let acc = rendered.slice([hw * c..hw * (c + 1)]).reshape([h, w]);
         let expected = acc.clone() / alpha.clone().clamp_min(1e-10);
         (Some(expected), Some(acc))
     } else {

@@ -34,7 +34,8 @@ pub struct SplatInputsPrimitive<B: Backend> {
 /// Forward outputs and the intermediates the backward reuses.
 #[derive(ExtensionType, Clone, Debug)]
 pub struct SplatForwardPrimitive<B: Backend> {
-    /// `[H, W, C + depth + 1]`: features (with background), accumulated depth if requested, alpha.
+    /// Flat `[H·W·(C + depth + 1)]` in [`cpu::OutputLayout`]: features `[H·W, C]` (with
+    /// background), accumulated depth `[H·W]` if requested, alpha `[H·W]`.
     pub rendered: FloatTensor<B>,
     /// `[N, proj::LANES]` projected records (zeros for culled Gaussians).
     pub projected: FloatTensor<B>,
@@ -165,11 +166,11 @@ impl SplatBackend for NdArray {
         let cam = CameraParams::<f32>::from_camera(&camera);
         let fwd = cpu::forward(&host.scene(), &cam, options);
         let (h, w) = (camera.height as usize, camera.width as usize);
-        let stride = options.raster_channels(host.channels) + 1;
+        let len = fwd.rendered.len();
         let n = host.opacities.len();
         let m = fwd.bins.num_intersections();
         SplatForwardPrimitive {
-            rendered: float_tensor(fwd.rendered, &[h, w, stride], &device),
+            rendered: float_tensor(fwd.rendered, &[len], &device),
             projected: float_tensor(fwd.projected, &[n, super::constants::proj::LANES], &device),
             final_t: float_tensor(fwd.final_t, &[h, w], &device),
             gid_from_isect: int_tensor(&fwd.bins.gid_from_isect, &[m], &device),

@@ -12,6 +12,7 @@ use crate::capture::Camera;
 use crate::splat::constants::{isect, proj};
 pub use bins::{TileBins, TileGrid};
 pub use project::RecordGrad;
+pub use raster::OutputLayout;
 pub use real::Real;
 
 /// Compositing mode (gsplat `rasterize_mode`).
@@ -143,7 +144,7 @@ pub struct Forward<F> {
     /// `[N, proj::LANES]`.
     pub projected: Vec<F>,
     pub bins: TileBins,
-    /// `[H, W, raster_channels + 1]`.
+    /// Flat, in [`raster::OutputLayout`]: features `[H·W, C]`, depth `[H·W]` if enabled, alpha `[H·W]`.
     pub rendered: Vec<F>,
     pub final_t: Vec<F>,
     pub pixel_ends: Vec<u32>,
@@ -225,7 +226,7 @@ pub struct Gradients<F> {
     pub mean2d_norm: Vec<F>,
 }
 
-/// Backward pass: `v_rendered` is `∂L/∂rendered` (`[H, W, raster_channels + 1]`).
+/// Backward pass: `v_rendered` is `∂L/∂rendered` (same [`raster::OutputLayout`] as `rendered`).
 pub fn backward<F: Real>(
     scene: &Scene<'_, F>,
     cam: &CameraParams<F>,

@@ -199,9 +199,56 @@ fn clip<F: Real>(v: F, n: u32) -> u32 {
     }
 }
 
+/// Layout of the flat rendered buffer (and of its gradient): the feature channels interleaved
+/// `[H·W, C]` first, then each extra composited channel (depth) as a plane `[H·W]`, then alpha
+/// `[H·W]`. Every output is one contiguous block, so slicing it out is free.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OutputLayout {
+    pub pixels: usize,
+    /// Feature channels C (they get the background).
+    pub features: usize,
+    /// All composited channels (features, then extras).
+    pub channels: usize,
+}
+
+impl OutputLayout {
+    pub fn new(pixels: usize, features: usize, channels: usize) -> Self {
+        Self {
+            pixels,
+            features,
+            channels,
+        }
+    }
+
+    /// Total length: `pixels · (channels + 1)`.
+    pub fn len(&self) -> usize {
+        self.pixels * (self.channels + 1)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Index of composited channel `j` of pixel `pix`.
+    #[inline(always)]
+    pub fn channel(&self, pix: usize, j: usize) -> usize {
+        if j < self.features {
+            pix * self.features + j
+        } else {
+            self.pixels * j + pix
+        }
+    }
+
+    /// Index of pixel `pix`'s alpha.
+    #[inline(always)]
+    pub fn alpha(&self, pix: usize) -> usize {
+        self.pixels * self.channels + pix
+    }
+}
+
 /// What the forward pass produces and the backward pass reads.
 pub struct RasterOut<F> {
-    /// `[H, W, channels + 1]`: composited channels (features with background), then alpha.
+    /// Flat buffer in [`OutputLayout`]: features (with background), extra channels, alpha.
     pub rendered: Vec<F>,
     /// `[H, W]` transmittance after the last contributing Gaussian.
     pub final_t: Vec<F>,
@@ -219,7 +266,6 @@ pub fn rasterize_forward<F: Real>(
     background: &[F],
 ) -> RasterOut<F> {
     let ch = packed.channels;
-    let stride = ch + 1;
     let (w, h) = (width as usize, height as usize);
     let max_alpha = F::c(MAX_ALPHA);
     let alpha_min = F::c(ALPHA_THRESHOLD);
@@ -291,7 +337,8 @@ pub fn rasterize_forward<F: Real>(
         })
         .collect();
 
-    let mut rendered = vec![F::zero(); w * h * stride];
+    let layout = OutputLayout::new(w * h, background.len(), ch);
+    let mut rendered = vec![F::zero(); layout.len()];
     let mut final_t = vec![F::one(); w * h];
     let mut pixel_ends = vec![0u32; w * h];
     for (t, (colour, tile_t, ends)) in tiles.iter().enumerate() {
@@ -301,12 +348,11 @@ pub fn rasterize_forward<F: Real>(
                 let local = ((y - y0) * TILE_SIZE + (x - x0)) as usize;
                 let pix = y as usize * w + x as usize;
                 let tr = tile_t[local];
-                let out = &mut rendered[pix * stride..(pix + 1) * stride];
                 for c in 0..ch {
                     let bg = background.get(c).copied().unwrap_or(F::zero());
-                    out[c] = colour[local * ch + c] + tr * bg;
+                    rendered[layout.channel(pix, c)] = colour[local * ch + c] + tr * bg;
                 }
-                out[ch] = F::one() - tr;
+                rendered[layout.alpha(pix)] = F::one() - tr;
                 final_t[pix] = tr;
                 pixel_ends[pix] = ends[local];
             }
@@ -324,7 +370,7 @@ pub fn grad_lanes(channels: usize) -> usize {
     isect::GRAD_LANES + channels
 }
 
-/// Backward rasterization. Returns per-intersection gradient records
+/// Backward rasterization; `v_rendered` is `∂L/∂rendered` in [`OutputLayout`]. Returns per-intersection gradient records
 /// (`[M, grad_lanes(channels)]`: ∂L/∂(mean_x, mean_y, a, b, c, opacity, values…)) and
 /// `∂L/∂background` (`background.len()` lanes).
 #[allow(clippy::too_many_arguments)]
@@ -344,6 +390,7 @@ pub fn rasterize_backward<F: Real>(
     let lanes = grad_lanes(ch);
     let n_bg = background.len();
     let w = width as usize;
+    let layout = OutputLayout::new(w * height as usize, n_bg, ch);
     let max_alpha = F::c(MAX_ALPHA);
     let alpha_min = F::c(ALPHA_THRESHOLD);
     let half = F::c(0.5);
@@ -387,8 +434,11 @@ pub fn rasterize_backward<F: Real>(
                     t_final[local] = tf;
                     ends[local] = pixel_ends[pix];
                     last = last.max(pixel_ends[pix] as usize);
-                    let v_pix = &v_rendered[pix * stride..(pix + 1) * stride];
-                    v_loc[local * stride..(local + 1) * stride].copy_from_slice(v_pix);
+                    let v_pix = &mut v_loc[local * stride..(local + 1) * stride];
+                    for (j, v) in v_pix[..ch].iter_mut().enumerate() {
+                        *v = v_rendered[layout.channel(pix, j)];
+                    }
+                    v_pix[ch] = v_rendered[layout.alpha(pix)];
                     for c in 0..n_bg {
                         v_bg[c] += tf * v_pix[c];
                         bg_dot[local] += background[c] * v_pix[c];
