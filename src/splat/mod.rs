@@ -163,14 +163,11 @@ pub fn render(
     let hw = h * w;
     // Each output is a contiguous block of the flat buffer (cpu::OutputLayout), so these slices
     // and reshapes are views.
-    let features = rendered.clone().slice([0..hw * c]).reshape([h, w, c]);
+    let features = rendered.clone().narrow(0, 0, hw * c).reshape([h, w, c]);
     let alpha_start = hw * options.raster_channels(c);
-    let alpha = rendered
-        .clone()
-        .slice([alpha_start..alpha_start + hw])
-        .reshape([h, w]);
+    let alpha = rendered.clone().narrow(0, alpha_start, hw).reshape([h, w]);
     let (depth, accumulated_depth) = if options.depth {
-        let acc = rendered.slice([hw * c..hw * (c + 1)]).reshape([h, w]);
+        let acc = rendered.narrow(0, hw * c, hw).reshape([h, w]);
         let expected = acc.clone() / alpha.clone().clamp_min(1e-10);
         (Some(expected), Some(acc))
     } else {
