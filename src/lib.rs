@@ -14,5 +14,6 @@ mod error;
 pub mod geometry;
 pub mod io;
 pub mod splat;
+pub mod synth;
 
 pub use error::{Error, Result};

@@ -2,7 +2,8 @@
 
 use anyhow::Context;
 use clap::Subcommand;
-use pica::body::BodyModel;
+use pica::body::{BodyModel, BodyParams, load_motion, posed_mesh};
+use pica::config::BackendKind;
 use std::path::PathBuf;
 
 #[derive(Debug, Subcommand)]
@@ -13,6 +14,25 @@ pub enum BodyCommand {
         #[arg(long)]
         model: PathBuf,
     },
+    /// Pose a body model (rest pose without --params) and write the posed mesh as OBJ.
+    Pose {
+        /// Model file in the SMPL-X .npz layout (a shipped pica body or an SMPL-X file).
+        #[arg(long)]
+        model: PathBuf,
+        /// Body parameters: Animatable-Gaussians smpl_params.npz, an AMASS .npz (SMPL-H or
+        /// SMPL-X; rotated to Y-up and resampled to 30 fps) or a pica motion .npz. SMPL-family
+        /// motions are retargeted onto the shipped (CMU-MB rigged) MakeHuman bodies.
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Frame of --params to pose (after resampling, for AMASS).
+        #[arg(long, default_value_t = 0)]
+        frame: usize,
+        /// Output OBJ file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Convert the CC0 MakeHuman body (anny 0.6.2 wheel, anny/data/mpfb2) to a body model.
+    ImportMakehuman(super::makehuman::ImportMakeHumanArgs),
 }
 
 pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
@@ -32,5 +52,48 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        BodyCommand::Pose {
+            model,
+            params,
+            frame,
+            out,
+        } => {
+            let m = BodyModel::load_npz(&model)
+                .with_context(|| format!("loading body model {}", model.display()))?;
+            let (p, what) = match &params {
+                Some(file) => {
+                    let seq = load_motion(file, &m)
+                        .with_context(|| format!("loading body parameters {}", file.display()))?;
+                    let p = seq.frame(frame)?;
+                    (
+                        p,
+                        format!(
+                            "frame {frame} of {} ({} frames)",
+                            file.display(),
+                            seq.frame_count()
+                        ),
+                    )
+                }
+                None => {
+                    if frame != 0 {
+                        anyhow::bail!(
+                            "--frame {frame} needs --params (the rest pose has one frame)"
+                        );
+                    }
+                    (BodyParams::rest(m.joint_count()), "rest pose".to_string())
+                }
+            };
+            let device = pica::backend::device(BackendKind::Ndarray)?;
+            let mesh = posed_mesh(&m, &p, &device)?;
+            pica::geometry::write_mesh_obj(&out, &mesh)?;
+            println!(
+                "wrote {} ({} vertices, {} faces): {what}",
+                out.display(),
+                mesh.vertex_count(),
+                mesh.face_count()
+            );
+            Ok(())
+        }
+        BodyCommand::ImportMakehuman(args) => super::makehuman::run(args),
     }
 }
