@@ -83,14 +83,27 @@ pub trait SplatBackend: Backend {
     ) -> SplatGradsPrimitive<Self>;
 }
 
+/// Host copy of an ndarray float tensor: a memcpy when it is contiguous f32 (also when shared
+/// with the caller, where `into_data` would iterate element by element), else a conversion.
 fn floats(t: FloatTensor<NdArray>) -> Vec<f32> {
+    if let burn::backend::ndarray::NdArrayTensor::F32(storage) = &t {
+        if let Some(slice) = storage.view().as_slice() {
+            return slice.to_vec();
+        }
+    }
     burn::backend::read_sync(NdArray::float_into_data(t))
         .expect("splat: an ndarray tensor is always readable")
         .try_into_vec_as::<f32>()
         .expect("splat: float tensor converts to f32")
 }
 
+/// Host copy of an ndarray int tensor as u32 (the op writes them as i64, values < 2³²).
 fn ints(t: IntTensor<NdArray>) -> Vec<u32> {
+    if let burn::backend::ndarray::NdArrayTensor::I64(storage) = &t {
+        if let Some(slice) = storage.view().as_slice() {
+            return slice.iter().map(|&v| v as u32).collect();
+        }
+    }
     burn::backend::read_sync(NdArray::int_into_data(t))
         .expect("splat: an ndarray tensor is always readable")
         .try_into_vec_as::<i64>()
