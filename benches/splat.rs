@@ -8,6 +8,22 @@
 //! Run: `cargo bench --bench splat` (release profile), or quicker to build:
 //! `cargo bench --bench splat --profile dev` (our crate at opt-level 2, deps at 1).
 //! `SPLAT_BENCH_SIZES=2000,20000` limits the sizes; `SPLAT_BENCH_REPS` sets repetitions.
+//!
+//! Measured 2026-12-13 on the project's 2-core machine, `--profile dev`, 5 reps, while other jobs
+//! kept the load average at 10–13 (so wall times are inflated several-fold; CPU time is the
+//! figure to compare). ms as wall / CPU (both threads):
+//!
+//! | N | image | isect/px | CPU-path fwd | CPU-path fwd+bwd | op fwd | op fwd+bwd (L1 loss) |
+//! |---|---|---|---|---|---|---|
+//! | 2k | 256×192 | 0.11 | 8.7 / 4 | 24 / 14 | 9.7 / 6 | 29 / 14 |
+//! | 20k | 256×192 | 1.11 | 70 / 34 | 180 / 90 | 82 / 38 | 245 / 108 |
+//! | 200k | 256×192 | 11.1 | 470 / 214 | 921 / 356 | 579 / 230 | 1100 / 436 |
+//! | 2k | 512×512 | 0.05 | 61 / 22 | 126 / 54 | 56 / 24 | 184 / 76 |
+//! | 20k | 512×512 | 0.50 | 425 / 152 | 1064 / 430 | 663 / 198 | 1640 / 508 |
+//! | 200k | 512×512 | 4.97 | 1538 / 470 | 3325 / 1082 | 1588 / 530 | 3458 / 1090 |
+//!
+//! Stages for 20k at 256×192 (CPU ms): project 2, tile bins + sort 2, pack 2, rasterize
+//! forward 28, rasterize backward 44.
 #![allow(deprecated)] // Device::ndarray
 
 use burn::tensor::{Device, Tensor, TensorData};

@@ -493,6 +493,7 @@ fn check_fixture(name: &str) {
             .zip(want.iter())
             .map(|(a, b)| (*a as f64 - b).abs())
             .fold(0.0, f64::max);
+        eprintln!("{name} {what}: max abs error {err:.2e}");
         assert!(err <= 1e-4, "{name} {what}: max abs error {err:.3e} > 1e-4");
     }
     // Gradients: within 1e-3 of the largest reference magnitude of each array.
