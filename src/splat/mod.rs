@@ -12,6 +12,20 @@
 //!
 //! Invalid Gaussians — any non-finite value, a non-positive scale, a zero quaternion — are
 //! culled (contribute nothing, get zero gradients); they never produce a NaN image.
+//!
+//! Use (on `Device::ndarray().autodiff()` for training):
+//! ```text
+//! let out = splat::render(&gaussians, &camera, background, RenderOptions::default())?;
+//! let loss = (out.features - target).abs().mean();
+//! let grads = loss.backward();
+//! let v_means = gaussians.means.grad(&grads);          // also quats, scales, opacities, features
+//! let grad2d = out.grad2d_probe.grad(&grads);           // ‖∂L/∂mean2d‖ per Gaussian, pixels
+//! ```
+//!
+//! For a GPU port: the op is [`op::SplatBackend`]; its forward returns the buffers the backward
+//! consumes ([`op::SplatForwardPrimitive`]: projected records `[N, constants::proj::LANES]`,
+//! `gid_from_isect`, `tile_offsets`, final transmittance, per-pixel end index), one CubeCL
+//! kernel per [`cpu`] stage fills the same buffers, and the `Autodiff` impl is shared.
 
 mod autodiff;
 pub mod constants;
@@ -104,6 +118,18 @@ pub struct SplatOutput {
     pub num_intersections: usize,
 }
 
+/// The backends [`SplatBackend`] is implemented for (ndarray, with or without autodiff).
+fn check_backend(device: &burn::tensor::Device) -> Result<()> {
+    use burn::backend::DispatchDevice;
+    match device.clone().without_autodiff().as_dispatch() {
+        DispatchDevice::NdArray(_) => Ok(()),
+        other => Err(Error::Backend(format!(
+            "the Gaussian rasterizer runs on the ndarray backend only so far (got {other:?}); \
+             set runtime.backend = \"ndarray\""
+        ))),
+    }
+}
+
 /// Renders `gaussians` from `camera` over `background` (`[C]`).
 pub fn render(
     gaussians: &Gaussians,
@@ -116,6 +142,7 @@ pub fn render(
     let n = gaussians.len();
     let c = gaussians.channels();
     let device = gaussians.means.device();
+    check_backend(&device)?;
     let mut probe = Tensor::<1>::zeros([n], &device);
     if device.is_autodiff() {
         probe = probe.require_grad();
@@ -130,19 +157,18 @@ pub fn render(
         grad2d_probe: probe.clone().into_dispatch(),
     };
     let fwd = <Dispatch as SplatBackend>::splat_forward(inputs, *camera, options);
-    let rendered = Tensor::<3>::from_dispatch(fwd.rendered);
+    let rendered = Tensor::<1>::from_dispatch(fwd.rendered);
     let projected = Tensor::<2>::from_dispatch(fwd.projected);
     let gid_from_isect = Tensor::<1, Int>::from_dispatch(fwd.gid_from_isect);
     let (h, w) = (camera.height as usize, camera.width as usize);
-    let ch = options.raster_channels(c);
-
-    let features = rendered.clone().slice([0..h, 0..w, 0..c]);
-    let alpha = rendered
-        .clone()
-        .slice([0..h, 0..w, ch..ch + 1])
-        .reshape([h, w]);
+    let hw = h * w;
+    // Each output is a contiguous block of the flat buffer (cpu::OutputLayout), so these slices
+    // and reshapes are views.
+    let features = rendered.clone().narrow(0, 0, hw * c).reshape([h, w, c]);
+    let alpha_start = hw * options.raster_channels(c);
+    let alpha = rendered.clone().narrow(0, alpha_start, hw).reshape([h, w]);
     let (depth, accumulated_depth) = if options.depth {
-        let acc = rendered.slice([0..h, 0..w, c..c + 1]).reshape([h, w]);
+        let acc = rendered.narrow(0, hw * c, hw).reshape([h, w]);
         let expected = acc.clone() / alpha.clone().clamp_min(1e-10);
         (Some(expected), Some(acc))
     } else {
