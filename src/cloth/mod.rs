@@ -3,3 +3,4 @@
 mod material;
 
 pub use material::{Material, THICKNESS};
+pub mod solver;

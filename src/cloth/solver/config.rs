@@ -1,0 +1,85 @@
+//! `[solver]`: the implicit cloth solver's settings (TOML, validated on load).
+
+use crate::config::{Checker, ConfigError, Validate};
+use serde::{Deserialize, Serialize};
+
+/// Settings of [`super::ClothSimulator`]. Defaults follow HOOD where HOOD has a value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverConfig {
+    /// Frames per second of the output sequence (HOOD: 30).
+    pub fps: f64,
+    /// Implicit steps per frame to start with.
+    pub substeps: usize,
+    /// A frame whose steps do not converge is redone with twice the substeps, up to this many.
+    pub max_substeps: usize,
+    /// Newton stops when the mean per-vertex gradient norm ‖∂E/∂xᵢ‖ is at most this, N.
+    pub tolerance: f64,
+    pub max_newton_iterations: usize,
+    /// Relative residual of each conjugate-gradient solve.
+    pub cg_tolerance: f64,
+    pub cg_max_iterations: usize,
+    /// Gravitational acceleration along −y, m/s².
+    pub gravity: f64,
+    /// Collision penalty weight w in `w max(ε − d, 0)³` (HOOD ramps 5e3 → 5e5), J/m³.
+    pub collision_weight: f64,
+    /// Collision margin ε, m (HOOD: 2e-3).
+    pub collision_margin: f64,
+    /// Cloth vertices farther than this from the body get no contact in a step, m.
+    pub contact_radius: f64,
+    /// Friction coefficient μ (HOOD: 0.5); 0 disables friction.
+    pub friction: f64,
+    /// Slip per step below which friction is static (IPC's ε_v Δt), m.
+    pub friction_slip: f64,
+    /// Bending rest angle zero (HOOD) instead of the rest mesh's dihedral angles.
+    pub flat_rest_bending: bool,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        Self {
+            fps: 30.0,
+            substeps: 1,
+            max_substeps: 8,
+            tolerance: 1e-6,
+            max_newton_iterations: 60,
+            cg_tolerance: 1e-4,
+            cg_max_iterations: 2000,
+            gravity: 9.81,
+            collision_weight: 5e5,
+            collision_margin: 2e-3,
+            contact_radius: 0.05,
+            friction: 0.5,
+            friction_slip: 1e-4,
+            flat_rest_bending: false,
+        }
+    }
+}
+
+impl Validate for SolverConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.positive("fps", self.fps)?;
+        check.range("substeps", self.substeps, 1, 1024)?;
+        check.range("max_substeps", self.max_substeps, self.substeps, 4096)?;
+        check.positive("tolerance", self.tolerance)?;
+        check.range("max_newton_iterations", self.max_newton_iterations, 1, 100_000)?;
+        check.range("cg_tolerance", self.cg_tolerance, 1e-14, 0.5)?;
+        check.range("cg_max_iterations", self.cg_max_iterations, 1, 1_000_000)?;
+        check.range("gravity", self.gravity, 0.0, 1e3)?;
+        check.range("collision_weight", self.collision_weight, 0.0, 1e15)?;
+        check.positive("collision_margin", self.collision_margin)?;
+        check.positive("contact_radius", self.contact_radius)?;
+        check.range("friction", self.friction, 0.0, 10.0)?;
+        check.positive("friction_slip", self.friction_slip)?;
+        Ok(())
+    }
+}
+
+impl SolverConfig {
+    /// Validates an in-memory config (errors name the key as in a TOML `[solver]` table).
+    pub fn check(&self) -> crate::Result<()> {
+        let mut c = Checker::new("<solver config>");
+        c.nested("solver", self)?;
+        Ok(())
+    }
+}

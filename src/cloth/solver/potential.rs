@@ -1,0 +1,197 @@
+//! The incremental potential of one implicit-Euler step, with HOOD's scaling (paper eq. 5,
+//! research note §4): `E(x) = E_stretch + E_bend + Σ m|x − x̃|²/(2Δt²) + Σ m g y + E_collision
+//! + E_friction`, `x̃ = x₀ + v₀` (v in displacement per step). This is exactly the sum HOOD
+//! minimises as its loss, so the minimiser is the same point; multiplying by Δt² (the classical
+//! form) would not move it. Pinned vertices are hard constraints: they are excluded from the
+//! gradient norm and from the linear solves.
+
+use super::contact::{Contact, FrictionAnchor, Penalty};
+use super::linalg::{BlockSparse, block_of};
+use super::model::ClothModel;
+use super::{bending, stvk};
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The six terms of the incremental potential, J.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct EnergyTerms {
+    pub stretch: f64,
+    pub bend: f64,
+    pub inertia: f64,
+    pub gravity: f64,
+    pub collision: f64,
+    pub friction: f64,
+}
+
+impl EnergyTerms {
+    pub fn total(&self) -> f64 {
+        self.stretch + self.bend + self.inertia + self.gravity + self.collision + self.friction
+    }
+}
+
+/// One step's minimisation problem: the model plus everything fixed during the step.
+#[derive(Debug, Clone)]
+pub struct StepProblem<'a> {
+    pub model: &'a ClothModel,
+    /// `x̃ = x₀ + v₀`.
+    pub inertia_target: Vec<DVec3>,
+    /// Step length Δt, s.
+    pub dt: f64,
+    /// Gravitational acceleration g (along −y), m/s².
+    pub gravity: f64,
+    pub penalty: Penalty,
+    pub contacts: Vec<Option<Contact>>,
+    pub friction: Vec<Option<FrictionAnchor>>,
+    /// `false` for pinned vertices.
+    pub free: Vec<bool>,
+}
+
+impl StepProblem<'_> {
+    fn corners3(x: &[DVec3], f: &[usize; 3]) -> [DVec3; 3] {
+        f.map(|v| x[v])
+    }
+    fn corners4(x: &[DVec3], h: &[usize; 4]) -> [DVec3; 4] {
+        h.map(|v| x[v])
+    }
+
+    /// Every term at `x`.
+    pub fn terms(&self, x: &[DVec3]) -> EnergyTerms {
+        let m = self.model;
+        let mat = m.material;
+        let stretch = m
+            .faces
+            .par_iter()
+            .zip(&m.face_rest)
+            .map(|(f, r)| {
+                stvk::energy(&Self::corners3(x, f), r, mat.mu, mat.lambda, mat.thickness)
+            })
+            .sum();
+        let bend = m
+            .hinges
+            .par_iter()
+            .map(|h| bending::energy(&Self::corners4(x, &h.vertices), h, mat.bending))
+            .sum();
+        let inv_dt2 = 1.0 / (self.dt * self.dt);
+        let mut t = EnergyTerms {
+            stretch,
+            bend,
+            ..Default::default()
+        };
+        for i in 0..x.len() {
+            let mi = m.masses[i];
+            t.inertia += 0.5 * mi * (x[i] - self.inertia_target[i]).length_squared() * inv_dt2;
+            t.gravity += mi * self.gravity * x[i].y;
+            if let Some(c) = &self.contacts[i] {
+                t.collision += self.penalty.energy(x[i], c);
+            }
+            if let Some(fr) = &self.friction[i] {
+                t.friction += fr.energy(x[i]);
+            }
+        }
+        t
+    }
+
+    /// The total energy at `x`.
+    pub fn energy(&self, x: &[DVec3]) -> f64 {
+        self.terms(x).total()
+    }
+
+    /// `∂E/∂x` into `g` (pinned rows included; callers mask them).
+    pub fn gradient(&self, x: &[DVec3], g: &mut [DVec3]) {
+        let m = self.model;
+        let mat = m.material;
+        let inv_dt2 = 1.0 / (self.dt * self.dt);
+        for i in 0..x.len() {
+            let mi = m.masses[i];
+            let mut gi = mi * (x[i] - self.inertia_target[i]) * inv_dt2;
+            gi.y += mi * self.gravity;
+            if let Some(c) = &self.contacts[i] {
+                gi += self.penalty.gradient(x[i], c);
+            }
+            if let Some(fr) = &self.friction[i] {
+                gi += fr.gradient(x[i]);
+            }
+            g[i] = gi;
+        }
+        let face_grads: Vec<[DVec3; 3]> = m
+            .faces
+            .par_iter()
+            .zip(&m.face_rest)
+            .map(|(f, r)| {
+                stvk::gradient(&Self::corners3(x, f), r, mat.mu, mat.lambda, mat.thickness)
+            })
+            .collect();
+        for (f, fg) in m.faces.iter().zip(face_grads) {
+            for k in 0..3 {
+                g[f[k]] += fg[k];
+            }
+        }
+        let hinge_grads: Vec<[DVec3; 4]> = m
+            .hinges
+            .par_iter()
+            .map(|h| bending::gradient(&Self::corners4(x, &h.vertices), h, mat.bending))
+            .collect();
+        for (h, hg) in m.hinges.iter().zip(hinge_grads) {
+            for k in 0..4 {
+                g[h.vertices[k]] += hg[k];
+            }
+        }
+    }
+
+    /// Assembles the Hessian at `x` into `h` (same pattern as [`ClothModel::hessian_storage`]):
+    /// StVK exact or PSD-projected (`project`), bending Gauss–Newton, inertia, collision and
+    /// friction exact (PSD by construction).
+    pub fn hessian(&self, x: &[DVec3], h: &mut BlockSparse, project: bool) {
+        let m = self.model;
+        let mat = m.material;
+        h.clear();
+        let inv_dt2 = 1.0 / (self.dt * self.dt);
+        for i in 0..x.len() {
+            let mut d = DMat3::from_diagonal(DVec3::splat(m.masses[i] * inv_dt2));
+            if let Some(c) = &self.contacts[i] {
+                d += self.penalty.hessian(x[i], c);
+            }
+            if let Some(fr) = &self.friction[i] {
+                d += fr.hessian(x[i]);
+            }
+            h.add_diagonal(i, d);
+        }
+        let face_h: Vec<[[f64; 9]; 9]> = m
+            .faces
+            .par_iter()
+            .zip(&m.face_rest)
+            .map(|(f, r)| {
+                let c = Self::corners3(x, f);
+                stvk::hessian(&c, r, mat.mu, mat.lambda, mat.thickness, project)
+            })
+            .collect();
+        for (slots, fh) in m.face_slots.iter().zip(&face_h) {
+            for k in 0..9 {
+                h.add_at(slots[k], block_of(fh, k / 3, k % 3));
+            }
+        }
+        let hinge_h: Vec<[[f64; 12]; 12]> = m
+            .hinges
+            .par_iter()
+            .map(|hr| {
+                bending::hessian_gauss_newton(&Self::corners4(x, &hr.vertices), hr, mat.bending)
+            })
+            .collect();
+        for (slots, hh) in m.hinge_slots.iter().zip(&hinge_h) {
+            for k in 0..16 {
+                h.add_at(slots[k], block_of(hh, k / 4, k % 4));
+            }
+        }
+    }
+
+    /// HOOD's gradient norm: the mean over free vertices of `‖∂E/∂x_i‖₂` (N).
+    pub fn gradient_norm(&self, g: &[DVec3]) -> f64 {
+        let (s, n) = g
+            .iter()
+            .zip(&self.free)
+            .filter(|(_, f)| **f)
+            .fold((0.0, 0usize), |(s, n), (v, _)| (s + v.length(), n + 1));
+        if n == 0 { 0.0 } else { s / n as f64 }
+    }
+}

@@ -1,0 +1,342 @@
+//! [`ClothSimulator`]: steps a garment frame by frame against a moving body and pinned targets.
+//!
+//! Each frame (Δt = 1/fps) is split into `n` implicit-Euler steps; the body and pinned targets
+//! move linearly within the frame. Per step: the contacts are found from the start-of-step cloth
+//! positions against the end-of-step body (closest point on the body surface), the lagged
+//! friction anchors from the body's motion over the step, then [`newton::minimise`] solves the
+//! step from the inertial prediction. If a step fails to converge the whole frame is redone with
+//! twice the steps (up to `max_substeps`). Velocities are displacements per frame, as in HOOD.
+
+use super::closest::TriangleBvh;
+use super::config::SolverConfig;
+use super::contact::{Contact, FrictionAnchor, Penalty};
+use super::linalg::BlockSparse;
+use super::model::ClothModel;
+use super::newton::{self, NewtonSettings};
+use super::potential::{EnergyTerms, StepProblem};
+use crate::{Error, Result};
+use glam::DVec3;
+use serde::Serialize;
+use std::time::Instant;
+
+/// A body mesh at two consecutive frames (same faces; outward winding).
+#[derive(Debug, Clone, Copy)]
+pub struct BodyStep<'a> {
+    pub faces: &'a [[usize; 3]],
+    pub start: &'a [DVec3],
+    pub end: &'a [DVec3],
+}
+
+/// What one frame did.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameReport {
+    /// Implicit steps this frame used.
+    pub substeps: usize,
+    /// Newton iterations of each step.
+    pub newton_iterations: Vec<usize>,
+    pub cg_iterations: usize,
+    /// Largest final gradient norm over the frame's steps (mean per-vertex ‖∇E‖), N.
+    pub gradient_norm: f64,
+    pub converged: bool,
+    /// The incremental potential's terms at the end of the frame's last step, J.
+    pub terms: EnergyTerms,
+    /// Cloth vertices in contact with the body in the last step.
+    pub contacts: usize,
+    pub seconds: f64,
+}
+
+/// Mechanical energy of a state: kinetic `½ Σ m |v|²` (v in m/s) + stretch + bend + gravity, J.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MechanicalEnergy {
+    pub kinetic: f64,
+    pub potential: f64,
+}
+
+impl MechanicalEnergy {
+    pub fn total(&self) -> f64 {
+        self.kinetic + self.potential
+    }
+}
+
+/// A garment being simulated.
+#[derive(Debug, Clone)]
+pub struct ClothSimulator {
+    model: ClothModel,
+    config: SolverConfig,
+    positions: Vec<DVec3>,
+    /// Displacement per frame.
+    velocity: Vec<DVec3>,
+    pinned: Vec<usize>,
+    free: Vec<bool>,
+    hessian: BlockSparse,
+}
+
+impl ClothSimulator {
+    /// Starts at the rest state with zero velocity; `pinned` vertices follow their targets.
+    pub fn new(model: ClothModel, config: SolverConfig, pinned: Vec<usize>) -> Result<Self> {
+        config.check()?;
+        let n = model.vertex_count();
+        let mut free = vec![true; n];
+        for &p in &pinned {
+            if p >= n {
+                return Err(Error::invalid(
+                    "pinned vertices",
+                    format!("index {p} is past the {n} cloth vertices"),
+                ));
+            }
+            free[p] = false;
+        }
+        Ok(Self {
+            positions: model.rest.clone(),
+            velocity: vec![DVec3::ZERO; n],
+            hessian: model.hessian_storage(),
+            model,
+            config,
+            pinned,
+            free,
+        })
+    }
+
+    /// Replaces the state (positions, per-frame displacement).
+    pub fn set_state(&mut self, positions: Vec<DVec3>, velocity: Vec<DVec3>) -> Result<()> {
+        let n = self.model.vertex_count();
+        if positions.len() != n || velocity.len() != n {
+            return Err(Error::invalid(
+                "cloth state",
+                format!(
+                    "expected {n} positions and velocities, got {} and {}",
+                    positions.len(),
+                    velocity.len()
+                ),
+            ));
+        }
+        self.positions = positions;
+        self.velocity = velocity;
+        Ok(())
+    }
+
+    pub fn positions(&self) -> &[DVec3] {
+        &self.positions
+    }
+    /// Displacement per frame.
+    pub fn velocity(&self) -> &[DVec3] {
+        &self.velocity
+    }
+    pub fn model(&self) -> &ClothModel {
+        &self.model
+    }
+    pub fn config(&self) -> &SolverConfig {
+        &self.config
+    }
+    pub fn pinned(&self) -> &[usize] {
+        &self.pinned
+    }
+
+    /// Kinetic + elastic + gravitational energy of the current state.
+    pub fn mechanical_energy(&self) -> MechanicalEnergy {
+        let fps = self.config.fps;
+        let kinetic: f64 = self
+            .model
+            .masses
+            .iter()
+            .zip(&self.velocity)
+            .map(|(m, v)| 0.5 * m * (*v * fps).length_squared())
+            .sum();
+        let problem = self.problem(self.positions.clone(), 1.0 / fps, vec![None; 0]);
+        let t = problem.terms(&self.positions);
+        MechanicalEnergy {
+            kinetic,
+            potential: t.stretch + t.bend + t.gravity,
+        }
+    }
+
+    fn problem(
+        &self,
+        inertia_target: Vec<DVec3>,
+        dt: f64,
+        contacts: Vec<Option<Contact>>,
+    ) -> StepProblem<'_> {
+        let n = self.model.vertex_count();
+        let contacts = if contacts.is_empty() {
+            vec![None; n]
+        } else {
+            contacts
+        };
+        StepProblem {
+            model: &self.model,
+            inertia_target,
+            dt,
+            gravity: self.config.gravity,
+            penalty: Penalty {
+                weight: self.config.collision_weight,
+                margin: self.config.collision_margin,
+            },
+            contacts,
+            friction: vec![None; n],
+            free: self.free.clone(),
+        }
+    }
+
+    /// Advances one frame. `body` is the body at this frame and the next; `pin_targets` are the
+    /// pinned vertices' positions at the next frame, in the order of [`Self::pinned`] (`None`:
+    /// they stay where they are).
+    pub fn step(
+        &mut self,
+        body: Option<BodyStep<'_>>,
+        pin_targets: Option<&[DVec3]>,
+    ) -> Result<FrameReport> {
+        if let Some(t) = pin_targets
+            && t.len() != self.pinned.len()
+        {
+            return Err(Error::invalid(
+                "pin targets",
+                format!("expected {} positions, got {}", self.pinned.len(), t.len()),
+            ));
+        }
+        if let Some(b) = body {
+            let nb = b.start.len();
+            if b.end.len() != nb {
+                return Err(Error::invalid(
+                    "body step",
+                    format!("{} start positions but {} end positions", nb, b.end.len()),
+                ));
+            }
+            if let Some((fi, f)) = b.faces.iter().enumerate().find(|(_, f)| f.iter().any(|&v| v >= nb)) {
+                return Err(Error::invalid(
+                    "body faces",
+                    format!("face {fi} = {f:?} indexes past the {nb} body vertices"),
+                ));
+            }
+        }
+        let clock = Instant::now();
+        let start_x = self.positions.clone();
+        let start_v = self.velocity.clone();
+        let mut substeps = self.config.substeps;
+        loop {
+            self.positions = start_x.clone();
+            self.velocity = start_v.clone();
+            let mut report = self.run_frame(substeps, body, pin_targets);
+            if report.converged || substeps * 2 > self.config.max_substeps {
+                report.seconds = clock.elapsed().as_secs_f64();
+                return Ok(report);
+            }
+            substeps *= 2;
+        }
+    }
+
+    fn run_frame(
+        &mut self,
+        substeps: usize,
+        body: Option<BodyStep<'_>>,
+        pin_targets: Option<&[DVec3]>,
+    ) -> FrameReport {
+        let n = self.model.vertex_count();
+        let dt = 1.0 / (self.config.fps * substeps as f64);
+        let settings = NewtonSettings {
+            tolerance: self.config.tolerance,
+            max_iterations: self.config.max_newton_iterations,
+            cg_tolerance: self.config.cg_tolerance,
+            cg_max_iterations: self.config.cg_max_iterations,
+        };
+        let pin_start: Vec<DVec3> = self.pinned.iter().map(|&p| self.positions[p]).collect();
+        let mut step_v: Vec<DVec3> = self.velocity.iter().map(|v| *v / substeps as f64).collect();
+        let mut report = FrameReport {
+            substeps,
+            newton_iterations: Vec::with_capacity(substeps),
+            cg_iterations: 0,
+            gradient_norm: 0.0,
+            converged: true,
+            terms: EnergyTerms::default(),
+            contacts: 0,
+            seconds: 0.0,
+        };
+        let mut hessian = std::mem::replace(&mut self.hessian, BlockSparse::with_pattern(0, []));
+        for s in 0..substeps {
+            let t0 = s as f64 / substeps as f64;
+            let t1 = (s + 1) as f64 / substeps as f64;
+            let x0 = self.positions.clone();
+            let target: Vec<DVec3> = x0.iter().zip(&step_v).map(|(x, v)| *x + *v).collect();
+            let mut problem = self.problem(target.clone(), dt, Vec::new());
+            if let Some(b) = body {
+                let lerp = |t: f64| -> Vec<DVec3> {
+                    b.start.iter().zip(b.end).map(|(a, c)| a.lerp(*c, t)).collect()
+                };
+                let (ys, ye) = (lerp(t0), lerp(t1));
+                self.find_contacts(&mut problem, &x0, b.faces, &ys, &ye);
+                report.contacts = problem.contacts.iter().filter(|c| c.is_some()).count();
+            }
+            let mut x = target;
+            if let Some(t) = pin_targets {
+                for (k, &p) in self.pinned.iter().enumerate() {
+                    x[p] = pin_start[k].lerp(t[k], t1);
+                }
+            } else {
+                for &p in &self.pinned {
+                    x[p] = x0[p];
+                }
+            }
+            let r = newton::minimise(&problem, &mut x, &mut hessian, &settings);
+            report.newton_iterations.push(r.iterations);
+            report.cg_iterations += r.cg_iterations;
+            report.gradient_norm = report.gradient_norm.max(r.gradient_norm);
+            report.converged &= r.converged;
+            if s + 1 == substeps {
+                report.terms = problem.terms(&x);
+            }
+            for i in 0..n {
+                step_v[i] = x[i] - x0[i];
+            }
+            self.positions = x;
+        }
+        self.hessian = hessian;
+        self.velocity = step_v.iter().map(|v| *v * substeps as f64).collect();
+        report
+    }
+
+    /// Contacts (closest body point at the step's end) and lagged friction anchors.
+    fn find_contacts(
+        &self,
+        problem: &mut StepProblem<'_>,
+        x0: &[DVec3],
+        faces: &[[usize; 3]],
+        body_start: &[DVec3],
+        body_end: &[DVec3],
+    ) {
+        let bvh = TriangleBvh::new(body_end, faces);
+        let penalty = problem.penalty;
+        for i in 0..x0.len() {
+            if !self.free[i] {
+                continue;
+            }
+            let Some(sp) = bvh.closest(x0[i], self.config.contact_radius) else {
+                continue;
+            };
+            let f = faces[sp.face];
+            let normal = (body_end[f[1]] - body_end[f[0]])
+                .cross(body_end[f[2]] - body_end[f[0]])
+                .normalize_or_zero();
+            if normal == DVec3::ZERO {
+                continue;
+            }
+            let contact = Contact {
+                point: sp.point,
+                normal,
+            };
+            problem.contacts[i] = Some(contact);
+            if self.config.friction > 0.0 {
+                let force = penalty.force(x0[i], &contact);
+                if force > 0.0 {
+                    let b = sp.barycentric;
+                    let p_start =
+                        body_start[f[0]] * b[0] + body_start[f[1]] * b[1] + body_start[f[2]] * b[2];
+                    problem.friction[i] = Some(FrictionAnchor {
+                        anchor: x0[i] + (sp.point - p_start),
+                        normal,
+                        scale: self.config.friction * force,
+                        slip: self.config.friction_slip,
+                    });
+                }
+            }
+        }
+    }
+}
