@@ -79,10 +79,7 @@ fn residual(x: &[DVec3; 4], rest: &HingeRest) -> (f64, [DVec3; 4]) {
     let gt = angle_gradient(x);
     let ehat = if l > 0.0 { e / l } else { DVec3::ZERO };
     let gl = [-ehat, ehat, DVec3::ZERO, DVec3::ZERO];
-    (
-        l * dtheta,
-        [0, 1, 2, 3].map(|i| dtheta * gl[i] + l * gt[i]),
-    )
+    (l * dtheta, [0, 1, 2, 3].map(|i| dtheta * gl[i] + l * gt[i]))
 }
 
 /// `E = k c r²`.

@@ -62,7 +62,12 @@ impl Validate for SolverConfig {
         check.range("substeps", self.substeps, 1, 1024)?;
         check.range("max_substeps", self.max_substeps, self.substeps, 4096)?;
         check.positive("tolerance", self.tolerance)?;
-        check.range("max_newton_iterations", self.max_newton_iterations, 1, 100_000)?;
+        check.range(
+            "max_newton_iterations",
+            self.max_newton_iterations,
+            1,
+            100_000,
+        )?;
         check.range("cg_tolerance", self.cg_tolerance, 1e-14, 0.5)?;
         check.range("cg_max_iterations", self.cg_max_iterations, 1, 1_000_000)?;
         check.range("gravity", self.gravity, 0.0, 1e3)?;

@@ -116,7 +116,11 @@ impl FrictionAnchor {
         let s = u.length();
         let e = self.slip;
         // f₁(s)/s, finite as s → 0 (→ 2/ε_v).
-        let f1_over_s = if s < e { -s / (e * e) + 2.0 / e } else { 1.0 / s };
+        let f1_over_s = if s < e {
+            -s / (e * e) + 2.0 / e
+        } else {
+            1.0 / s
+        };
         self.scale * f1_over_s * u
     }
 

@@ -63,9 +63,7 @@ impl StepProblem<'_> {
             .faces
             .par_iter()
             .zip(&m.face_rest)
-            .map(|(f, r)| {
-                stvk::energy(&Self::corners3(x, f), r, mat.mu, mat.lambda, mat.thickness)
-            })
+            .map(|(f, r)| stvk::energy(&Self::corners3(x, f), r, mat.mu, mat.lambda, mat.thickness))
             .sum();
         let bend = m
             .hinges

@@ -201,7 +201,12 @@ impl ClothSimulator {
                     format!("{} start positions but {} end positions", nb, b.end.len()),
                 ));
             }
-            if let Some((fi, f)) = b.faces.iter().enumerate().find(|(_, f)| f.iter().any(|&v| v >= nb)) {
+            if let Some((fi, f)) = b
+                .faces
+                .iter()
+                .enumerate()
+                .find(|(_, f)| f.iter().any(|&v| v >= nb))
+            {
                 return Err(Error::invalid(
                     "body faces",
                     format!("face {fi} = {f:?} indexes past the {nb} body vertices"),
@@ -259,7 +264,11 @@ impl ClothSimulator {
             let mut problem = self.problem(target.clone(), dt, Vec::new());
             if let Some(b) = body {
                 let lerp = |t: f64| -> Vec<DVec3> {
-                    b.start.iter().zip(b.end).map(|(a, c)| a.lerp(*c, t)).collect()
+                    b.start
+                        .iter()
+                        .zip(b.end)
+                        .map(|(a, c)| a.lerp(*c, t))
+                        .collect()
                 };
                 let (ys, ye) = (lerp(t0), lerp(t1));
                 self.find_contacts(&mut problem, &x0, b.faces, &ys, &ye);
