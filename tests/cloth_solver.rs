@@ -5,6 +5,7 @@ use glam::DVec3;
 use pica::cloth::Material;
 use pica::cloth::solver::contact::{Contact, FrictionAnchor, Penalty};
 use pica::cloth::solver::linalg::{BlockSparse, pcg, project_psd, symmetric_eigen};
+use pica::cloth::solver::stvk::Projection;
 use pica::cloth::solver::{ClothModel, SolverConfig, StepProblem};
 use pica::cloth::solver::{bending, closest, stvk, topology};
 
@@ -97,7 +98,7 @@ fn stvk_gradient_and_hessian_match_finite_differences() {
         let g = stvk::gradient(&x, &fr, mu, la, h);
         let fd = fd_gradient(&x, 1e-7, |y| stvk::energy(y, &fr, mu, la, h));
         assert_close_vecs(&g, &fd, 1e-6, "stvk gradient");
-        let hess = stvk::hessian(&x, &fr, mu, la, h, false);
+        let hess = stvk::hessian(&x, &fr, mu, la, h, Projection::None);
         for j in 0..9 {
             let d = 1e-7;
             let mut xp = x;
@@ -122,27 +123,37 @@ fn stvk_projected_hessian_is_psd_and_unchanged_where_already_psd() {
     let (mu, la, h) = (23600.0, 44400.0, 4.7e-4);
     // Compressed triangle: the exact Hessian is indefinite.
     let squeezed = rest.map(|p| p * 0.7);
-    let exact = stvk::hessian(&squeezed, &fr, mu, la, h, false);
+    let exact = stvk::hessian(&squeezed, &fr, mu, la, h, Projection::None);
     let (ev, _) = symmetric_eigen(&exact);
     assert!(
         ev.iter().any(|&l| l < -1e-6),
         "compression gives negative curvature: {ev:?}"
     );
-    let proj = stvk::hessian(&squeezed, &fr, mu, la, h, true);
-    let (ev, _) = symmetric_eigen(&proj);
-    let top = ev.iter().cloned().fold(0.0, f64::max);
-    assert!(
-        ev.iter().all(|&l| l >= -1e-9 * top),
-        "projected eigenvalues {ev:?}"
-    );
-    // Stretched: already PSD, projection must not change it.
-    let stretched = rest.map(|p| p * 1.2);
-    let a = stvk::hessian(&stretched, &fr, mu, la, h, false);
-    let b = stvk::hessian(&stretched, &fr, mu, la, h, true);
-    let scale = a.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
-    for i in 0..9 {
-        for j in 0..9 {
-            assert!((a[i][j] - b[i][j]).abs() <= 1e-9 * scale);
+    let mut noise = Noise(17);
+    for projection in [Projection::StressClamp, Projection::Eigen] {
+        // Uniform compression and mixed (compressed one way, stretched the other) states.
+        for x in [
+            squeezed,
+            rest.map(|p| DVec3::new(p.x * 0.8, p.y, p.z * 1.1)),
+        ] {
+            let x = x.map(|p| p + noise.vec(2e-4));
+            let proj = stvk::hessian(&x, &fr, mu, la, h, projection);
+            let (ev, _) = symmetric_eigen(&proj);
+            let top = ev.iter().cloned().fold(0.0, f64::max);
+            assert!(
+                ev.iter().all(|&l| l >= -1e-9 * top),
+                "{projection:?}: projected eigenvalues {ev:?}"
+            );
+        }
+        // Stretched: already PSD, projection must not change it.
+        let stretched = rest.map(|p| p * 1.2);
+        let a = stvk::hessian(&stretched, &fr, mu, la, h, Projection::None);
+        let b = stvk::hessian(&stretched, &fr, mu, la, h, projection);
+        let scale = a.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
+        for i in 0..9 {
+            for j in 0..9 {
+                assert!((a[i][j] - b[i][j]).abs() <= 1e-9 * scale, "{projection:?}");
+            }
         }
     }
 }
@@ -471,7 +482,7 @@ fn assembled_potential_gradient_and_hessian_match_fd() {
         ..problem
     };
     let mut h = no_bend.hessian_storage();
-    problem.hessian(&x, &mut h, false);
+    problem.hessian(&x, &mut h, Projection::None);
     let dir: Vec<DVec3> = (0..n).map(|_| noise.vec(1.0)).collect();
     let mut hv = vec![DVec3::ZERO; n];
     h.mul_free(&dir, &vec![true; n], &mut hv);
@@ -522,4 +533,86 @@ fn inertia_vanishes_at_the_ballistic_prediction() {
     let mass: f64 = model.masses.iter().sum();
     assert!((mass - 0.20022 * area).abs() < 1e-7 * mass);
     let _ = SolverConfig::default();
+}
+
+mod scenes {
+    use glam::DVec3;
+    use pica::cloth::Material;
+    use pica::cloth::scene::{self, Scene};
+    use pica::cloth::solver::{BodyStep, ClothModel, ClothSimulator, FrameReport, SolverConfig};
+
+    /// Runs `scene` for `frames` frames, returning each frame's report and mechanical energy.
+    pub fn run(
+        scene: &Scene,
+        config: SolverConfig,
+        frames: usize,
+    ) -> (ClothSimulator, Vec<(FrameReport, f64)>) {
+        let model = ClothModel::new(
+            scene.rest.clone(),
+            scene.faces.clone(),
+            &Material::default(),
+            config.flat_rest_bending,
+        )
+        .unwrap();
+        let mut sim = ClothSimulator::new(model, config, scene.pinned.clone()).unwrap();
+        let mut out = Vec::new();
+        for f in 0..frames {
+            let body = scene.body.as_ref().map(|b| BodyStep {
+                faces: &b.faces,
+                start: &b.frames[f],
+                end: &b.frames[f + 1],
+            });
+            let pins: Option<&[DVec3]> = scene.pin_trajectory.as_ref().map(|p| p[f + 1].as_slice());
+            let r = sim.step(body, pins).unwrap();
+            let e = sim.mechanical_energy().total();
+            out.push((r, e));
+        }
+        (sim, out)
+    }
+
+    #[test]
+    fn scratch_square() {
+        let s = scene::pinned_square(16, 0.5, 1.0);
+        let t = std::time::Instant::now();
+        let (_sim, rep) = run(&s, SolverConfig::default(), 60);
+        for (r, e) in &rep {
+            println!(
+                "{:?} cg {} g {:.3e} conv {} E {:.6e} sub {}",
+                r.newton_iterations, r.cg_iterations, r.gradient_norm, r.converged, e, r.substeps
+            );
+        }
+        println!("{:?}", t.elapsed());
+    }
+
+    #[test]
+    fn scratch_skirt() {
+        let s = scene::skirt_on_capsule(60, 30.0, Default::default());
+        let t = std::time::Instant::now();
+        let mut c = SolverConfig::default();
+        if let Ok(v) = std::env::var("FRIC") {
+            c.friction = v.parse().unwrap();
+        }
+        if let Ok(v) = std::env::var("SLIP") {
+            c.friction_slip = v.parse().unwrap();
+        }
+        if let Ok(v) = std::env::var("W") {
+            c.collision_weight = v.parse().unwrap();
+        }
+        let (_sim, rep) = run(&s, c, 60);
+        for (r, e) in &rep {
+            println!(
+                "{:?} cg {} ls {} t {:.3} g {:.3e} conv {} E {:.6e} sub {} contacts {}",
+                r.newton_iterations,
+                r.cg_iterations,
+                r.line_search_evaluations,
+                r.seconds,
+                r.gradient_norm,
+                r.converged,
+                e,
+                r.substeps,
+                r.contacts
+            );
+        }
+        println!("{:?}", t.elapsed());
+    }
 }

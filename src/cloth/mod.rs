@@ -3,4 +3,6 @@
 mod material;
 
 pub use material::{Material, THICKNESS};
+pub mod scene;
+pub mod sequence;
 pub mod solver;

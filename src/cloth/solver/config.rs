@@ -1,5 +1,6 @@
 //! `[solver]`: the implicit cloth solver's settings (TOML, validated on load).
 
+use super::stvk::Projection;
 use crate::config::{Checker, ConfigError, Validate};
 use serde::{Deserialize, Serialize};
 
@@ -31,6 +32,8 @@ pub struct SolverConfig {
     pub friction: f64,
     /// Slip per step below which friction is static (IPC's ε_v Δt), m.
     pub friction_slip: f64,
+    /// How StVK Hessians are made PSD: "stress-clamp" (default) or "eigen".
+    pub projection: Projection,
     /// Bending rest angle zero (HOOD) instead of the rest mesh's dihedral angles.
     pub flat_rest_bending: bool,
 }
@@ -51,6 +54,7 @@ impl Default for SolverConfig {
             contact_radius: 0.05,
             friction: 0.5,
             friction_slip: 1e-4,
+            projection: Projection::StressClamp,
             flat_rest_bending: false,
         }
     }

@@ -9,8 +9,8 @@
 //!
 //! **Friction** (replaces HOOD's `friction_energy.py`; its quirks — squared-distance radius,
 //! fixed z "floor" normal, body frames offset by one — are deliberately not reproduced, see
-//! research note §4.6): IPC-style lagged smooth friction (Li et al. 2020). For a vertex in contact
-//! at the start of the step (penalty force `λ = 3w(ε−d₀)² > 0`) the anchor is where it would be
+//! research note §4.6): IPC-style lagged smooth friction (Li et al. 2020). For a vertex that was
+//! in contact at the end of the previous step (penalty force there `λ = 3w(ε−d)² > 0`) the anchor is where it would be
 //! if it stuck to the body, `a = x₀ + Δc` (`Δc` = motion of its closest body point over the
 //! step), the tangent slip is `u = (I − nnᵀ)(x − a)` and `E = μ λ f₀(|u|)` with IPC's
 //! `f₀(s) = −s³/(3ε_v²) + s²/ε_v + ε_v/3` for `s < ε_v`, `s` beyond (C¹; ε_v is the slip below

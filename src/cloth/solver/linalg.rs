@@ -6,8 +6,12 @@ use glam::{DMat3, DVec3};
 
 /// Projects a symmetric `N×N` matrix onto the positive semi-definite cone: `M = Q Λ Qᵀ` by cyclic
 /// Jacobi rotations, then `M ← Q max(Λ, 0) Qᵀ` (Teran et al. 2005; Smith et al. 2019).
-/// Returns the number of eigenvalues that were clamped.
+/// Returns the number of eigenvalues that were clamped. A matrix that admits a Cholesky
+/// factorisation (positive definite) is returned unchanged without the eigen-decomposition.
 pub fn project_psd<const N: usize>(m: &mut [[f64; N]; N]) -> usize {
+    if is_positive_definite(m) {
+        return 0;
+    }
     let (values, vectors) = symmetric_eigen(m);
     let clamped = values.iter().filter(|&&l| l < 0.0).count();
     if clamped == 0 {
@@ -25,6 +29,30 @@ pub fn project_psd<const N: usize>(m: &mut [[f64; N]; N]) -> usize {
         }
     }
     clamped
+}
+
+/// Whether the symmetric matrix `m` is positive definite (its Cholesky factorisation exists).
+pub fn is_positive_definite<const N: usize>(m: &[[f64; N]; N]) -> bool {
+    let mut l = [[0.0; N]; N];
+    for j in 0..N {
+        let mut d = m[j][j];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        l[j][j] = d;
+        for i in (j + 1)..N {
+            let mut s = m[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / d;
+        }
+    }
+    true
 }
 
 /// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations: returns the eigenvalues
@@ -45,7 +73,7 @@ pub fn symmetric_eigen<const N: usize>(m: &[[f64; N]; N]) -> ([f64; N], [[f64; N
             .map(|(i, j)| a[i][j] * a[i][j])
             .sum::<f64>()
             .sqrt();
-        if off <= 1e-15 * scale {
+        if off <= 1e-13 * scale {
             break;
         }
         for p in 0..N {

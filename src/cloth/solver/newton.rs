@@ -3,6 +3,7 @@
 
 use super::linalg::{BlockSparse, pcg};
 use super::potential::StepProblem;
+use super::stvk::Projection;
 use glam::DVec3;
 
 /// Stopping rules of the Newton loop and its inner conjugate-gradient solves.
@@ -14,6 +15,8 @@ pub struct NewtonSettings {
     /// Relative residual of each CG solve.
     pub cg_tolerance: f64,
     pub cg_max_iterations: usize,
+    /// How the StVK Hessians are made PSD.
+    pub projection: Projection,
 }
 
 /// What one minimisation did.
@@ -21,6 +24,8 @@ pub struct NewtonSettings {
 pub struct NewtonReport {
     pub iterations: usize,
     pub cg_iterations: usize,
+    /// Energy evaluations in the line searches.
+    pub line_search_evaluations: usize,
     /// Mean per-vertex gradient norm at exit, N.
     pub gradient_norm: f64,
     pub energy: f64,
@@ -43,6 +48,7 @@ pub fn minimise(
     let mut trial = x.to_vec();
     let mut energy = problem.energy(x);
     let mut cg_total = 0;
+    let mut evaluations = 0;
     let mut it = 0;
     loop {
         problem.gradient(x, &mut g);
@@ -56,12 +62,13 @@ pub fn minimise(
             return NewtonReport {
                 iterations: it,
                 cg_iterations: cg_total,
+                line_search_evaluations: evaluations,
                 gradient_norm: gn,
                 energy,
                 converged: gn <= settings.tolerance,
             };
         }
-        problem.hessian(x, h, true);
+        problem.hessian(x, h, settings.projection);
         let rhs: Vec<DVec3> = g.iter().map(|v| -*v).collect();
         let cg = pcg(
             h,
@@ -89,6 +96,7 @@ pub fn minimise(
                 trial[i] = x[i] + alpha * p[i];
             }
             let e = problem.energy(&trial);
+            evaluations += 1;
             if e <= energy + ARMIJO * alpha * slope {
                 energy = e;
                 accepted = true;
@@ -114,6 +122,7 @@ pub fn minimise(
             return NewtonReport {
                 iterations: it + 1,
                 cg_iterations: cg_total,
+                line_search_evaluations: evaluations,
                 gradient_norm: gn,
                 energy,
                 converged: false,

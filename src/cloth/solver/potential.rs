@@ -8,6 +8,7 @@
 use super::contact::{Contact, FrictionAnchor, Penalty};
 use super::linalg::{BlockSparse, block_of};
 use super::model::ClothModel;
+use super::stvk::Projection;
 use super::{bending, stvk};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -138,9 +139,9 @@ impl StepProblem<'_> {
     }
 
     /// Assembles the Hessian at `x` into `h` (same pattern as [`ClothModel::hessian_storage`]):
-    /// StVK exact or PSD-projected (`project`), bending Gauss–Newton, inertia, collision and
+    /// StVK made PSD per `projection`, bending Gauss–Newton, inertia, collision and
     /// friction exact (PSD by construction).
-    pub fn hessian(&self, x: &[DVec3], h: &mut BlockSparse, project: bool) {
+    pub fn hessian(&self, x: &[DVec3], h: &mut BlockSparse, projection: Projection) {
         let m = self.model;
         let mat = m.material;
         h.clear();
@@ -161,7 +162,7 @@ impl StepProblem<'_> {
             .zip(&m.face_rest)
             .map(|(f, r)| {
                 let c = Self::corners3(x, f);
-                stvk::hessian(&c, r, mat.mu, mat.lambda, mat.thickness, project)
+                stvk::hessian(&c, r, mat.mu, mat.lambda, mat.thickness, projection)
             })
             .collect();
         for (slots, fh) in m.face_slots.iter().zip(&face_h) {

@@ -3,7 +3,8 @@
 //! Each frame (Δt = 1/fps) is split into `n` implicit-Euler steps; the body and pinned targets
 //! move linearly within the frame. Per step: the contacts are found from the start-of-step cloth
 //! positions against the end-of-step body (closest point on the body surface), the lagged
-//! friction anchors from the body's motion over the step, then [`newton::minimise`] solves the
+//! friction anchors from the body's motion over the step with the normal force `λ` that the
+//! collision penalty exerted at the end of the previous step (IPC's lagging), then [`newton::minimise`] solves the
 //! step from the inertial prediction. If a step fails to converge the whole frame is redone with
 //! twice the steps (up to `max_substeps`). Velocities are displacements per frame, as in HOOD.
 
@@ -35,6 +36,8 @@ pub struct FrameReport {
     /// Newton iterations of each step.
     pub newton_iterations: Vec<usize>,
     pub cg_iterations: usize,
+    /// Energy evaluations in the Newton line searches.
+    pub line_search_evaluations: usize,
     /// Largest final gradient norm over the frame's steps (mean per-vertex ‖∇E‖), N.
     pub gradient_norm: f64,
     pub converged: bool,
@@ -69,6 +72,8 @@ pub struct ClothSimulator {
     pinned: Vec<usize>,
     free: Vec<bool>,
     hessian: BlockSparse,
+    /// Penalty force magnitude on each vertex at the end of the last step (friction's λ).
+    contact_force: Vec<f64>,
 }
 
 impl ClothSimulator {
@@ -90,6 +95,7 @@ impl ClothSimulator {
             positions: model.rest.clone(),
             velocity: vec![DVec3::ZERO; n],
             hessian: model.hessian_storage(),
+            contact_force: vec![0.0; n],
             model,
             config,
             pinned,
@@ -112,6 +118,7 @@ impl ClothSimulator {
         }
         self.positions = positions;
         self.velocity = velocity;
+        self.contact_force = vec![0.0; n];
         Ok(())
     }
 
@@ -216,10 +223,12 @@ impl ClothSimulator {
         let clock = Instant::now();
         let start_x = self.positions.clone();
         let start_v = self.velocity.clone();
+        let start_force = self.contact_force.clone();
         let mut substeps = self.config.substeps;
         loop {
             self.positions = start_x.clone();
             self.velocity = start_v.clone();
+            self.contact_force = start_force.clone();
             let mut report = self.run_frame(substeps, body, pin_targets);
             if report.converged || substeps * 2 > self.config.max_substeps {
                 report.seconds = clock.elapsed().as_secs_f64();
@@ -242,6 +251,7 @@ impl ClothSimulator {
             max_iterations: self.config.max_newton_iterations,
             cg_tolerance: self.config.cg_tolerance,
             cg_max_iterations: self.config.cg_max_iterations,
+            projection: self.config.projection,
         };
         let pin_start: Vec<DVec3> = self.pinned.iter().map(|&p| self.positions[p]).collect();
         let mut step_v: Vec<DVec3> = self.velocity.iter().map(|v| *v / substeps as f64).collect();
@@ -249,6 +259,7 @@ impl ClothSimulator {
             substeps,
             newton_iterations: Vec::with_capacity(substeps),
             cg_iterations: 0,
+            line_search_evaluations: 0,
             gradient_norm: 0.0,
             converged: true,
             terms: EnergyTerms::default(),
@@ -287,11 +298,21 @@ impl ClothSimulator {
             let r = newton::minimise(&problem, &mut x, &mut hessian, &settings);
             report.newton_iterations.push(r.iterations);
             report.cg_iterations += r.cg_iterations;
+            report.line_search_evaluations += r.line_search_evaluations;
             report.gradient_norm = report.gradient_norm.max(r.gradient_norm);
             report.converged &= r.converged;
             if s + 1 == substeps {
                 report.terms = problem.terms(&x);
             }
+            let forces: Vec<f64> = (0..n)
+                .map(|i| {
+                    problem.contacts[i]
+                        .as_ref()
+                        .map_or(0.0, |c| problem.penalty.force(x[i], c))
+                })
+                .collect();
+            drop(problem);
+            self.contact_force = forces;
             for i in 0..n {
                 step_v[i] = x[i] - x0[i];
             }
@@ -312,7 +333,6 @@ impl ClothSimulator {
         body_end: &[DVec3],
     ) {
         let bvh = TriangleBvh::new(body_end, faces);
-        let penalty = problem.penalty;
         for i in 0..x0.len() {
             if !self.free[i] {
                 continue;
@@ -333,7 +353,7 @@ impl ClothSimulator {
             };
             problem.contacts[i] = Some(contact);
             if self.config.friction > 0.0 {
-                let force = penalty.force(x0[i], &contact);
+                let force = self.contact_force[i];
                 if force > 0.0 {
                     let b = sp.barycentric;
                     let p_start =

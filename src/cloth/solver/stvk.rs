@@ -3,11 +3,27 @@
 //! `F = Ds Dm⁻¹` (3×2) with `Ds = [x0−x2, x1−x2]` and `Dm` the rest edges in a 2-D orthonormal
 //! frame of the rest triangle, `G = ½(FᵀF − I)`, `ψ = μ G:G + ½λ tr(G)²`, `E = A h ψ` with the
 //! rest area `A` and thickness `h`. Gradient: `∂E/∂Ds = A h P Dm⁻ᵀ` with the first Piola stress
-//! `P = F(2μG + λ tr(G) I)`. Hessian: the exact `∂²ψ/∂F²` (6×6), optionally projected onto the
-//! PSD cone in F-space, then mapped through the linear `∂F/∂x` — so the 9×9 result is PSD too.
+//! `P = F(2μG + λ tr(G) I)`. Hessian: `d²ψ = dF:(dF S) + dG:(2μ dG + λ tr(dG) I)` with
+//! `S = 2μG + λ tr(G) I`; the second (material) part is always PSD, the first (geometric) part is
+//! PSD iff `S` is. It is mapped through the linear `∂F/∂x`, so a PSD F-space Hessian gives a PSD
+//! 9×9 one. [`Projection`] chooses how negative curvature (compression) is removed.
 
 use super::linalg::project_psd;
 use glam::{DVec2, DVec3};
+
+/// How the StVK Hessian is made positive semi-definite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Projection {
+    /// The exact Hessian (indefinite under compression); for tests.
+    None,
+    /// Clamp the eigenvalues of the 2×2 stress `S` at zero in the geometric term (closed form;
+    /// exact wherever the face is in tension, the usual choice for cloth).
+    #[default]
+    StressClamp,
+    /// Nearest PSD matrix: clamp the eigenvalues of the 6×6 F-space Hessian (Jacobi; slower).
+    Eigen,
+}
 
 /// Rest data of one face: `Dm⁻¹` (rows of the 2×2 inverse) and `A h` (rest area × thickness).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,14 +117,44 @@ pub fn gradient(
     [0, 1, 2].map(|v| s * (p[0] * w[v][0] + p[1] * w[v][1]))
 }
 
-/// `∂²ψ/∂F²` as a 6×6 matrix over `vec(F)` with index `3k + a` (column k, row a).
-fn stress_derivative(f: &[DVec3; 2], mu: f64, lambda: f64) -> [[f64; 6]; 6] {
+/// The symmetric 2×2 matrix `s` with its eigenvalues clamped at zero (closed form).
+fn clamp_symmetric_2x2(s: [[f64; 2]; 2]) -> [[f64; 2]; 2] {
+    let (a, b, d) = (s[0][0], s[0][1], s[1][1]);
+    let mean = 0.5 * (a + d);
+    let radius = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+    let (l1, l2) = (mean + radius, mean - radius);
+    if l2 >= 0.0 {
+        return s;
+    }
+    if l1 <= 0.0 {
+        return [[0.0; 2]; 2];
+    }
+    // Keep only l1's eigenvector v: s⁺ = l1 v vᵀ.
+    let v = if b.abs() > 1e-300 {
+        DVec2::new(b, l1 - a).normalize()
+    } else if a >= d {
+        DVec2::X
+    } else {
+        DVec2::Y
+    };
+    [
+        [l1 * v.x * v.x, l1 * v.x * v.y],
+        [l1 * v.x * v.y, l1 * v.y * v.y],
+    ]
+}
+
+/// `∂²ψ/∂F²` as a 6×6 matrix over `vec(F)` with index `3k + a` (column k, row a); with
+/// `clamp_stress` the geometric term uses `S` with its negative eigenvalues set to zero.
+fn stress_derivative(f: &[DVec3; 2], mu: f64, lambda: f64, clamp_stress: bool) -> [[f64; 6]; 6] {
     let g = green(f);
     let tr = g[0] + g[2];
-    let s = [
+    let mut s = [
         [2.0 * mu * g[0] + lambda * tr, 2.0 * mu * g[1]],
         [2.0 * mu * g[1], 2.0 * mu * g[2] + lambda * tr],
     ];
+    if clamp_stress {
+        s = clamp_symmetric_2x2(s);
+    }
     let mut h = [[0.0; 6]; 6];
     for col in 0..6 {
         let mut d = [DVec3::ZERO; 2];
@@ -133,18 +179,18 @@ fn stress_derivative(f: &[DVec3; 2], mu: f64, lambda: f64) -> [[f64; 6]; 6] {
     h
 }
 
-/// `∂²E/∂x²` (9×9, index `3v + a`); with `project` the F-space Hessian is clamped to PSD first.
+/// `∂²E/∂x²` (9×9, index `3v + a`), made PSD as `projection` says.
 pub fn hessian(
     x: &[DVec3; 3],
     rest: &FaceRest,
     mu: f64,
     lambda: f64,
     thickness: f64,
-    project: bool,
+    projection: Projection,
 ) -> [[f64; 9]; 9] {
     let f = rest.deformation(x);
-    let mut hf = stress_derivative(&f, mu, lambda);
-    if project {
+    let mut hf = stress_derivative(&f, mu, lambda, projection == Projection::StressClamp);
+    if projection == Projection::Eigen {
         project_psd(&mut hf);
     }
     let w = rest.weights();
