@@ -536,9 +536,11 @@ fn inertia_vanishes_at_the_ballistic_prediction() {
 }
 
 mod scenes {
+    use super::{Penalty, StepProblem};
     use glam::DVec3;
     use pica::cloth::Material;
-    use pica::cloth::scene::{self, Scene};
+    use pica::cloth::scene::{self, Scene, SkirtResolution};
+    use pica::cloth::solver::contact::penetration_fraction;
     use pica::cloth::solver::{BodyStep, ClothModel, ClothSimulator, FrameReport, SolverConfig};
 
     /// Runs `scene` for `frames` frames, returning each frame's report and mechanical energy.
@@ -546,7 +548,7 @@ mod scenes {
         scene: &Scene,
         config: SolverConfig,
         frames: usize,
-    ) -> (ClothSimulator, Vec<(FrameReport, f64)>) {
+    ) -> (ClothSimulator, Vec<(FrameReport, f64, Vec<DVec3>)>) {
         let model = ClothModel::new(
             scene.rest.clone(),
             scene.faces.clone(),
@@ -565,54 +567,330 @@ mod scenes {
             let pins: Option<&[DVec3]> = scene.pin_trajectory.as_ref().map(|p| p[f + 1].as_slice());
             let r = sim.step(body, pins).unwrap();
             let e = sim.mechanical_energy().total();
-            out.push((r, e));
+            out.push((r, e, sim.positions().to_vec()));
         }
         (sim, out)
     }
 
-    #[test]
-    fn scratch_square() {
-        let s = scene::pinned_square(16, 0.5, 1.0);
-        let t = std::time::Instant::now();
-        let (_sim, rep) = run(&s, SolverConfig::default(), 60);
-        for (r, e) in &rep {
-            println!(
-                "{:?} cg {} g {:.3e} conv {} E {:.6e} sub {}",
-                r.newton_iterations, r.cg_iterations, r.gradient_norm, r.converged, e, r.substeps
-            );
+    fn square_config() -> SolverConfig {
+        SolverConfig {
+            tolerance: 1e-8,
+            ..SolverConfig::default()
         }
-        println!("{:?}", t.elapsed());
     }
 
     #[test]
-    fn scratch_skirt() {
-        let s = scene::skirt_on_capsule(60, 30.0, Default::default());
-        let t = std::time::Instant::now();
-        let mut c = SolverConfig::default();
-        if let Ok(v) = std::env::var("FRIC") {
-            c.friction = v.parse().unwrap();
+    fn pinned_square_settles_symmetrically_with_decreasing_energy() {
+        let cells = 12;
+        let s = scene::pinned_square(cells, 0.4, 1.0);
+        let config = square_config();
+        let tol = config.tolerance;
+        let (sim, rep) = run(&s, config, 45);
+        for (f, (r, _, _)) in rep.iter().enumerate() {
+            assert!(r.converged && r.gradient_norm <= tol, "frame {f}: {r:?}");
         }
-        if let Ok(v) = std::env::var("SLIP") {
-            c.friction_slip = v.parse().unwrap();
-        }
-        if let Ok(v) = std::env::var("W") {
-            c.collision_weight = v.parse().unwrap();
-        }
-        let (_sim, rep) = run(&s, c, 60);
-        for (r, e) in &rep {
-            println!(
-                "{:?} cg {} ls {} t {:.3} g {:.3e} conv {} E {:.6e} sub {} contacts {}",
-                r.newton_iterations,
-                r.cg_iterations,
-                r.line_search_evaluations,
-                r.seconds,
-                r.gradient_norm,
-                r.converged,
-                e,
-                r.substeps,
-                r.contacts
+        // Implicit Euler dissipates: the mechanical energy never rises from frame to frame.
+        for (f, w) in rep.windows(2).enumerate() {
+            assert!(
+                w[1].1 <= w[0].1 + 1e-12 * w[0].1.abs(),
+                "frame {}: energy rose from {} to {}",
+                f + 1,
+                w[0].1,
+                w[1].1
             );
         }
-        println!("{:?}", t.elapsed());
+        let x = sim.positions();
+        let n = cells + 1;
+        // Settled: at rest, pinned corners unmoved, centre sagging below them.
+        let vmax = sim
+            .velocity()
+            .iter()
+            .map(|v| v.length())
+            .fold(0.0, f64::max);
+        assert!(vmax < 1e-5, "still moving: {vmax} m/frame");
+        for &p in sim.pinned() {
+            assert_eq!(x[p], s.rest[p]);
+        }
+        let centre = x[(n / 2) * n + n / 2];
+        assert!(centre.y < 1.0 - 0.01, "centre at {centre:?}");
+        // Symmetric under x → −x and z → −z (the mesh and the pins are).
+        for v in 0..x.len() {
+            let m = scene::square_mirror_x(cells, v);
+            let mx = DVec3::new(-x[m].x, x[m].y, x[m].z);
+            assert!(
+                (x[v] - mx).length() < 1e-6,
+                "vertex {v}: {:?} vs mirror {mx:?}",
+                x[v]
+            );
+            let (i, j) = (v % n, v / n);
+            let mz = x[(cells - j) * n + i];
+            let mz = DVec3::new(mz.x, mz.y, -mz.z);
+            assert!((x[v] - mz).length() < 1e-6, "vertex {v}: z mirror");
+        }
+        // Independent equilibrium check: at zero velocity the static forces balance.
+        let model = sim.model();
+        let nv = x.len();
+        let mut free = vec![true; nv];
+        for &p in sim.pinned() {
+            free[p] = false;
+        }
+        let problem = StepProblem {
+            model,
+            inertia_target: x.to_vec(),
+            dt: 1.0 / 30.0,
+            gravity: 9.81,
+            penalty: Penalty {
+                weight: 0.0,
+                margin: 0.0,
+            },
+            contacts: vec![None; nv],
+            friction: vec![None; nv],
+            free,
+        };
+        let mut g = vec![DVec3::ZERO; nv];
+        problem.gradient(x, &mut g);
+        for &p in sim.pinned() {
+            g[p] = DVec3::ZERO;
+        }
+        let gn = problem.gradient_norm(&g);
+        let weight = model.masses.iter().sum::<f64>() * 9.81 / nv as f64;
+        assert!(
+            gn < 1e-3 * weight,
+            "static residual {gn} vs mean weight {weight}"
+        );
+    }
+
+    #[test]
+    fn skirt_on_moving_capsule_converges_without_penetrating() {
+        let frames = 30;
+        let s = scene::skirt_on_capsule(
+            frames,
+            30.0,
+            SkirtResolution {
+                around: 24,
+                rings: 10,
+            },
+        );
+        let config = SolverConfig::default();
+        let tol = config.tolerance;
+        let (sim, rep) = run(&s, config, frames);
+        let body = s.body.as_ref().unwrap();
+        let pins = s.pin_trajectory.as_ref().unwrap();
+        let mut max_fraction: f64 = 0.0;
+        let mut touching = 0;
+        for (f, (r, _, x)) in rep.iter().enumerate() {
+            assert!(r.converged && r.gradient_norm <= tol, "frame {f}: {r:?}");
+            let frac = penetration_fraction(x, &body.frames[f + 1], &body.faces, 1e-3);
+            max_fraction = max_fraction.max(frac);
+            // Vertices pressed against the body (inside the 2 mm margin + 1 mm).
+            let near = penetration_fraction(x, &body.frames[f + 1], &body.faces, 3e-3);
+            touching = touching.max((near * x.len() as f64).round() as usize);
+            for (k, &p) in sim.pinned().iter().enumerate() {
+                assert!((x[p] - pins[f + 1][k]).length() < 1e-12);
+            }
+        }
+        println!("max penetration fraction {max_fraction}, most vertices in contact {touching}");
+        assert!(max_fraction < 0.01, "penetration fraction {max_fraction}");
+        assert!(
+            touching >= 10,
+            "the body must actually push the skirt ({touching} vertices)"
+        );
+    }
+
+    #[test]
+    fn skirt_without_collision_penetrates() {
+        // Negative control for the test above: without the penalty the body passes through.
+        let frames = 30;
+        let s = scene::skirt_on_capsule(
+            frames,
+            30.0,
+            SkirtResolution {
+                around: 24,
+                rings: 10,
+            },
+        );
+        let config = SolverConfig {
+            collision_weight: 0.0,
+            friction: 0.0,
+            ..SolverConfig::default()
+        };
+        let (_, rep) = run(&s, config, frames);
+        let body = s.body.as_ref().unwrap();
+        let worst = rep
+            .iter()
+            .enumerate()
+            .map(|(f, (_, _, x))| penetration_fraction(x, &body.frames[f + 1], &body.faces, 1e-3))
+            .fold(0.0, f64::max);
+        assert!(
+            worst > 0.02,
+            "penetration fraction without collisions {worst}"
+        );
+    }
+}
+
+mod files {
+    use glam::DVec3;
+    use pica::cloth::Material;
+    use pica::cloth::scene::{capsule_mesh, pinned_square};
+    use pica::cloth::sequence::{BodyMotion, ClothSequence, read_obj, write_obj};
+    use pica::cloth::solver::SolverConfig;
+    use pica::cloth::solver::contact::penetration_fraction;
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let d =
+            std::env::temp_dir().join(format!("pica-cloth-solver-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn sequence_npz_round_trips_and_rejects_bad_input() {
+        let s = pinned_square(4, 0.3, 1.0);
+        let frames: Vec<Vec<DVec3>> = (0..3)
+            .map(|t| {
+                s.rest
+                    .iter()
+                    .map(|p| *p + DVec3::Y * (t as f64 * 0.01))
+                    .collect()
+            })
+            .collect();
+        let (bp, bf) = capsule_mesh(0.1, 0.2, 8, 2, 2);
+        let body = BodyMotion::new(bf, vec![bp.clone(); 3]).unwrap();
+        let seq = ClothSequence {
+            faces: s.faces.clone(),
+            frames,
+            material: Material::default(),
+            fps: 30.0,
+            body: Some(body),
+        };
+        let dir = tmp("seq");
+        let path = dir.join("seq.npz");
+        seq.save_npz(&path).unwrap();
+        let back = ClothSequence::load_npz(&path).unwrap();
+        assert_eq!(back.faces, seq.faces);
+        assert_eq!(back.material, seq.material);
+        assert_eq!(back.fps, 30.0);
+        for (a, b) in back
+            .frames
+            .iter()
+            .flatten()
+            .zip(seq.frames.iter().flatten())
+        {
+            assert!((*a - *b).length() < 1e-6);
+        }
+        assert_eq!(
+            back.body.as_ref().unwrap().faces,
+            seq.body.as_ref().unwrap().faces
+        );
+        // The same file is a valid body motion (body_positions/body_faces).
+        let motion = BodyMotion::load_npz(&path).unwrap();
+        assert_eq!(motion.frame_count(), 3);
+        assert_eq!(motion.frames[0].len(), bp.len());
+        // OBJ per frame.
+        let objs = seq.write_obj_frames(&dir.join("obj")).unwrap();
+        assert_eq!(objs.len(), 6);
+        let (p, f) = read_obj(&objs[2]).unwrap();
+        assert_eq!(f, seq.faces);
+        assert!((p[5] - seq.frames[1][5]).length() < 1e-6);
+        // Bad input: missing array and out-of-range faces name the file and the array.
+        let bad = dir.join("bad.npz");
+        let mut out = pica::io::npz::NpzOut::create(&bad).unwrap();
+        out.add("positions", &ndarray::Array3::<f32>::zeros((2, 3, 3)))
+            .unwrap();
+        out.add("faces", &ndarray::arr2(&[[0i64, 1, 7]])).unwrap();
+        out.finish().unwrap();
+        let e = ClothSequence::load_npz(&bad).unwrap_err().to_string();
+        assert!(
+            e.contains("bad.npz") && e.contains("faces") && e.contains("[0, 3)"),
+            "{e}"
+        );
+        let e = BodyMotion::load_npz(&dir.join("missing.npz"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing.npz"), "{e}");
+        let mut out = pica::io::npz::NpzOut::create(&bad).unwrap();
+        out.add("positions", &ndarray::Array2::<f32>::zeros((2, 3)))
+            .unwrap();
+        out.finish().unwrap();
+        let e = BodyMotion::load_npz(&bad).unwrap_err().to_string();
+        assert!(
+            e.contains("positions") && e.contains("shape (*, *, 3)"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn obj_writer_and_reader_agree() {
+        let dir = tmp("obj");
+        let s = pinned_square(2, 1.0, 0.0);
+        write_obj(&dir.join("a.obj"), &s.rest, &s.faces).unwrap();
+        let (p, f) = read_obj(&dir.join("a.obj")).unwrap();
+        assert_eq!(f, s.faces);
+        assert_eq!(p.len(), s.rest.len());
+        std::fs::write(dir.join("empty.obj"), "v 0 0 0\n").unwrap();
+        let e = read_obj(&dir.join("empty.obj")).unwrap_err().to_string();
+        assert!(e.contains("empty.obj"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn capsule_is_closed_outward_and_the_penetration_metric_sees_its_inside() {
+        let (r, h) = (0.12, 0.25);
+        let (p, f) = capsule_mesh(r, h, 48, 12, 8);
+        // Signed volume (divergence theorem) is positive for outward winding and close to
+        // the analytic π r² (2h) + 4/3 π r³.
+        let vol: f64 = f
+            .iter()
+            .map(|t| p[t[0]].dot(p[t[1]].cross(p[t[2]])) / 6.0)
+            .sum();
+        let exact =
+            std::f64::consts::PI * r * r * (2.0 * h) + 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        assert!((vol - exact).abs() < 0.02 * exact, "{vol} vs {exact}");
+        // Every edge is shared by exactly two faces (closed, manifold).
+        let mut edges = std::collections::HashMap::new();
+        for t in &f {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                *edges.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+            }
+        }
+        assert!(edges.values().all(|&c| c == 2));
+        let inside = [
+            DVec3::new(r - 0.01, 0.0, 0.0),
+            DVec3::new(0.0, h + r - 0.005, 0.0),
+        ];
+        let outside = [
+            DVec3::new(0.0, 0.1, r + 0.005),
+            DVec3::new(0.0, -h - r - 0.01, 0.0),
+        ];
+        assert_eq!(penetration_fraction(&inside, &p, &f, 1e-3), 1.0);
+        assert_eq!(penetration_fraction(&outside, &p, &f, 1e-3), 0.0);
+        let both = [inside[0], outside[0], outside[1], inside[1]];
+        assert_eq!(penetration_fraction(&both, &p, &f, 1e-3), 0.5);
+    }
+
+    #[test]
+    fn solver_config_parses_and_names_bad_keys() {
+        let path = std::path::Path::new("cloth.toml");
+        let c: SolverConfig = pica::config::parse_config(
+            path,
+            "tolerance = 1e-7\nsubsteps = 2\nprojection = \"eigen\"\n",
+            &[],
+        )
+        .unwrap();
+        assert_eq!(c.tolerance, 1e-7);
+        assert_eq!(c.substeps, 2);
+        let e = pica::config::parse_config::<SolverConfig>(path, "tolerence = 1e-7\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("tolerence"), "{e}");
+        let e = pica::config::parse_config::<SolverConfig>(path, "collision_margin = -1.0\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("collision_margin") && e.contains("cloth.toml"),
+            "{e}"
+        );
     }
 }

@@ -222,40 +222,69 @@ pub fn write_obj(path: &Path, positions: &[DVec3], faces: &[[usize; 3]]) -> Resu
     })
 }
 
-/// Reads a garment OBJ (all objects merged, polygons triangulated) as positions and faces.
+/// Reads a garment OBJ: `v` lines in file order (pinned indices refer to it) and `f` lines
+/// (`i`, `i/t`, `i//n`, `i/t/n`, negative indices relative), polygons fan-triangulated; all
+/// objects and groups merged, everything else ignored. Errors name the file and line.
 pub fn read_obj(path: &Path) -> Result<(Vec<DVec3>, Vec<[usize; 3]>)> {
-    let opts = tobj::LoadOptions {
-        triangulate: true,
-        single_index: true,
-        ..Default::default()
-    };
-    let (models, _) = tobj::load_obj(path, &opts)
-        .map_err(|e| Error::format(path, "obj", format!("a Wavefront OBJ mesh: {e}")))?;
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let mut positions = Vec::new();
-    let mut faces = Vec::new();
-    for m in &models {
-        let base = positions.len();
-        let mesh = &m.mesh;
-        for p in mesh.positions.chunks_exact(3) {
-            positions.push(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+    let mut polygons: Vec<(usize, Vec<i64>)> = Vec::new();
+    for (ln, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("");
+        let mut it = line.split_whitespace();
+        match it.next() {
+            Some("v") => {
+                let c: Vec<f64> = it.take(3).filter_map(|t| t.parse().ok()).collect();
+                if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
+                    return Err(Error::format(
+                        path,
+                        format!("line {}", ln + 1),
+                        "a vertex `v x y z` with three finite numbers",
+                    ));
+                }
+                positions.push(DVec3::new(c[0], c[1], c[2]));
+            }
+            Some("f") => {
+                let idx: Option<Vec<i64>> = it
+                    .map(|t| t.split('/').next().and_then(|i| i.parse::<i64>().ok()))
+                    .collect();
+                match idx {
+                    Some(idx) if idx.len() >= 3 => polygons.push((ln, idx)),
+                    _ => {
+                        return Err(Error::format(
+                            path,
+                            format!("line {}", ln + 1),
+                            "a face `f i j k ...` with at least three vertex indices",
+                        ));
+                    }
+                }
+            }
+            _ => {}
         }
-        for f in mesh.indices.chunks_exact(3) {
-            faces.push([
-                base + f[0] as usize,
-                base + f[1] as usize,
-                base + f[2] as usize,
-            ]);
+    }
+    let n = positions.len() as i64;
+    let mut faces = Vec::new();
+    for (ln, idx) in polygons {
+        let resolved: Option<Vec<usize>> = idx
+            .iter()
+            .map(|&i| {
+                let r = if i < 0 { n + i } else { i - 1 };
+                (0..n).contains(&r).then_some(r as usize)
+            })
+            .collect();
+        let Some(r) = resolved else {
+            return Err(Error::format(
+                path,
+                format!("line {}", ln + 1),
+                format!("face indices in 1..={n} (or negative, relative)"),
+            ));
+        };
+        for k in 1..r.len() - 1 {
+            faces.push([r[0], r[k], r[k + 1]]);
         }
     }
     if faces.is_empty() {
         return Err(Error::format(path, "f", "at least one triangle face"));
-    }
-    if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-        return Err(Error::format(
-            path,
-            "v",
-            format!("finite vertex positions (vertex {i})"),
-        ));
     }
     Ok((positions, faces))
 }

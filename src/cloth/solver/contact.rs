@@ -142,3 +142,31 @@ impl FrictionAnchor {
         (uu * f2 + (tangent - uu) * f1_over_s) * self.scale
     }
 }
+
+/// HOOD's penetration metric (research note §4.5/§8.2): the fraction of `cloth` vertices whose
+/// signed distance `d = (x − p)·n` to the closest point `p` on the body (face normal `n`) is
+/// below `margin` (HOOD evaluates it with 1 mm).
+pub fn penetration_fraction(
+    cloth: &[DVec3],
+    body_positions: &[DVec3],
+    body_faces: &[[usize; 3]],
+    margin: f64,
+) -> f64 {
+    if cloth.is_empty() {
+        return 0.0;
+    }
+    let bvh = super::closest::TriangleBvh::new(body_positions, body_faces);
+    let hits = cloth
+        .iter()
+        .filter(|&&x| {
+            bvh.closest(x, f64::INFINITY).is_some_and(|sp| {
+                let f = body_faces[sp.face];
+                let n = (body_positions[f[1]] - body_positions[f[0]])
+                    .cross(body_positions[f[2]] - body_positions[f[0]])
+                    .normalize_or_zero();
+                (x - sp.point).dot(n) < margin
+            })
+        })
+        .count();
+    hits as f64 / cloth.len() as f64
+}
