@@ -894,3 +894,105 @@ mod files {
         );
     }
 }
+
+mod cli {
+    use glam::DVec3;
+    use pica::cloth::scene::{capsule_mesh, pinned_square};
+    use pica::cloth::sequence::{BodyMotion, ClothSequence, write_obj};
+    use std::process::Command;
+
+    fn pica() -> Command {
+        Command::new(env!("CARGO_BIN_EXE_pica"))
+    }
+
+    #[test]
+    fn simulate_a_garment_obj_on_a_body_motion() {
+        let dir = std::env::temp_dir().join(format!("pica-cloth-cli-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A small square 1 cm above a capsule's top; the capsule rises 1 cm per frame, so the
+        // cloth must end up carried on top of it (not through it).
+        let s = pinned_square(6, 0.2, 0.26);
+        write_obj(&dir.join("garment.obj"), &s.rest, &s.faces).unwrap();
+        let (bp, bf) = capsule_mesh(0.08, 0.1, 16, 4, 2);
+        let frames: Vec<Vec<DVec3>> = (0..6)
+            .map(|t| {
+                bp.iter()
+                    .map(|p| *p + DVec3::Y * (0.01 * t as f64))
+                    .collect()
+            })
+            .collect();
+        let motion = ClothSequence {
+            faces: bf.clone(),
+            frames: frames.clone(),
+            material: Default::default(),
+            fps: 30.0,
+            body: None,
+        };
+        motion.save_npz(&dir.join("motion.npz")).unwrap();
+        let out = dir.join("out");
+        let status = pica()
+            .args(["cloth", "simulate", "--garment"])
+            .arg(dir.join("garment.obj"))
+            .arg("--body-motion")
+            .arg(dir.join("motion.npz"))
+            .args(["--material", "0.2,23600,44400,4e-5", "--obj", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+        let seq = ClothSequence::load_npz(&out.join("sequence.npz")).unwrap();
+        assert_eq!(seq.frame_count(), 6);
+        assert_eq!(seq.material.bending, 4e-5);
+        assert!(out.join("report.json").exists() && out.join("config.resolved.toml").exists());
+        assert!(out.join("obj/cloth_0005.obj").exists() && out.join("obj/body_0005.obj").exists());
+        let body = BodyMotion::new(bf, frames).unwrap();
+        let top = 0.1 + 0.08 + 0.05;
+        let centre = seq.frames[5][s.rest.len() / 2];
+        assert!(
+            centre.y > top + 1e-3,
+            "cloth centre {centre:?} below the body top {top}"
+        );
+        assert_eq!(
+            seq.body.unwrap().frames,
+            body.frames
+                .iter()
+                .map(|f| f.iter().map(|p| p.as_vec3().as_dvec3()).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        );
+
+        // Bad arguments: clear messages, non-zero exit.
+        let bad = pica()
+            .args([
+                "cloth",
+                "simulate",
+                "--scene",
+                "square",
+                "--material",
+                "1,2,3",
+            ])
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!bad.status.success());
+        let msg = String::from_utf8_lossy(&bad.stderr);
+        assert!(
+            msg.contains("--material") && msg.contains("four numbers"),
+            "{msg}"
+        );
+        let bad = pica()
+            .args(["cloth", "simulate", "--garment"])
+            .arg(dir.join("garment.obj"))
+            .args(["--pin", "999", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let msg = String::from_utf8_lossy(&bad.stderr);
+        assert!(!bad.status.success() && msg.contains("--pin 999"), "{msg}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

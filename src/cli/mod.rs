@@ -1,6 +1,7 @@
 //! clap subcommands. Each submodule owns one command group and stays thin.
 
 mod body;
+mod cloth;
 
 use clap::{Parser, Subcommand};
 
@@ -20,6 +21,9 @@ pub enum Command {
     /// Body models: inspect, pose, import the CC0 MakeHuman body.
     #[command(subcommand)]
     Body(body::BodyCommand),
+    /// Cloth: the implicit solver on scenes or garments.
+    #[command(subcommand)]
+    Cloth(cloth::ClothCommand),
 }
 
 pub fn init_logging(verbose: u8) {
@@ -40,5 +44,6 @@ pub fn init_logging(verbose: u8) {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Body(cmd) => body::run(cmd),
+        Command::Cloth(cmd) => cloth::run(cmd),
     }
 }

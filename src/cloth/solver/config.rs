@@ -92,3 +92,27 @@ impl SolverConfig {
         Ok(())
     }
 }
+
+/// A `pica cloth simulate` config file: `[solver]` and `[material]` tables.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClothSimConfig {
+    pub solver: SolverConfig,
+    /// The garment material ρ (all four keys: density, lame_mu, lame_lambda, bending).
+    pub material: crate::cloth::Material,
+}
+
+impl Validate for ClothSimConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.nested("solver", &self.solver)?;
+        for (key, v) in [
+            ("density", self.material.density),
+            ("lame_mu", self.material.lame_mu),
+            ("lame_lambda", self.material.lame_lambda),
+            ("bending", self.material.bending),
+        ] {
+            check.positive(&format!("material.{key}"), v as f64)?;
+        }
+        Ok(())
+    }
+}

@@ -20,7 +20,7 @@ mod simulator;
 pub mod stvk;
 pub mod topology;
 
-pub use config::SolverConfig;
+pub use config::{ClothSimConfig, SolverConfig};
 pub use model::{ClothModel, SolverMaterial};
 pub use potential::{EnergyTerms, StepProblem};
 pub use simulator::{BodyStep, ClothSimulator, FrameReport, MechanicalEnergy};

@@ -1,0 +1,285 @@
+//! `pica cloth …`: the implicit cloth solver on built-in scenes or a garment on a body motion.
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use glam::DVec3;
+use indicatif::{ProgressBar, ProgressStyle};
+use pica::cloth::Material;
+use pica::cloth::scene::{self, Scene};
+use pica::cloth::sequence::{BodyMotion, ClothSequence, read_obj};
+use pica::cloth::solver::closest::TriangleBvh;
+use pica::cloth::solver::{BodyStep, ClothModel, ClothSimConfig, ClothSimulator, FrameReport};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Subcommand)]
+pub enum ClothCommand {
+    /// Simulate a garment with the implicit-Euler solver and write the sequence.
+    Simulate(SimulateArgs),
+}
+
+/// Built-in scenes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SceneKind {
+    /// A 0.5 m square cloth pinned at its corners, sagging under gravity.
+    Square,
+    /// A cone skirt pinned to a swaying, twisting, tilting capsule.
+    Skirt,
+}
+
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// A built-in scene instead of --garment/--body-motion.
+    #[arg(long, value_enum, conflicts_with_all = ["garment", "body_motion"])]
+    pub scene: Option<SceneKind>,
+    /// Garment mesh (OBJ); its shape is the rest state and the initial state.
+    #[arg(long, required_unless_present = "scene")]
+    pub garment: Option<PathBuf>,
+    /// Body motion .npz: `positions` (T, Vb, 3) + `faces` (Fb, 3), outward-wound.
+    #[arg(long)]
+    pub body_motion: Option<PathBuf>,
+    /// Garment vertices to pin, comma-separated (0-based OBJ order). With a body they follow the
+    /// body surface point closest to them in the first frame; without, they stay put.
+    #[arg(long, value_delimiter = ',')]
+    pub pin: Vec<usize>,
+    /// Material "density,mu,lambda,bending" (kg/m², Pa, Pa, N·m); overrides the config's.
+    #[arg(long)]
+    pub material: Option<String>,
+    /// TOML config with [solver] and [material] tables.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Config overrides, e.g. --set solver.substeps=2.
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+    /// Frames to simulate (default: all of the body motion, or 60).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Output directory (sequence.npz, report.json, config.resolved.toml).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write OBJ per frame into OUT/obj.
+    #[arg(long)]
+    pub obj: bool,
+}
+
+pub fn run(cmd: ClothCommand) -> anyhow::Result<()> {
+    match cmd {
+        ClothCommand::Simulate(args) => simulate(args),
+    }
+}
+
+fn parse_material(text: &str) -> anyhow::Result<Material> {
+    let v: Vec<f32> = text
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .with_context(|| {
+            format!("--material {text:?}: expected four numbers density,mu,lambda,bending")
+        })?;
+    let a: [f32; 4] = v.try_into().map_err(|v: Vec<f32>| {
+        anyhow::anyhow!(
+            "--material {text:?}: expected four numbers density,mu,lambda,bending, got {}",
+            v.len()
+        )
+    })?;
+    Ok(Material::from_array(a).with_context(|| format!("--material {text:?}"))?)
+}
+
+fn load_config(args: &SimulateArgs) -> anyhow::Result<ClothSimConfig> {
+    let mut config: ClothSimConfig = match &args.config {
+        Some(p) => pica::config::load_config(p, &args.overrides)?,
+        None => pica::config::parse_config(Path::new("<defaults>"), "", &args.overrides)?,
+    };
+    if let Some(m) = &args.material {
+        config.material = parse_material(m)?;
+    }
+    Ok(config)
+}
+
+/// Pinned vertices attached to the body: the closest point on the first frame's body surface,
+/// followed along its face normal at the initial signed distance.
+fn pins_following_body(rest: &[DVec3], pinned: &[usize], body: &BodyMotion) -> Vec<Vec<DVec3>> {
+    let bvh = TriangleBvh::new(&body.frames[0], &body.faces);
+    let attach: Vec<Option<(usize, [f64; 3], f64)>> = pinned
+        .iter()
+        .map(|&v| {
+            bvh.closest(rest[v], f64::INFINITY).map(|sp| {
+                let n = face_normal(&body.frames[0], body.faces[sp.face]);
+                (sp.face, sp.barycentric, (rest[v] - sp.point).dot(n))
+            })
+        })
+        .collect();
+    body.frames
+        .iter()
+        .map(|frame| {
+            pinned
+                .iter()
+                .zip(&attach)
+                .map(|(&v, a)| match a {
+                    Some((f, b, d)) => {
+                        let t = body.faces[*f];
+                        let p = frame[t[0]] * b[0] + frame[t[1]] * b[1] + frame[t[2]] * b[2];
+                        p + face_normal(frame, t) * *d
+                    }
+                    None => rest[v],
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn face_normal(p: &[DVec3], f: [usize; 3]) -> DVec3 {
+    (p[f[1]] - p[f[0]])
+        .cross(p[f[2]] - p[f[0]])
+        .normalize_or_zero()
+}
+
+fn build_scene(args: &SimulateArgs, fps: f64, frames: Option<usize>) -> anyhow::Result<Scene> {
+    if let Some(kind) = args.scene {
+        let frames = frames.unwrap_or(60);
+        return Ok(match kind {
+            SceneKind::Square => scene::pinned_square(24, 0.5, 1.0),
+            SceneKind::Skirt => scene::skirt_on_capsule(frames, fps, Default::default()),
+        });
+    }
+    let garment = args
+        .garment
+        .as_ref()
+        .context("--garment or --scene is required")?;
+    let (rest, faces) = read_obj(garment)?;
+    if let Some(&bad) = args.pin.iter().find(|&&p| p >= rest.len()) {
+        bail!(
+            "--pin {bad}: {} has {} vertices (indices 0..{})",
+            garment.display(),
+            rest.len(),
+            rest.len()
+        );
+    }
+    let body = match &args.body_motion {
+        Some(p) => Some(BodyMotion::load_npz(p)?),
+        None => None,
+    };
+    let pin_trajectory = body
+        .as_ref()
+        .map(|b| pins_following_body(&rest, &args.pin, b));
+    Ok(Scene {
+        name: "garment",
+        rest,
+        faces,
+        pinned: args.pin.clone(),
+        pin_trajectory,
+        body,
+    })
+}
+
+#[derive(Serialize)]
+struct RunReport<'a> {
+    scene: &'a str,
+    vertices: usize,
+    faces: usize,
+    frames: &'a [FrameReport],
+}
+
+fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
+    let config = load_config(&args)?;
+    let fps = config.solver.fps;
+    let scene = build_scene(&args, fps, args.frames)?;
+    let available = scene
+        .body
+        .as_ref()
+        .map(|b| b.frame_count().saturating_sub(1));
+    let frames = match (args.frames, available) {
+        (Some(n), Some(a)) if n > a => bail!(
+            "--frames {n}: the body motion has {} frames, so at most {a} can be simulated",
+            a + 1
+        ),
+        (Some(n), _) => n,
+        (None, Some(a)) => a,
+        (None, None) => 60,
+    };
+    if frames == 0 {
+        bail!("nothing to simulate: 0 frames (a body motion needs at least 2 frames)");
+    }
+    let model = ClothModel::new(
+        scene.rest.clone(),
+        scene.faces.clone(),
+        &config.material,
+        config.solver.flat_rest_bending,
+    )
+    .context("preparing the garment")?;
+    let mut sim = ClothSimulator::new(model, config.solver.clone(), scene.pinned.clone())?;
+    pica::io::create_dir(&args.out)?;
+    pica::config::save_resolved(&config, &args.out)?;
+
+    let bar = ProgressBar::new(frames as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} frames {elapsed}<{eta} {msg}")
+            .expect("static progress template"),
+    );
+    let mut positions = vec![sim.positions().to_vec()];
+    let mut reports = Vec::with_capacity(frames);
+    let mut unconverged = 0;
+    for f in 0..frames {
+        let body = scene.body.as_ref().map(|b| BodyStep {
+            faces: &b.faces,
+            start: &b.frames[f],
+            end: &b.frames[f + 1],
+        });
+        let pins = scene.pin_trajectory.as_ref().map(|p| p[f + 1].as_slice());
+        let r = sim.step(body, pins)?;
+        if !r.converged {
+            unconverged += 1;
+        }
+        bar.set_message(format!(
+            "newton {:?} |∇E| {:.2e} N",
+            r.newton_iterations, r.gradient_norm
+        ));
+        bar.inc(1);
+        tracing::info!(frame = f + 1, iterations = ?r.newton_iterations, gradient_norm = r.gradient_norm, "frame");
+        positions.push(sim.positions().to_vec());
+        reports.push(r);
+    }
+    bar.finish();
+    let body = scene.body.as_ref().map(|b| BodyMotion {
+        faces: b.faces.clone(),
+        frames: b.frames[..=frames].to_vec(),
+    });
+    let seq = ClothSequence {
+        faces: scene.faces.clone(),
+        frames: positions,
+        material: config.material,
+        fps,
+        body,
+    };
+    let path = seq.save_npz(&args.out.join("sequence.npz"))?;
+    let report = RunReport {
+        scene: scene.name,
+        vertices: scene.rest.len(),
+        faces: scene.faces.len(),
+        frames: &reports,
+    };
+    pica::io::write_atomic(
+        &args.out.join("report.json"),
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
+    if args.obj {
+        seq.write_obj_frames(&args.out.join("obj"))?;
+    }
+    let iters: usize = reports.iter().flat_map(|r| &r.newton_iterations).sum();
+    let secs: f64 = reports.iter().map(|r| r.seconds).sum();
+    let worst = reports.iter().map(|r| r.gradient_norm).fold(0.0, f64::max);
+    println!("wrote {}", path.display());
+    println!(
+        "{frames} frames, {} vertices: {:.1} Newton iterations/frame, worst final |∇E| {worst:.2e} N (tolerance {:.1e}), {:.1} ms/frame",
+        scene.rest.len(),
+        iters as f64 / frames as f64,
+        config.solver.tolerance,
+        1e3 * secs / frames as f64
+    );
+    if unconverged > 0 {
+        eprintln!(
+            "warning: {unconverged} frame(s) did not reach the tolerance (see report.json); try more solver.max_substeps or solver.max_newton_iterations"
+        );
+    }
+    Ok(())
+}
