@@ -96,5 +96,7 @@ fn main() {
             );
         }
     }
-    println!("ratio: time per frame relative to the smallest mesh of the same scene ({frames} frames each)");
+    println!(
+        "ratio: time per frame relative to the smallest mesh of the same scene ({frames} frames each)"
+    );
 }

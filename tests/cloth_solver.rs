@@ -1,6 +1,9 @@
 //! The implicit cloth solver: element gradients and Hessians against finite differences, the
 //! SPD projection, the linear solver, and the built-in scenes (settling, draping, convergence).
 
+// Index loops mirror the matrix equations being checked.
+#![allow(clippy::needless_range_loop)]
+
 use glam::DVec3;
 use pica::cloth::Material;
 use pica::cloth::solver::contact::{Contact, FrictionAnchor, Penalty};

@@ -82,7 +82,7 @@ fn parse_material(text: &str) -> anyhow::Result<Material> {
             v.len()
         )
     })?;
-    Ok(Material::from_array(a).with_context(|| format!("--material {text:?}"))?)
+    Material::from_array(a).with_context(|| format!("--material {text:?}"))
 }
 
 fn load_config(args: &SimulateArgs) -> anyhow::Result<ClothSimConfig> {

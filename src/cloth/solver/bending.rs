@@ -9,6 +9,9 @@
 //! `∂θ/∂o_i = −|e| N_i/|N_i|²`, `∂θ/∂e0 = −Σ (1−α_i) ∂θ/∂o_i`, `∂θ/∂e1 = −Σ α_i ∂θ/∂o_i`, with
 //! `α_i` the projection parameter of `o_i` on the edge.
 
+// Index loops mirror the element equations (vertex v, axis a, column k).
+#![allow(clippy::needless_range_loop)]
+
 use super::topology::Hinge;
 use glam::DVec3;
 

@@ -2,6 +2,9 @@
 //! clamping (the SPD projection of element Hessians), a 3×3-block sparse matrix with a fixed
 //! pattern, and block-Jacobi preconditioned conjugate gradients.
 
+// Index loops mirror the element equations (vertex v, axis a, column k).
+#![allow(clippy::needless_range_loop)]
+
 use glam::{DMat3, DVec3};
 
 /// Projects a symmetric `N×N` matrix onto the positive semi-definite cone: `M = Q Λ Qᵀ` by cyclic

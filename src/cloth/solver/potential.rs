@@ -1,9 +1,13 @@
 //! The incremental potential of one implicit-Euler step, with HOOD's scaling (paper eq. 5,
-//! research note §4): `E(x) = E_stretch + E_bend + Σ m|x − x̃|²/(2Δt²) + Σ m g y + E_collision
-//! + E_friction`, `x̃ = x₀ + v₀` (v in displacement per step). This is exactly the sum HOOD
+//! research note §4):
+//! `E(x) = E_stretch + E_bend + Σ m|x − x̃|²/(2Δt²) + Σ m g y + E_collision + E_friction`,
+//! `x̃ = x₀ + v₀` (v in displacement per step). This is exactly the sum HOOD
 //! minimises as its loss, so the minimiser is the same point; multiplying by Δt² (the classical
 //! form) would not move it. Pinned vertices are hard constraints: they are excluded from the
 //! gradient norm and from the linear solves.
+
+// Index loops mirror the element equations (vertex v, axis a, column k).
+#![allow(clippy::needless_range_loop)]
 
 use super::contact::{Contact, FrictionAnchor, Penalty};
 use super::linalg::{BlockSparse, block_of};

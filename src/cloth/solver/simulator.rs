@@ -8,6 +8,9 @@
 //! step from the inertial prediction. If a step fails to converge the whole frame is redone with
 //! twice the steps (up to `max_substeps`). Velocities are displacements per frame, as in HOOD.
 
+// Index loops mirror the element equations (vertex v, axis a, column k).
+#![allow(clippy::needless_range_loop)]
+
 use super::closest::TriangleBvh;
 use super::config::SolverConfig;
 use super::contact::{Contact, FrictionAnchor, Penalty};

@@ -8,6 +8,9 @@
 //! PSD iff `S` is. It is mapped through the linear `∂F/∂x`, so a PSD F-space Hessian gives a PSD
 //! 9×9 one. [`Projection`] chooses how negative curvature (compression) is removed.
 
+// Index loops mirror the element equations (vertex v, axis a, column k).
+#![allow(clippy::needless_range_loop)]
+
 use super::linalg::project_psd;
 use glam::{DVec2, DVec3};
 

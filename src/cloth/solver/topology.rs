@@ -17,7 +17,9 @@ pub struct Hinge {
 /// Every interior edge of `faces` as a [`Hinge`]. Edges with more than two faces (non-manifold)
 /// keep the first two, as HOOD does; boundary edges have no hinge.
 pub fn hinges(faces: &[[usize; 3]]) -> Vec<Hinge> {
-    let mut by_edge: HashMap<(usize, usize), Vec<(usize, usize, usize, usize)>> = HashMap::new();
+    // Per undirected edge: (face, e0, e1, opposite) with e0 → e1 in the face's winding.
+    type Incidence = (usize, usize, usize, usize);
+    let mut by_edge: HashMap<(usize, usize), Vec<Incidence>> = HashMap::new();
     let mut order = Vec::new();
     for (fi, f) in faces.iter().enumerate() {
         for k in 0..3 {
