@@ -3,7 +3,7 @@
 //!
 //! `cargo bench --bench cloth` (release profile) runs the full sizes; any other invocation
 //! (`cargo test --bench cloth`, dev profile) runs a quick smoke pass on small meshes.
-//! Options after `--`: `--frames N` (default 10).
+//! Options after `--`: `--frames N` (default 10), `--sizes 0,1,2` (which of the three sizes).
 
 use glam::DVec3;
 use pica::cloth::Material;
@@ -65,18 +65,29 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(if full { 10 } else { 2 });
     // (square cells, skirt around × rings) giving ≈500, 2k, 8k vertices.
-    let sizes: &[(usize, usize, usize)] = if full {
+    let all: &[(usize, usize, usize)] = if full {
         &[(22, 40, 12), (44, 80, 25), (90, 160, 50)]
     } else {
         &[(8, 16, 6)]
     };
+    let pick: Option<Vec<usize>> = args
+        .iter()
+        .position(|a| a == "--sizes")
+        .and_then(|i| args.get(i + 1))
+        .map(|v| v.split(',').filter_map(|t| t.parse().ok()).collect());
+    let sizes: Vec<(usize, usize, usize)> = all
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| pick.as_ref().is_none_or(|p| p.contains(i)))
+        .map(|(_, s)| *s)
+        .collect();
     println!(
         "{:<7} {:>8} {:>10} {:>8} {:>9} {:>9} {:>10}",
         "scene", "vertices", "ms/frame", "ratio", "newton/f", "cg/newton", "worst |∇E|"
     );
     for make in [0, 1] {
         let mut base: Option<f64> = None;
-        for &(cells, around, rings) in sizes {
+        for &(cells, around, rings) in &sizes {
             let s = if make == 0 {
                 scene::pinned_square(cells, 0.5, 1.0)
             } else {

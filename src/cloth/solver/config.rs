@@ -17,7 +17,8 @@ pub struct SolverConfig {
     /// Newton stops when the mean per-vertex gradient norm ‖∂E/∂xᵢ‖ is at most this, N.
     pub tolerance: f64,
     pub max_newton_iterations: usize,
-    /// Relative residual of each conjugate-gradient solve.
+    /// Floor of the relative residual of each conjugate-gradient solve (the forcing term is
+    /// `√(‖g‖/‖g₀‖)` capped at 0.1 above it).
     pub cg_tolerance: f64,
     pub cg_max_iterations: usize,
     /// Gravitational acceleration along −y, m/s².
