@@ -2,6 +2,7 @@
 
 mod body;
 mod cloth;
+mod makehuman;
 
 use clap::{Parser, Subcommand};
 
