@@ -10,7 +10,7 @@ use pica::cloth::solver::contact::{Contact, FrictionAnchor, Penalty};
 use pica::cloth::solver::linalg::{BlockSparse, pcg, project_psd, symmetric_eigen};
 use pica::cloth::solver::stvk::Projection;
 use pica::cloth::solver::{ClothModel, SolverConfig, StepProblem};
-use pica::cloth::solver::{bending, closest, stvk, topology};
+use pica::cloth::solver::{bending, stvk, topology};
 
 /// Deterministic uniform numbers in [-1, 1) (xorshift), so failures reproduce.
 struct Noise(u64);
@@ -228,9 +228,14 @@ fn dihedral_angle_matches_the_construction_and_its_gradient_matches_fd() {
 fn bending_energy_gradient_and_gauss_newton_hessian() {
     let faces = vec![[0usize, 1, 2], [1, 0, 3]];
     let rest = hinge_config(0.4);
-    let hs = topology::hinges(&faces);
+    let hs = topology::oriented_hinges(&rest, &faces).unwrap();
     assert_eq!(hs.len(), 1);
     assert_eq!(hs[0].vertices, [0, 1, 2, 3]);
+    // The orientation follows face 0's winding whichever way the faces list the edge.
+    let flipped = topology::oriented_hinges(&rest, &[[2, 0, 1], [3, 1, 0]]).unwrap();
+    assert_eq!(flipped[0].vertices, [0, 1, 2, 3]);
+    let swapped = topology::oriented_hinges(&rest, &[[1, 0, 3], [0, 1, 2]]).unwrap();
+    assert_eq!(swapped[0].vertices, [1, 0, 3, 2]);
     let areas: Vec<f64> = faces
         .iter()
         .map(|f| {
@@ -337,42 +342,6 @@ fn friction_gradient_and_hessian_match_fd_in_both_regimes() {
     // Sliding: the force magnitude is μλ.
     let x = f.anchor + DVec3::new(4e-3, 0.0, 1e-3);
     assert!((f.gradient(x).length() - 0.3).abs() < 1e-12);
-}
-
-#[test]
-fn closest_point_on_triangle_and_bvh_agree_with_brute_force() {
-    let mut noise = Noise(5);
-    let positions: Vec<DVec3> = (0..60).map(|_| noise.vec(1.0)).collect();
-    let faces: Vec<[usize; 3]> = (0..40).map(|i| [i, i + 7, i + 13]).collect();
-    let bvh = closest::TriangleBvh::new(&positions, &faces);
-    for _ in 0..200 {
-        let p = noise.vec(1.5);
-        let mut best = f64::INFINITY;
-        for f in &faces {
-            let (q, b) = closest::closest_point_on_triangle(
-                p,
-                positions[f[0]],
-                positions[f[1]],
-                positions[f[2]],
-            );
-            let recon = positions[f[0]] * b[0] + positions[f[1]] * b[1] + positions[f[2]] * b[2];
-            assert!((recon - q).length() < 1e-12);
-            assert!(b.iter().all(|&w| w >= -1e-12) && (b.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-            // No sampled point of the triangle is closer.
-            for (u, v) in [(0.2, 0.3), (0.6, 0.1), (0.0, 0.5), (1.0 / 3.0, 1.0 / 3.0)] {
-                let s = positions[f[0]] * (1.0 - u - v) + positions[f[1]] * u + positions[f[2]] * v;
-                assert!((s - p).length() >= (q - p).length() - 1e-12);
-            }
-            best = best.min((q - p).length());
-        }
-        let hit = bvh.closest(p, 10.0).unwrap();
-        assert!(
-            (hit.distance - best).abs() < 1e-12,
-            "bvh {} vs brute {best}",
-            hit.distance
-        );
-        assert!(bvh.closest(p, best * 0.99).is_none());
-    }
 }
 
 #[test]

@@ -7,7 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use pica::cloth::Material;
 use pica::cloth::scene::{self, Scene};
 use pica::cloth::sequence::{BodyMotion, ClothSequence, read_obj};
-use pica::cloth::solver::closest::TriangleBvh;
+use pica::cloth::solver::closest::{BodySurface, face_normal};
 use pica::cloth::solver::{BodyStep, ClothModel, ClothSimConfig, ClothSimulator, FrameReport};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -98,18 +98,22 @@ fn load_config(args: &SimulateArgs) -> anyhow::Result<ClothSimConfig> {
 
 /// Pinned vertices attached to the body: the closest point on the first frame's body surface,
 /// followed along its face normal at the initial signed distance.
-fn pins_following_body(rest: &[DVec3], pinned: &[usize], body: &BodyMotion) -> Vec<Vec<DVec3>> {
-    let bvh = TriangleBvh::new(&body.frames[0], &body.faces);
+fn pins_following_body(
+    rest: &[DVec3],
+    pinned: &[usize],
+    body: &BodyMotion,
+) -> anyhow::Result<Vec<Vec<DVec3>>> {
+    let surface = BodySurface::new(&body.frames[0], &body.faces).context("indexing the body")?;
     let attach: Vec<Option<(usize, [f64; 3], f64)>> = pinned
         .iter()
         .map(|&v| {
-            bvh.closest(rest[v], f64::INFINITY).map(|sp| {
-                let n = face_normal(&body.frames[0], body.faces[sp.face]);
-                (sp.face, sp.barycentric, (rest[v] - sp.point).dot(n))
-            })
+            surface
+                .closest(rest[v], f64::INFINITY)
+                .map(|sp| (sp.face, sp.barycentric, (rest[v] - sp.point).dot(sp.normal)))
         })
         .collect();
-    body.frames
+    Ok(body
+        .frames
         .iter()
         .map(|frame| {
             pinned
@@ -125,13 +129,7 @@ fn pins_following_body(rest: &[DVec3], pinned: &[usize], body: &BodyMotion) -> V
                 })
                 .collect()
         })
-        .collect()
-}
-
-fn face_normal(p: &[DVec3], f: [usize; 3]) -> DVec3 {
-    (p[f[1]] - p[f[0]])
-        .cross(p[f[2]] - p[f[0]])
-        .normalize_or_zero()
+        .collect())
 }
 
 fn build_scene(args: &SimulateArgs, fps: f64, frames: Option<usize>) -> anyhow::Result<Scene> {
@@ -159,9 +157,10 @@ fn build_scene(args: &SimulateArgs, fps: f64, frames: Option<usize>) -> anyhow::
         Some(p) => Some(BodyMotion::load_npz(p)?),
         None => None,
     };
-    let pin_trajectory = body
-        .as_ref()
-        .map(|b| pins_following_body(&rest, &args.pin, b));
+    let pin_trajectory = match &body {
+        Some(b) => Some(pins_following_body(&rest, &args.pin, b)?),
+        None => None,
+    };
     Ok(Scene {
         name: "garment",
         rest,

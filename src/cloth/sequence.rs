@@ -11,7 +11,6 @@ use crate::io::npz::{NpzArchive, NpzOut, check_shape};
 use crate::{Error, Result};
 use glam::DVec3;
 use ndarray::{Array0, Array1, Array2, Array3, ArrayD};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// A body mesh over time: shared faces (outward winding), positions per frame.
@@ -209,82 +208,28 @@ impl ClothSequence {
     }
 }
 
-/// Writes one triangle mesh as Wavefront OBJ (1-based indices), atomically.
+/// Writes one triangle mesh as Wavefront OBJ (through `pica::geometry`, f32), atomically.
 pub fn write_obj(path: &Path, positions: &[DVec3], faces: &[[usize; 3]]) -> Result<()> {
-    crate::io::write_atomic_with(path, |w| {
-        for p in positions {
-            writeln!(w, "v {:.7} {:.7} {:.7}", p.x, p.y, p.z)?;
-        }
-        for f in faces {
-            writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
-        }
-        Ok(())
-    })
+    let mesh = crate::geometry::Mesh::new(
+        positions.iter().map(|p| p.as_vec3()).collect(),
+        faces.iter().map(|f| f.map(|v| v as u32)).collect(),
+    )?;
+    crate::geometry::write_mesh_obj(path, &mesh)
 }
 
-/// Reads a garment OBJ: `v` lines in file order (pinned indices refer to it) and `f` lines
-/// (`i`, `i/t`, `i//n`, `i/t/n`, negative indices relative), polygons fan-triangulated; all
-/// objects and groups merged, everything else ignored. Errors name the file and line.
+/// Reads a garment OBJ (through `pica::geometry`: vertices in file order, polygons
+/// triangulated) as f64 positions and faces.
 pub fn read_obj(path: &Path) -> Result<(Vec<DVec3>, Vec<[usize; 3]>)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let mut positions = Vec::new();
-    let mut polygons: Vec<(usize, Vec<i64>)> = Vec::new();
-    for (ln, line) in text.lines().enumerate() {
-        let line = line.split('#').next().unwrap_or("");
-        let mut it = line.split_whitespace();
-        match it.next() {
-            Some("v") => {
-                let c: Vec<f64> = it.take(3).filter_map(|t| t.parse().ok()).collect();
-                if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
-                    return Err(Error::format(
-                        path,
-                        format!("line {}", ln + 1),
-                        "a vertex `v x y z` with three finite numbers",
-                    ));
-                }
-                positions.push(DVec3::new(c[0], c[1], c[2]));
-            }
-            Some("f") => {
-                let idx: Option<Vec<i64>> = it
-                    .map(|t| t.split('/').next().and_then(|i| i.parse::<i64>().ok()))
-                    .collect();
-                match idx {
-                    Some(idx) if idx.len() >= 3 => polygons.push((ln, idx)),
-                    _ => {
-                        return Err(Error::format(
-                            path,
-                            format!("line {}", ln + 1),
-                            "a face `f i j k ...` with at least three vertex indices",
-                        ));
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-    let n = positions.len() as i64;
-    let mut faces = Vec::new();
-    for (ln, idx) in polygons {
-        let resolved: Option<Vec<usize>> = idx
-            .iter()
-            .map(|&i| {
-                let r = if i < 0 { n + i } else { i - 1 };
-                (0..n).contains(&r).then_some(r as usize)
-            })
-            .collect();
-        let Some(r) = resolved else {
-            return Err(Error::format(
-                path,
-                format!("line {}", ln + 1),
-                format!("face indices in 1..={n} (or negative, relative)"),
-            ));
-        };
-        for k in 1..r.len() - 1 {
-            faces.push([r[0], r[k], r[k + 1]]);
-        }
-    }
-    if faces.is_empty() {
+    let obj = crate::geometry::read_obj(path)?;
+    if obj.mesh.faces.is_empty() {
         return Err(Error::format(path, "f", "at least one triangle face"));
     }
-    Ok((positions, faces))
+    Ok((
+        obj.mesh.positions.iter().map(|p| p.as_dvec3()).collect(),
+        obj.mesh
+            .faces
+            .iter()
+            .map(|f| f.map(|v| v as usize))
+            .collect(),
+    ))
 }

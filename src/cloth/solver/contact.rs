@@ -155,17 +155,15 @@ pub fn penetration_fraction(
     if cloth.is_empty() {
         return 0.0;
     }
-    let bvh = super::closest::TriangleBvh::new(body_positions, body_faces);
+    let Ok(surface) = super::closest::BodySurface::new(body_positions, body_faces) else {
+        return 0.0;
+    };
     let hits = cloth
         .iter()
         .filter(|&&x| {
-            bvh.closest(x, f64::INFINITY).is_some_and(|sp| {
-                let f = body_faces[sp.face];
-                let n = (body_positions[f[1]] - body_positions[f[0]])
-                    .cross(body_positions[f[2]] - body_positions[f[0]])
-                    .normalize_or_zero();
-                (x - sp.point).dot(n) < margin
-            })
+            surface
+                .closest(x, f64::INFINITY)
+                .is_some_and(|sp| (x - sp.point).dot(sp.normal) < margin)
         })
         .count();
     hits as f64 / cloth.len() as f64

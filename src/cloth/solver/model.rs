@@ -4,7 +4,7 @@
 use super::bending::HingeRest;
 use super::linalg::BlockSparse;
 use super::stvk::FaceRest;
-use super::topology::hinges;
+use super::topology::oriented_hinges;
 use crate::cloth::{Material, THICKNESS};
 use crate::{Error, Result};
 use glam::DVec3;
@@ -101,7 +101,7 @@ impl ClothModel {
             ));
         }
         let areas: Vec<f64> = face_rest.iter().map(|f| f.area).collect();
-        let hinges: Vec<HingeRest> = hinges(&faces)
+        let hinges: Vec<HingeRest> = oriented_hinges(&rest, &faces)?
             .iter()
             .map(|h| HingeRest::new(h, &rest, &areas, flat_rest_bending))
             .collect();

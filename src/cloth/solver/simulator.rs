@@ -11,7 +11,7 @@
 // Index loops mirror the element equations (vertex v, axis a, column k).
 #![allow(clippy::needless_range_loop)]
 
-use super::closest::TriangleBvh;
+use super::closest::BodySurface;
 use super::config::SolverConfig;
 use super::contact::{Contact, FrictionAnchor, Penalty};
 use super::linalg::BlockSparse;
@@ -211,6 +211,17 @@ impl ClothSimulator {
                     format!("{} start positions but {} end positions", nb, b.end.len()),
                 ));
             }
+            if b.faces.is_empty() {
+                return Err(Error::invalid("body step", "the body mesh has no faces"));
+            }
+            for (name, frame) in [("start", b.start), ("end", b.end)] {
+                if let Some(i) = frame.iter().position(|p| !p.is_finite()) {
+                    return Err(Error::invalid(
+                        "body step",
+                        format!("{name} position of body vertex {i} is not finite"),
+                    ));
+                }
+            }
             if let Some((fi, f)) = b
                 .faces
                 .iter()
@@ -335,18 +346,19 @@ impl ClothSimulator {
         body_start: &[DVec3],
         body_end: &[DVec3],
     ) {
-        let bvh = TriangleBvh::new(body_end, faces);
+        // `step` has checked the body (faces in range, finite positions), so this succeeds.
+        let Ok(surface) = BodySurface::new(body_end, faces) else {
+            return;
+        };
         for i in 0..x0.len() {
             if !self.free[i] {
                 continue;
             }
-            let Some(sp) = bvh.closest(x0[i], self.config.contact_radius) else {
+            let Some(sp) = surface.closest(x0[i], self.config.contact_radius) else {
                 continue;
             };
             let f = faces[sp.face];
-            let normal = (body_end[f[1]] - body_end[f[0]])
-                .cross(body_end[f[2]] - body_end[f[0]])
-                .normalize_or_zero();
+            let normal = sp.normal;
             if normal == DVec3::ZERO {
                 continue;
             }

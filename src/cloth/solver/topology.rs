@@ -1,8 +1,10 @@
-//! Mesh connectivity the solver needs: hinges (interior edges with their two opposite vertices)
-//! and the vertex pairs coupled by any element. Private stand-in until `pica::geometry` provides
-//! hinges.
+//! Hinges oriented for the dihedral angle: `pica::geometry::hinges` gives each interior edge
+//! sorted, with its two faces and opposite vertices; the bending energy needs the edge in the
+//! winding order of its first face.
 
-use std::collections::HashMap;
+use crate::Result;
+use crate::geometry::{Mesh, hinges};
+use glam::DVec3;
 
 /// An interior edge shared by two faces, as four vertex indices `[e0, e1, o0, o1]`: the edge runs
 /// `e0 → e1` in the winding of face 0, whose third vertex is `o0`; `o1` is face 1's third vertex.
@@ -14,39 +16,25 @@ pub struct Hinge {
     pub faces: [usize; 2],
 }
 
-/// Every interior edge of `faces` as a [`Hinge`]. Edges with more than two faces (non-manifold)
-/// keep the first two, as HOOD does; boundary edges have no hinge.
-pub fn hinges(faces: &[[usize; 3]]) -> Vec<Hinge> {
-    // Per undirected edge: (face, e0, e1, opposite) with e0 → e1 in the face's winding.
-    type Incidence = (usize, usize, usize, usize);
-    let mut by_edge: HashMap<(usize, usize), Vec<Incidence>> = HashMap::new();
-    let mut order = Vec::new();
-    for (fi, f) in faces.iter().enumerate() {
-        for k in 0..3 {
-            let a = f[k];
-            let b = f[(k + 1) % 3];
-            let c = f[(k + 2) % 3];
-            let key = (a.min(b), a.max(b));
-            let entry = by_edge.entry(key).or_default();
-            if entry.is_empty() {
-                order.push(key);
-            }
-            entry.push((fi, a, b, c));
-        }
-    }
-    order
+/// Every interior edge of the mesh as an oriented [`Hinge`] (edges with more than two faces keep
+/// the first two, as HOOD does; boundary edges have none).
+pub fn oriented_hinges(positions: &[DVec3], faces: &[[usize; 3]]) -> Result<Vec<Hinge>> {
+    let mesh = Mesh::new(
+        positions.iter().map(|p| p.as_vec3()).collect(),
+        faces.iter().map(|f| f.map(|v| v as u32)).collect(),
+    )?;
+    Ok(hinges(&mesh)
         .into_iter()
-        .filter_map(|key| {
-            let list = &by_edge[&key];
-            if list.len() < 2 {
-                return None;
+        .map(|h| {
+            let (a, b) = (h.edge[0] as usize, h.edge[1] as usize);
+            let f0 = faces[h.faces[0] as usize];
+            // a → b in face 0's cyclic order?
+            let forward = (0..3).any(|k| f0[k] == a && f0[(k + 1) % 3] == b);
+            let (e0, e1) = if forward { (a, b) } else { (b, a) };
+            Hinge {
+                vertices: [e0, e1, h.opposite[0] as usize, h.opposite[1] as usize],
+                faces: [h.faces[0] as usize, h.faces[1] as usize],
             }
-            let (f0, a, b, c0) = list[0];
-            let (f1, _, _, c1) = list[1];
-            Some(Hinge {
-                vertices: [a, b, c0, c1],
-                faces: [f0, f1],
-            })
         })
-        .collect()
+        .collect())
 }
