@@ -968,3 +968,52 @@ mod cli {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+mod cc0 {
+    use pica::cloth::Material;
+    use pica::cloth::sequence::{BodyMotion, read_obj};
+    use pica::cloth::solver::contact::penetration_fraction;
+    use pica::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
+    use std::path::Path;
+
+    #[test]
+    fn makehuman_skirt_drapes_on_the_makehuman_body() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let (rest, faces) = read_obj(&root.join("assets/garments/skirt-low.obj")).unwrap();
+        let body = BodyMotion::load_npz(&root.join("assets/body/makehuman-test.npz")).unwrap();
+        let y = &body.frames[0];
+        let top = rest.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
+        let pinned: Vec<usize> = (0..rest.len())
+            .filter(|&v| rest[v].y >= top - 0.01)
+            .collect();
+        let before = penetration_fraction(&rest, y, &body.faces, 1e-3);
+        let model = ClothModel::new(rest.clone(), faces, &Material::default(), false).unwrap();
+        let config = SolverConfig::default();
+        let tol = config.tolerance;
+        let mut sim = ClothSimulator::new(model, config, pinned.clone()).unwrap();
+        let mut worst: f64 = 0.0;
+        for f in 0..30 {
+            let step = BodyStep {
+                faces: &body.faces,
+                start: y,
+                end: y,
+            };
+            let r = sim.step(Some(step), None).unwrap();
+            assert!(r.converged && r.gradient_norm <= tol, "frame {f}: {r:?}");
+            worst = worst.max(penetration_fraction(sim.positions(), y, &body.faces, 1e-3));
+        }
+        let drop = rest
+            .iter()
+            .zip(sim.positions())
+            .map(|(a, b)| a.y - b.y)
+            .fold(0.0, f64::max);
+        println!(
+            "pinned {} before {before} worst {worst} max drop {drop}",
+            pinned.len()
+        );
+        assert!(
+            worst < 0.01,
+            "penetration fraction {worst} (rest mesh: {before})"
+        );
+    }
+}

@@ -35,13 +35,17 @@ pub struct SimulateArgs {
     /// Garment mesh (OBJ); its shape is the rest state and the initial state.
     #[arg(long, required_unless_present = "scene")]
     pub garment: Option<PathBuf>,
-    /// Body motion .npz: `positions` (T, Vb, 3) + `faces` (Fb, 3), outward-wound.
+    /// Body motion .npz: `positions` (T, Vb, 3) + `faces` (Fb, 3), outward-wound; a body model
+    /// .npz (`v_template`, `f`) is a static body held for --frames.
     #[arg(long)]
     pub body_motion: Option<PathBuf>,
     /// Garment vertices to pin, comma-separated (0-based OBJ order). With a body they follow the
     /// body surface point closest to them in the first frame; without, they stay put.
     #[arg(long, value_delimiter = ',')]
     pub pin: Vec<usize>,
+    /// Also pin every garment vertex within this height (m) of its highest vertex (a waistband).
+    #[arg(long)]
+    pub pin_top: Option<f64>,
     /// Material "density,mu,lambda,bending" (kg/m², Pa, Pa, N·m); overrides the config's.
     #[arg(long)]
     pub material: Option<String>,
@@ -145,7 +149,17 @@ fn build_scene(args: &SimulateArgs, fps: f64, frames: Option<usize>) -> anyhow::
         .as_ref()
         .context("--garment or --scene is required")?;
     let (rest, faces) = read_obj(garment)?;
-    if let Some(&bad) = args.pin.iter().find(|&&p| p >= rest.len()) {
+    let mut pinned = args.pin.clone();
+    if let Some(band) = args.pin_top {
+        if !(band.is_finite() && band >= 0.0) {
+            bail!("--pin-top {band}: expected a height ≥ 0 in metres");
+        }
+        let top = rest.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
+        pinned.extend((0..rest.len()).filter(|&v| rest[v].y >= top - band));
+        pinned.sort_unstable();
+        pinned.dedup();
+    }
+    if let Some(&bad) = pinned.iter().find(|&&p| p >= rest.len()) {
         bail!(
             "--pin {bad}: {} has {} vertices (indices 0..{})",
             garment.display(),
@@ -154,18 +168,26 @@ fn build_scene(args: &SimulateArgs, fps: f64, frames: Option<usize>) -> anyhow::
         );
     }
     let body = match &args.body_motion {
-        Some(p) => Some(BodyMotion::load_npz(p)?),
+        Some(p) => {
+            let mut b = BodyMotion::load_npz(p)?;
+            if b.frame_count() == 1 {
+                // A static body: hold it for every frame.
+                let n = frames.unwrap_or(60) + 1;
+                b.frames = vec![b.frames[0].clone(); n];
+            }
+            Some(b)
+        }
         None => None,
     };
     let pin_trajectory = match &body {
-        Some(b) => Some(pins_following_body(&rest, &args.pin, b)?),
+        Some(b) => Some(pins_following_body(&rest, &pinned, b)?),
         None => None,
     };
     Ok(Scene {
         name: "garment",
         rest,
         faces,
-        pinned: args.pin.clone(),
+        pinned,
         pin_trajectory,
         body,
     })

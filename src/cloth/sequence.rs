@@ -4,7 +4,8 @@
 //! Arrays: `positions` (T, V, 3) float32 m; `faces` (F, 3) int64; `material` (4,) float32
 //! `[density kg/m², μ Pa, λ Pa, k N·m]`; `fps` () float64; optional `body_positions` (T, Vb, 3)
 //! float32 and `body_faces` (Fb, 3) int64. A body motion file (the input of
-//! `pica cloth simulate --body-motion`) holds `positions`/`faces` or `body_positions`/`body_faces`.
+//! `pica cloth simulate --body-motion`) holds `positions`/`faces` or `body_positions`/`body_faces`
+//! — or is a body model (`v_template`, `f`), read as a static body.
 
 use crate::cloth::Material;
 use crate::io::npz::{NpzArchive, NpzOut, check_shape};
@@ -52,9 +53,20 @@ impl BodyMotion {
         self.frames.len()
     }
 
-    /// Reads a body motion `.npz` (`positions`+`faces` or `body_positions`+`body_faces`).
+    /// Reads a body motion `.npz` (`positions`+`faces` or `body_positions`+`body_faces`), or a
+    /// body model file (SMPL-X layout `v_template` (V, 3) + `f`) as a single static frame.
     pub fn load_npz(path: &Path) -> Result<Self> {
         let mut a = NpzArchive::open(path)?;
+        if !a.has("positions") && !a.has("body_positions") && a.has("v_template") {
+            let v = a.f32("v_template")?;
+            a.check_shape("v_template", &v, &[None, Some(3)])?;
+            let frame: Vec<DVec3> = (0..v.shape()[0])
+                .map(|i| DVec3::new(v[[i, 0]] as f64, v[[i, 1]] as f64, v[[i, 2]] as f64))
+                .collect();
+            let faces = read_faces(&mut a, "f", frame.len())?;
+            return Self::new(faces, vec![frame])
+                .map_err(|e| Error::format(path, "v_template", e.to_string()));
+        }
         let (pn, fname) = if a.has("body_positions") {
             ("body_positions", "body_faces")
         } else {
