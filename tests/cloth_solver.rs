@@ -1017,3 +1017,86 @@ mod cc0 {
         );
     }
 }
+
+mod robustness {
+    use glam::DVec3;
+    use pica::cloth::Material;
+    use pica::cloth::scene;
+    use pica::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
+
+    fn square_sim(config: SolverConfig) -> (scene::Scene, ClothSimulator) {
+        let s = scene::pinned_square(6, 0.3, 1.0);
+        let m = ClothModel::new(s.rest.clone(), s.faces.clone(), &Material::default(), false)
+            .unwrap();
+        let sim = ClothSimulator::new(m, config, s.pinned.clone()).unwrap();
+        (s, sim)
+    }
+
+    #[test]
+    fn frames_that_do_not_converge_are_redone_with_substeps() {
+        // Two Newton iterations cannot reach 1e-9 N from a flat start in one 1/30 s step.
+        let config = SolverConfig {
+            max_newton_iterations: 2,
+            tolerance: 1e-9,
+            max_substeps: 64,
+            ..SolverConfig::default()
+        };
+        let (_, mut sim) = square_sim(config);
+        let r = sim.step(None, None).unwrap();
+        assert!(r.substeps > 1, "{r:?}");
+        assert_eq!(r.newton_iterations.len(), r.substeps);
+        // With too few allowed substeps the frame is reported as not converged, not hidden.
+        let config = SolverConfig {
+            max_newton_iterations: 1,
+            tolerance: 1e-12,
+            max_substeps: 1,
+            ..SolverConfig::default()
+        };
+        let (_, mut sim) = square_sim(config);
+        let r = sim.step(None, None).unwrap();
+        assert!(!r.converged && r.gradient_norm > 1e-12);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors_not_panics() {
+        let s = scene::pinned_square(4, 0.3, 1.0);
+        let m = ClothModel::new(s.rest.clone(), s.faces.clone(), &Material::default(), false)
+            .unwrap();
+        let e = ClothSimulator::new(m.clone(), SolverConfig::default(), vec![999]).unwrap_err();
+        assert!(e.to_string().contains("999"), "{e}");
+        let bad = SolverConfig {
+            fps: 0.0,
+            ..SolverConfig::default()
+        };
+        let e = ClothSimulator::new(m, bad, vec![]).unwrap_err();
+        assert!(e.to_string().contains("fps"), "{e}");
+        let (s, mut sim) = square_sim(SolverConfig::default());
+        let e = sim.step(None, Some(&[DVec3::ZERO])).unwrap_err();
+        assert!(e.to_string().contains("pin targets"), "{e}");
+        let body = vec![DVec3::ZERO, DVec3::X, DVec3::Z];
+        let step = BodyStep {
+            faces: &[[0, 1, 5]],
+            start: &body,
+            end: &body,
+        };
+        let e = sim.step(Some(step), None).unwrap_err();
+        assert!(e.to_string().contains("face 0"), "{e}");
+        let nan = vec![DVec3::ZERO, DVec3::X, DVec3::splat(f64::NAN)];
+        let step = BodyStep {
+            faces: &[[0, 1, 2]],
+            start: &body,
+            end: &nan,
+        };
+        let e = sim.step(Some(step), None).unwrap_err();
+        assert!(e.to_string().contains("not finite"), "{e}");
+        // Degenerate rest faces and unused vertices are refused.
+        let mut rest = s.rest.clone();
+        rest[1] = rest[0];
+        let e = ClothModel::new(rest, s.faces.clone(), &Material::default(), false).unwrap_err();
+        assert!(e.to_string().contains("degenerate"), "{e}");
+        let mut rest = s.rest.clone();
+        rest.push(DVec3::ONE);
+        let e = ClothModel::new(rest, s.faces.clone(), &Material::default(), false).unwrap_err();
+        assert!(e.to_string().contains("no face"), "{e}");
+    }
+}
