@@ -1026,8 +1026,8 @@ mod robustness {
 
     fn square_sim(config: SolverConfig) -> (scene::Scene, ClothSimulator) {
         let s = scene::pinned_square(6, 0.3, 1.0);
-        let m = ClothModel::new(s.rest.clone(), s.faces.clone(), &Material::default(), false)
-            .unwrap();
+        let m =
+            ClothModel::new(s.rest.clone(), s.faces.clone(), &Material::default(), false).unwrap();
         let sim = ClothSimulator::new(m, config, s.pinned.clone()).unwrap();
         (s, sim)
     }
@@ -1060,8 +1060,8 @@ mod robustness {
     #[test]
     fn bad_inputs_are_errors_not_panics() {
         let s = scene::pinned_square(4, 0.3, 1.0);
-        let m = ClothModel::new(s.rest.clone(), s.faces.clone(), &Material::default(), false)
-            .unwrap();
+        let m =
+            ClothModel::new(s.rest.clone(), s.faces.clone(), &Material::default(), false).unwrap();
         let e = ClothSimulator::new(m.clone(), SolverConfig::default(), vec![999]).unwrap_err();
         assert!(e.to_string().contains("999"), "{e}");
         let bad = SolverConfig {

@@ -6,6 +6,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 
 /// Projects a symmetric `N×N` matrix onto the positive semi-definite cone: `M = Q Λ Qᵀ` by cyclic
 /// Jacobi rotations, then `M ← Q max(Λ, 0) Qᵀ` (Teran et al. 2005; Smith et al. 2019).
@@ -231,6 +232,33 @@ impl BlockSparse {
             y[i] = s;
         }
     }
+
+    /// `y = A x` on the free rows (pinned rows give 0) for an `x` that is already zero on the
+    /// pinned entries, as every CG vector is; rows in parallel chunks for large systems.
+    fn mul_free_rows(&self, x: &[DVec3], free: &[bool], y: &mut [DVec3]) {
+        const CHUNK: usize = 512;
+        let row = |i: usize| -> DVec3 {
+            if !free[i] {
+                return DVec3::ZERO;
+            }
+            let (a, b) = (self.row_start[i], self.row_start[i + 1]);
+            self.blocks[a..b]
+                .iter()
+                .zip(&self.cols[a..b])
+                .fold(DVec3::ZERO, |s, (m, &j)| s + *m * x[j])
+        };
+        if y.len() < 4 * CHUNK {
+            for (i, yi) in y.iter_mut().enumerate() {
+                *yi = row(i);
+            }
+        } else {
+            y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ys)| {
+                for (k, yi) in ys.iter_mut().enumerate() {
+                    *yi = row(c * CHUNK + k);
+                }
+            });
+        }
+    }
 }
 
 /// Outcome of a conjugate-gradient solve.
@@ -285,7 +313,7 @@ pub fn pcg(
     let mut rz = dot(&r, &z);
     let mut rel = 1.0;
     for it in 0..max_iter {
-        a.mul_free(&p, free, &mut ap);
+        a.mul_free_rows(&p, free, &mut ap);
         let pap = dot(&p, &ap);
         if pap <= 0.0 {
             if it == 0 {
