@@ -663,6 +663,11 @@ mod scenes {
         }
         println!("max penetration fraction {max_fraction}, most vertices in contact {touching}");
         assert!(max_fraction < 0.01, "penetration fraction {max_fraction}");
+        let most_active = rep.iter().map(|r| r.0.active_contacts).max().unwrap_or(0);
+        assert!(
+            most_active >= 10,
+            "penalty active on {most_active} vertices at most"
+        );
         assert!(
             touching >= 10,
             "the body must actually push the skirt ({touching} vertices)"

@@ -46,8 +46,10 @@ pub struct FrameReport {
     pub converged: bool,
     /// The incremental potential's terms at the end of the frame's last step, J.
     pub terms: EnergyTerms,
-    /// Cloth vertices in contact with the body in the last step.
+    /// Cloth vertices with a body contact plane (body within `contact_radius`) in the last step.
     pub contacts: usize,
+    /// Of those, vertices inside the collision margin (penalty active) at the end of the frame.
+    pub active_contacts: usize,
     pub seconds: f64,
 }
 
@@ -278,6 +280,7 @@ impl ClothSimulator {
             converged: true,
             terms: EnergyTerms::default(),
             contacts: 0,
+            active_contacts: 0,
             seconds: 0.0,
         };
         let mut hessian = std::mem::replace(&mut self.hessian, BlockSparse::with_pattern(0, []));
@@ -326,6 +329,7 @@ impl ClothSimulator {
                 })
                 .collect();
             drop(problem);
+            report.active_contacts = forces.iter().filter(|&&f| f > 0.0).count();
             self.contact_force = forces;
             for i in 0..n {
                 step_v[i] = x[i] - x0[i];
