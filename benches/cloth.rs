@@ -11,10 +11,23 @@ use pica::cloth::scene::{self, Scene, SkirtResolution};
 use pica::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
 use std::time::Instant;
 
+/// CPU time of this process so far (all threads), from Linux's per-task schedstat; `None`
+/// elsewhere. Wall time alone misleads on a shared machine.
+fn cpu_seconds() -> Option<f64> {
+    let tasks = std::fs::read_dir("/proc/self/task").ok()?;
+    let mut ns = 0u64;
+    for t in tasks.flatten() {
+        let text = std::fs::read_to_string(t.path().join("schedstat")).ok()?;
+        ns += text.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(ns as f64 * 1e-9)
+}
+
 struct Row {
     scene: &'static str,
     vertices: usize,
     ms_per_frame: f64,
+    cpu_ms_per_frame: f64,
     newton_per_frame: f64,
     cg_per_newton: f64,
     worst_gradient: f64,
@@ -32,6 +45,7 @@ fn run(scene: &Scene, frames: usize) -> Row {
     let mut sim = ClothSimulator::new(model, config, scene.pinned.clone()).expect("valid pins");
     let (mut newton, mut cg, mut worst) = (0usize, 0usize, 0.0f64);
     let clock = Instant::now();
+    let cpu0 = cpu_seconds();
     for f in 0..frames {
         let body = scene.body.as_ref().map(|b| BodyStep {
             faces: &b.faces,
@@ -45,10 +59,15 @@ fn run(scene: &Scene, frames: usize) -> Row {
         worst = worst.max(r.gradient_norm);
     }
     let secs = clock.elapsed().as_secs_f64();
+    let cpu = match (cpu0, cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
     Row {
         scene: scene.name,
         vertices: scene.rest.len(),
         ms_per_frame: 1e3 * secs / frames as f64,
+        cpu_ms_per_frame: 1e3 * cpu / frames as f64,
         newton_per_frame: newton as f64 / frames as f64,
         cg_per_newton: cg as f64 / newton.max(1) as f64,
         worst_gradient: worst,
@@ -82,8 +101,8 @@ fn main() {
         .map(|(_, s)| *s)
         .collect();
     println!(
-        "{:<7} {:>8} {:>10} {:>8} {:>9} {:>9} {:>10}",
-        "scene", "vertices", "ms/frame", "ratio", "newton/f", "cg/newton", "worst |∇E|"
+        "{:<7} {:>8} {:>10} {:>10} {:>8} {:>9} {:>9} {:>10}",
+        "scene", "vertices", "ms/frame", "cpu ms/f", "ratio", "newton/f", "cg/newton", "worst |∇E|"
     );
     for make in [0, 1] {
         let mut base: Option<f64> = None;
@@ -94,13 +113,14 @@ fn main() {
                 scene::skirt_on_capsule(frames, 30.0, SkirtResolution { around, rings })
             };
             let r = run(&s, frames);
-            let b = *base.get_or_insert(r.ms_per_frame);
+            let b = *base.get_or_insert(r.cpu_ms_per_frame);
             println!(
-                "{:<7} {:>8} {:>10.1} {:>8.2} {:>9.1} {:>9.1} {:>10.2e}",
+                "{:<7} {:>8} {:>10.1} {:>10.1} {:>8.2} {:>9.1} {:>9.1} {:>10.2e}",
                 r.scene,
                 r.vertices,
                 r.ms_per_frame,
-                r.ms_per_frame / b,
+                r.cpu_ms_per_frame,
+                r.cpu_ms_per_frame / b,
                 r.newton_per_frame,
                 r.cg_per_newton,
                 r.worst_gradient
@@ -108,6 +128,6 @@ fn main() {
         }
     }
     println!(
-        "ratio: time per frame relative to the smallest mesh of the same scene ({frames} frames each)"
+        "ratio: CPU time per frame relative to the smallest mesh of the same scene ({frames} frames each)"
     );
 }
