@@ -739,6 +739,7 @@ mod files {
             material: Material::default(),
             fps: 30.0,
             body: Some(body),
+            pinned: vec![0, 4],
         };
         let dir = tmp("seq");
         let path = dir.join("seq.npz");
@@ -747,6 +748,7 @@ mod files {
         assert_eq!(back.faces, seq.faces);
         assert_eq!(back.material, seq.material);
         assert_eq!(back.fps, 30.0);
+        assert_eq!(back.pinned, vec![0, 4]);
         for (a, b) in back
             .frames
             .iter()
@@ -904,6 +906,7 @@ mod cli {
             material: Default::default(),
             fps: 30.0,
             body: None,
+            pinned: vec![],
         };
         motion.save_npz(&dir.join("motion.npz")).unwrap();
         let out = dir.join("out");
@@ -1103,5 +1106,93 @@ mod robustness {
         rest.push(DVec3::ONE);
         let e = ClothModel::new(rest, s.faces.clone(), &Material::default(), false).unwrap_err();
         assert!(e.to_string().contains("no face"), "{e}");
+    }
+}
+
+mod against_eval {
+    //! The solver's frames against `pica::cloth::eval` (HOOD's metric protocol, an independent
+    //! implementation of the same potential on Burn tensors): every solved frame is a stationary
+    //! point of the potential that the evaluator builds from the two frames before it.
+    use glam::DVec3;
+    use pica::cloth::Material;
+    use pica::cloth::eval::{EvalConfig, EvalSequence, evaluate};
+    use pica::cloth::scene::pinned_square;
+    use pica::cloth::sequence::ClothSequence;
+    use pica::cloth::solver::{ClothModel, ClothSimulator, SolverConfig};
+
+    #[test]
+    fn solved_frames_have_a_vanishing_hood_gradient_norm() {
+        // No pins, no body: a spinning, expanding square in free fall (stretch, bending, inertia
+        // and gravity all act; pinned vertices would carry constraint forces).
+        let s = pinned_square(8, 0.3, 1.0);
+        let model =
+            ClothModel::new(s.rest.clone(), s.faces.clone(), &Material::default(), false).unwrap();
+        let config = SolverConfig {
+            tolerance: 1e-9,
+            ..SolverConfig::default()
+        };
+        let mut sim = ClothSimulator::new(model, config, vec![]).unwrap();
+        let v: Vec<DVec3> = s
+            .rest
+            .iter()
+            .map(|p| {
+                let r = *p - DVec3::new(0.0, 1.0, 0.0);
+                DVec3::new(-r.z, 0.3 * r.x * r.z, r.x) * 0.05 + r * 0.01
+            })
+            .collect();
+        sim.set_state(s.rest.clone(), v).unwrap();
+        let mut frames = vec![sim.positions().to_vec()];
+        for _ in 0..6 {
+            let r = sim.step(None, None).unwrap();
+            assert!(r.converged);
+            frames.push(sim.positions().to_vec());
+        }
+        let dir = std::env::temp_dir().join(format!("pica-cloth-vs-eval-{}", std::process::id()));
+        let path = dir.join("seq.npz");
+        let mut seq = ClothSequence {
+            faces: s.faces.clone(),
+            frames,
+            material: Material::default(),
+            fps: 30.0,
+            body: None,
+            pinned: vec![],
+        };
+        seq.save_npz(&path).unwrap();
+        let report = evaluate(
+            &EvalSequence::load_npz(&path).unwrap(),
+            &EvalConfig::default(),
+            |_| {},
+        )
+        .unwrap();
+        // Frame 1 starts from the given velocity, not x1 − x0, so the evaluator sees frames ≥ 2.
+        let weight = 0.2 * 0.09 * 9.81 / s.rest.len() as f64;
+        let worst = report
+            .frames
+            .iter()
+            .map(|f| f.grad_norm)
+            .fold(0.0, f64::max);
+        println!("evaluator |∇E| at solved frames ≤ {worst:e} N (mean vertex weight {weight:e} N)");
+        for f in &report.frames {
+            assert!(
+                f.grad_norm < 1e-3 * weight,
+                "evaluator's |∇E| {} at a solved frame",
+                f.grad_norm
+            );
+        }
+        // The check can fail: nudge the last frame by 0.1 mm and the gradient norm grows.
+        let last = seq.frames.len() - 1;
+        for (i, p) in seq.frames[last].iter_mut().enumerate() {
+            p.y += 1e-4 * ((i % 3) as f64 - 1.0);
+        }
+        seq.save_npz(&path).unwrap();
+        let nudged = evaluate(
+            &EvalSequence::load_npz(&path).unwrap(),
+            &EvalConfig::default(),
+            |_| {},
+        )
+        .unwrap();
+        let g = nudged.frames.last().unwrap().grad_norm;
+        assert!(g > 1e-2 * weight, "nudged frame |∇E| {g}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

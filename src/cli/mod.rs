@@ -22,7 +22,7 @@ pub enum Command {
     /// Body models: inspect, pose, import the CC0 MakeHuman body.
     #[command(subcommand)]
     Body(body::BodyCommand),
-    /// Cloth: the implicit solver on scenes or garments.
+    /// Cloth physics: the implicit solver (simulate) and HOOD's metrics (eval).
     #[command(subcommand)]
     Cloth(cloth::ClothCommand),
 }

@@ -1,5 +1,8 @@
 //! Cloth physics: materials, energies, the implicit solver, and evaluation.
 
+pub mod energy;
+pub mod eval;
+pub mod garment;
 mod material;
 
 pub use material::{Material, THICKNESS};

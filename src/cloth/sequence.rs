@@ -2,8 +2,9 @@
 //! material and the frame rate, optionally the body mesh per frame; OBJ per frame on request.
 //!
 //! Arrays: `positions` (T, V, 3) float32 m; `faces` (F, 3) int64; `material` (4,) float32
-//! `[density kg/m², μ Pa, λ Pa, k N·m]`; `fps` () float64; optional `body_positions` (T, Vb, 3)
-//! float32 and `body_faces` (Fb, 3) int64. A body motion file (the input of
+//! `[density kg/m², μ Pa, λ Pa, k N·m]`; `fps` () float64; optional `pinned` (P,) int64 (vertices
+//! held by hard constraints); optional `body_positions` (T, Vb, 3) float32 and `body_faces`
+//! (Fb, 3) int64. A body motion file (the input of
 //! `pica cloth simulate --body-motion`) holds `positions`/`faces` or `body_positions`/`body_faces`
 //! — or is a body model (`v_template`, `f`), read as a static body.
 
@@ -89,6 +90,9 @@ pub struct ClothSequence {
     pub fps: f64,
     /// The body the garment was simulated on, one mesh per frame (same count as `frames`).
     pub body: Option<BodyMotion>,
+    /// Vertices held by hard constraints during the simulation (their gradient is a constraint
+    /// force, so metrics such as HOOD's gradient norm should leave them out).
+    pub pinned: Vec<usize>,
 }
 
 fn read_frames(a: &mut NpzArchive, name: &str) -> Result<Vec<Vec<DVec3>>> {
@@ -157,6 +161,10 @@ impl ClothSequence {
         out.add("faces", &faces_array(&self.faces))?;
         out.add("material", &Array1::from(self.material.to_array().to_vec()))?;
         out.add("fps", &Array0::from_elem((), self.fps))?;
+        if !self.pinned.is_empty() {
+            let p: Vec<i64> = self.pinned.iter().map(|&v| v as i64).collect();
+            out.add("pinned", &Array1::from(p))?;
+        }
         if let Some(b) = &self.body {
             out.add("body_positions", &frames_array(&b.frames))?;
             out.add("body_faces", &faces_array(&b.faces))?;
@@ -179,6 +187,25 @@ impl ClothSequence {
         if !(fps.is_finite() && fps > 0.0) {
             return Err(Error::format(path, "fps", format!("a rate > 0, got {fps}")));
         }
+        let nv = frames[0].len();
+        let pinned = match a.i64_opt("pinned")? {
+            Some(p) => {
+                a.check_shape("pinned", &p, &[None])?;
+                let mut out = Vec::with_capacity(p.len());
+                for &v in p.iter() {
+                    if v < 0 || v as usize >= nv {
+                        return Err(Error::format(
+                            path,
+                            "pinned",
+                            format!("vertex indices in [0, {nv}), found {v}"),
+                        ));
+                    }
+                    out.push(v as usize);
+                }
+                out
+            }
+            None => Vec::new(),
+        };
         let body = if a.has("body_positions") {
             let bf = read_frames(&mut a, "body_positions")?;
             let faces = read_faces(&mut a, "body_faces", bf[0].len())?;
@@ -199,6 +226,7 @@ impl ClothSequence {
             material,
             fps,
             body,
+            pinned,
         })
     }
 
