@@ -4,12 +4,10 @@
 use glam::{DVec3, Vec3};
 use indicatif::ProgressBar;
 use pica::body::BodyModel;
-use pica::body::makehuman::surface::{
-    ClosestPoint, closest_on_triangle, convex_vertex_combination,
-};
+use pica::body::makehuman::surface::convex_vertex_combination;
 use pica::body::makehuman::{self, Garment, ImportOptions, targets::MACRO_SHAPES};
-use pica::geometry::Mesh;
 use pica::geometry::decimate::{decimate, enclosed_volume, surface_area};
+use pica::geometry::{Mesh, TriangleBvh};
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -214,57 +212,9 @@ fn decimation_rejects_non_manifold_input_and_tiny_targets() {
 // Surface queries
 
 #[test]
-fn closest_point_tree_matches_brute_force() {
-    let m = icosphere(3);
-    let tree = ClosestPoint::new(&m);
-    let mut state = 12345u64;
-    let mut rnd = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((state >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0
-    };
-    for _ in 0..200 {
-        let q = Vec3::new(rnd(), rnd(), rnd()) * 1.6;
-        let got = tree.query(q).unwrap();
-        let brute = (0..m.face_count())
-            .map(|f| {
-                let [a, b, c] = m.triangle(f);
-                let w = closest_on_triangle(q, a, b, c);
-                (a * w[0] + b * w[1] + c * w[2] - q).length_squared()
-            })
-            .fold(f32::INFINITY, f32::min);
-        assert!(
-            (got.dist2 - brute).abs() <= 1e-6 * (1.0 + brute),
-            "{} vs {brute}",
-            got.dist2
-        );
-        let s: f32 = got.bary.iter().sum();
-        assert!((s - 1.0).abs() < 1e-5 && got.bary.iter().all(|&w| w >= 0.0));
-    }
-}
-
-#[test]
-fn closest_point_on_triangle_regions() {
-    let (a, b, c) = (Vec3::ZERO, Vec3::X, Vec3::Y);
-    assert_eq!(
-        closest_on_triangle(Vec3::new(-1.0, -1.0, 0.0), a, b, c),
-        [1.0, 0.0, 0.0]
-    );
-    assert_eq!(
-        closest_on_triangle(Vec3::new(2.0, -0.5, 0.0), a, b, c),
-        [0.0, 1.0, 0.0]
-    );
-    let w = closest_on_triangle(Vec3::new(0.5, -1.0, 3.0), a, b, c);
-    assert!((w[0] - 0.5).abs() < 1e-6 && (w[1] - 0.5).abs() < 1e-6 && w[2] == 0.0);
-    let w = closest_on_triangle(Vec3::new(0.2, 0.3, 5.0), a, b, c);
-    assert!((w[0] - 0.5).abs() < 1e-6 && (w[1] - 0.2).abs() < 1e-6 && (w[2] - 0.3).abs() < 1e-6);
-}
-
-#[test]
 fn interior_points_become_exact_sparse_convex_vertex_combinations() {
     let m = icosphere(3);
-    let tree = ClosestPoint::new(&m);
+    let tree = TriangleBvh::new(&m).unwrap();
     for p in [
         DVec3::ZERO,
         DVec3::new(0.3, -0.2, 0.5),
@@ -418,10 +368,11 @@ fn fake_mpfb2() -> FakeMpfb2 {
     // Body: a 2 × 6 × 2 dm box, 2×12×2 cells.
     let body = box_quads(&mut v, [0.0; 3], [1.0, 3.0, 1.0], [2, 12, 2]);
     let body_vertices = v.clone();
+    // Every face carries texture indices, as in base.obj (the other groups use vt 1).
     let face = |q: &[u32]| {
         "f ".to_string()
             + &q.iter()
-                .map(|i| (i + 1).to_string())
+                .map(|i| format!("{}/1", i + 1))
                 .collect::<Vec<_>>()
                 .join(" ")
     };
@@ -635,9 +586,13 @@ fn converter_reads_a_fake_mpfb2_folder_end_to_end() {
         (skirt.mesh.vertex_count(), skirt.mesh.face_count()),
         (16, 16)
     );
-    let (uvs, uv_faces) = skirt.uv.as_ref().unwrap();
-    assert_eq!(uvs.len(), 18, "the seam column is duplicated in UV space");
-    assert_eq!(uv_faces.len(), 16);
+    let uv = skirt.uv.as_ref().unwrap();
+    assert_eq!(
+        uv.coords.len(),
+        18,
+        "the seam column is duplicated in UV space"
+    );
+    assert_eq!(uv.faces.len(), 16);
     assert!(
         skirt
             .mesh
@@ -671,7 +626,7 @@ fn imported_body_and_garments_round_trip_through_files() {
     for (a, b) in g2.mesh.positions.iter().zip(&g.mesh.positions) {
         assert!((*a - *b).length() < 1e-6);
     }
-    assert_eq!(g2.uv.as_ref().unwrap().1, g.uv.as_ref().unwrap().1);
+    assert_eq!(g2.uv, g.uv);
 }
 
 #[test]
@@ -690,6 +645,10 @@ fn decimated_import_keeps_joints_weights_and_shapes_consistent() {
         b.vertex_count()
     );
     assert_eq!(imp.full_body_vertices, full.body.vertex_count());
+    // A box decimates along its creases at zero quadric error: the surface does not move.
+    let (max_dev, _) = imp.decimation_deviation.unwrap();
+    assert!(max_dev < 1e-5, "{max_dev}");
+    assert!(full.decimation_deviation.is_none());
     let (one, _, more, oriented) = edge_census(&b.template_mesh());
     assert_eq!((one, more), (0, 0));
     assert!(oriented);
@@ -788,7 +747,7 @@ fn bad_input_gives_errors_that_name_the_file_and_field() {
         .to_string();
     assert!(e.contains("base.obj") && e.contains("g body"), "{e}");
     // Face index out of range.
-    std::fs::write(&obj, format!("{o}g body\nf 1 2 99999\n")).unwrap();
+    std::fs::write(&obj, format!("{o}g body\nf 1/1 2/1 99999/1\n")).unwrap();
     let e = makehuman::import(&fake.dir, &tiny_opts(), &hidden)
         .unwrap_err()
         .to_string();
@@ -921,11 +880,143 @@ fn shipped_garments_are_open_manifold_strips_with_uvs() {
             2 - rims,
             "{file}: {boundary_vertices} boundary edges"
         );
-        let (uvs, uv_faces) = g.uv.as_ref().expect("garments carry UVs");
-        assert_eq!(uv_faces.len(), g.mesh.face_count());
+        let uv = g.uv.as_ref().expect("garments carry UVs");
+        assert_eq!(uv.faces.len(), g.mesh.face_count());
         assert!(
-            uvs.iter()
-                .all(|t| t.iter().all(|x| (-1e-4..=1.0 + 1e-4).contains(x)))
+            uv.coords
+                .iter()
+                .all(|t| (-1e-4..=1.0 + 1e-4).contains(&t.x) && (-1e-4..=1.0 + 1e-4).contains(&t.y))
         );
     }
+}
+
+/// The two shipped sizes skin alike: posed and shaped with the same parameters, every vertex of
+/// the test body lies close to the posed demo body's surface (weights, regressor and shape
+/// directions were transferred consistently), while the pose really moves the limbs.
+#[test]
+fn shipped_bodies_pose_and_shape_consistently() {
+    use pica::body::{BodyParams, posed_mesh};
+    #[allow(deprecated)]
+    let device = burn::tensor::Device::ndarray();
+    let test = BodyModel::load_npz(asset("body/makehuman-test.npz")).unwrap();
+    let demo = BodyModel::load_npz(asset("body/makehuman-demo.npz")).unwrap();
+    assert_eq!(test.joint_names, demo.joint_names);
+    let joint = |name: &str| test.joint_names.iter().position(|n| n == name).unwrap();
+    let mut params = BodyParams::rest(test.joint_count());
+    params.betas = vec![0.6, 0.4, -0.3, 0.2];
+    params.transl = [0.1, 0.0, -0.2];
+    params.pose.global_orient = [0.0, 0.4, 0.0];
+    for (name, aa) in [
+        ("LeftForeArm", [0.0, 0.0, 1.2]),
+        ("RightArm", [0.0, 0.0, -0.8]),
+        ("LeftLeg", [1.0, 0.0, 0.0]),
+        ("Neck", [0.3, 0.2, 0.0]),
+    ] {
+        params.pose.joints[joint(name) - 1] = aa;
+    }
+    let rest_test = test.template_mesh();
+    let posed_test = posed_mesh(&test, &params, &device).unwrap();
+    let posed_demo = posed_mesh(&demo, &params, &device).unwrap();
+    // The pose moves the left hand by more than 20 cm.
+    let hand = rest_test
+        .positions
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.x.total_cmp(&b.1.x))
+        .unwrap()
+        .0;
+    assert!((posed_test.positions[hand] - rest_test.positions[hand]).length() > 0.2);
+    let tree = TriangleBvh::new(&posed_demo).unwrap();
+    let d: Vec<f32> = posed_test
+        .positions
+        .iter()
+        .map(|p| tree.closest_point(*p).unwrap().distance)
+        .collect();
+    let mean = d.iter().sum::<f32>() / d.len() as f32;
+    let max = d.iter().copied().fold(0.0, f32::max);
+    // Measured: mean 0.85 mm, max 3.8 mm.
+    assert!(mean < 0.002 && max < 0.01, "mean {mean} m, max {max} m");
+}
+
+/// An open cylinder (radius 1, y ∈ [−1, 1]) with a UV seam at angle 0: u = angle / 2π,
+/// v = (y + 1) / 2.
+fn seamed_cylinder(around: usize, rows: usize) -> Garment {
+    let mut p = Vec::new();
+    for r in 0..=rows {
+        for k in 0..around {
+            let a = std::f32::consts::TAU * k as f32 / around as f32;
+            p.push(Vec3::new(
+                a.cos(),
+                -1.0 + 2.0 * r as f32 / rows as f32,
+                a.sin(),
+            ));
+        }
+    }
+    let mut coords = Vec::new();
+    for r in 0..=rows {
+        for k in 0..=around {
+            coords.push(glam::Vec2::new(
+                k as f32 / around as f32,
+                r as f32 / rows as f32,
+            ));
+        }
+    }
+    let (mut faces, mut uv_faces) = (Vec::new(), Vec::new());
+    for r in 0..rows {
+        for k in 0..around {
+            let v = |r: usize, k: usize| (r * around + k % around) as u32;
+            let t = |r: usize, k: usize| (r * (around + 1) + k) as u32;
+            faces.push([v(r, k), v(r + 1, k), v(r + 1, k + 1)]);
+            uv_faces.push([t(r, k), t(r + 1, k), t(r + 1, k + 1)]);
+            faces.push([v(r, k), v(r + 1, k + 1), v(r, k + 1)]);
+            uv_faces.push([t(r, k), t(r + 1, k + 1), t(r, k + 1)]);
+        }
+    }
+    Garment {
+        name: "cylinder".into(),
+        mesh: Mesh::new(p, faces).unwrap(),
+        uv: Some(pica::geometry::ObjUvs {
+            coords,
+            faces: uv_faces,
+        }),
+    }
+}
+
+#[test]
+fn decimated_garment_keeps_its_rims_and_reads_uvs_from_the_right_side_of_the_seam() {
+    let g = seamed_cylinder(32, 12);
+    let low = g.decimated(150).unwrap();
+    assert_eq!(low.mesh.vertex_count(), 150);
+    let (one, _, more, oriented) = edge_census(&low.mesh);
+    assert_eq!((one, more), (64, 0), "both rims keep their 32 edges");
+    assert!(oriented);
+    let uv = low.uv.as_ref().unwrap();
+    assert_eq!(uv.faces.len(), low.mesh.face_count());
+    let mut seam_faces = 0;
+    for (f, t) in uv.faces.iter().enumerate() {
+        let corners = low.mesh.triangle(f);
+        let us: Vec<f32> = t.iter().map(|&i| uv.coords[i as usize].x).collect();
+        let span = us.iter().copied().fold(f32::MIN, f32::max)
+            - us.iter().copied().fold(f32::MAX, f32::min);
+        assert!(span < 0.5, "face {f} wraps around the seam in UV: {us:?}");
+        for (k, p) in corners.iter().enumerate() {
+            let c = uv.coords[t[k] as usize];
+            assert!(
+                (c.y - (p.y + 1.0) / 2.0).abs() < 0.02,
+                "v of face {f} corner {k}: {} vs {p}",
+                c.y
+            );
+            let angle = p.z.atan2(p.x).rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU;
+            let d = (c.x - angle).rem_euclid(1.0);
+            assert!(
+                d.min(1.0 - d) < 0.02,
+                "u of face {f} corner {k}: {} vs {angle}",
+                c.x
+            );
+            if angle < 1e-4 && c.x > 0.5 {
+                seam_faces += 1;
+            }
+        }
+    }
+    assert!(seam_faces > 0, "seam corners on the far side read u = 1");
 }

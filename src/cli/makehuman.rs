@@ -62,11 +62,26 @@ pub fn run(args: ImportMakeHumanArgs) -> anyhow::Result<()> {
         imported.full_body_vertices
     );
     println!("faces      {}", body.faces.len());
+    if let Some((max, mean)) = imported.decimation_deviation {
+        println!(
+            "deviation  full-body vertices to decimated surface: mean {:.2} mm, max {:.2} mm",
+            mean * 1e3,
+            max * 1e3
+        );
+    }
     println!(
         "joints     {} (largest regressor residual {:.3} mm)",
         body.joint_count(),
         worst * 1e3
     );
+    for j in imported.joints.iter().filter(|j| j.residual > 1e-3) {
+        println!(
+            "warning    joint {} is {:.1} mm from its rig head (outside the body surface: \
+             written as its closest surface point)",
+            j.name,
+            j.residual * 1e3
+        );
+    }
     println!("shapes     {}", imported.shape_names.join("; "));
     if imported.filled_weight_rows > 0 {
         println!(
