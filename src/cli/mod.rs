@@ -23,7 +23,7 @@ pub enum Command {
     /// Body models: inspect, pose, import the CC0 MakeHuman body.
     #[command(subcommand)]
     Body(body::BodyCommand),
-    /// Cloth physics: evaluation (HOOD metrics).
+    /// Cloth physics: the implicit solver (simulate) and HOOD's metrics (eval).
     #[command(subcommand)]
     Cloth(cloth::ClothCommand),
     /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.

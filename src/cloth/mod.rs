@@ -6,3 +6,6 @@ pub mod garment;
 mod material;
 
 pub use material::{Material, THICKNESS};
+pub mod scene;
+pub mod sequence;
+pub mod solver;
