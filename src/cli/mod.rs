@@ -3,6 +3,7 @@
 mod body;
 mod cloth;
 mod makehuman;
+mod render;
 
 use clap::{Parser, Subcommand};
 
@@ -25,6 +26,8 @@ pub enum Command {
     /// Cloth physics: evaluation (HOOD metrics).
     #[command(subcommand)]
     Cloth(cloth::ClothCommand),
+    /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.
+    Render(render::RenderArgs),
 }
 
 pub fn init_logging(verbose: u8) {
@@ -46,5 +49,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Body(cmd) => body::run(cmd),
         Command::Cloth(cmd) => cloth::run(cmd),
+        Command::Render(args) => render::run(args),
     }
 }

@@ -17,6 +17,7 @@ mod autodiff;
 pub mod constants;
 pub mod cpu;
 pub mod op;
+pub mod sh;
 
 pub use cpu::{RasterMode, RenderOptions};
 pub use op::SplatBackend;
