@@ -635,3 +635,48 @@ fn corrupt_image_and_calibration_are_rejected() {
         &empty.0.join("calibration.csv"),
     );
 }
+
+#[test]
+fn cli_capture_info_prints_cameras_frames_sizes_and_split() {
+    let tmp = TempDir::new("cli");
+    let seq = tmp.0.join("Sequence1");
+    write_actorshq_2x(&seq, 3);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
+        .args(["capture", "info"])
+        .arg(&seq)
+        .args(["--scale", "2", "--train-count", "2", "--frames", "0:3:2"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("scale     2x"), "{stdout}");
+    assert!(stdout.contains("frames    2 (0..=2 step 2)"), "{stdout}");
+    assert!(stdout.contains("split     2 train, 1 test"), "{stdout}");
+    assert!(stdout.contains("3 frames of SMPL-X parameters"), "{stdout}");
+    let row = |name: &str| {
+        stdout
+            .lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("no row for {name}: {stdout}"))
+            .to_string()
+    };
+    assert!(row("Cam001").contains("6x4") && row("Cam001").contains("landscape"));
+    assert!(row("Cam003").contains("4x6") && row("Cam003").contains("portrait"));
+    assert_eq!(stdout.lines().filter(|l| l.contains(" train ")).count(), 2);
+
+    // A broken capture: non-zero exit and the file named on stderr.
+    std::fs::remove_file(mask_path(&seq.join("2x"), "Cam002", 1)).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
+        .args(["capture", "info"])
+        .arg(&seq)
+        .args(["--scale", "2"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("Cam002_mask000001.png"), "{stderr}");
+}

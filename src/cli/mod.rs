@@ -1,6 +1,7 @@
 //! clap subcommands. Each submodule owns one command group and stays thin.
 
 mod body;
+mod capture;
 mod cloth;
 mod makehuman;
 mod render;
@@ -23,6 +24,9 @@ pub enum Command {
     /// Body models: inspect, pose, import the CC0 MakeHuman body.
     #[command(subcommand)]
     Body(body::BodyCommand),
+    /// Capture folders (ActorsHQ layout): inspect and validate.
+    #[command(subcommand)]
+    Capture(capture::CaptureCommand),
     /// Cloth physics: evaluation (HOOD metrics).
     #[command(subcommand)]
     Cloth(cloth::ClothCommand),
@@ -48,6 +52,7 @@ pub fn init_logging(verbose: u8) {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Body(cmd) => body::run(cmd),
+        Command::Capture(cmd) => capture::run(cmd),
         Command::Cloth(cmd) => cloth::run(cmd),
         Command::Render(args) => render::run(args),
     }
