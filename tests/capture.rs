@@ -77,7 +77,7 @@ fn mask_value(cam: usize, frame: u32, x: u32, y: u32) -> u8 {
 }
 
 fn cloth_value(cam: usize, frame: u32, x: u32, y: u32) -> u8 {
-    if (x + y + cam as u32 + frame) % 2 == 0 {
+    if (x + y + cam as u32 + frame).is_multiple_of(2) {
         255
     } else {
         0
@@ -206,8 +206,8 @@ fn png_views_round_trip_pixels_masks_and_cameras() {
                 for x in 0..w {
                     let (xu, yu) = (x as u32, y as u32);
                     let rgb = rgb_value(ci, f, xu, yu);
-                    for k in 0..3 {
-                        assert_eq!(v.image[[y, x, k]], f32::from(rgb[k]) / 255.0);
+                    for (k, &c) in rgb.iter().enumerate() {
+                        assert_eq!(v.image[[y, x, k]], f32::from(c) / 255.0);
                     }
                     assert_eq!(v.mask[[y, x]], f32::from(mask_value(ci, f, xu, yu)) / 255.0);
                     assert_eq!(cloth[[y, x]], f32::from(cloth_value(ci, f, xu, yu)) / 255.0);
@@ -258,8 +258,8 @@ fn jpeg_views_decode_close_to_what_was_written() {
     for y in 0..24 {
         for x in 0..32 {
             let want = smooth_value(x, y, 32, 24);
-            for k in 0..3 {
-                err += (v.image[[y as usize, x as usize, k]] - f32::from(want[k]) / 255.0).abs();
+            for (k, &c) in want.iter().enumerate() {
+                err += (v.image[[y as usize, x as usize, k]] - f32::from(c) / 255.0).abs();
             }
         }
     }

@@ -86,7 +86,9 @@ impl FrameRange {
 
     /// Whether frame number `f` is selected.
     pub fn contains(&self, f: u32) -> bool {
-        f >= self.start && self.end.is_none_or(|e| f < e) && (f - self.start) % self.step == 0
+        f >= self.start
+            && self.end.is_none_or(|e| f < e)
+            && (f - self.start).is_multiple_of(self.step)
     }
 }
 
