@@ -215,6 +215,22 @@ fn png_views_round_trip_pixels_masks_and_cameras() {
             }
         }
     }
+    // Tensors carry the same values as the arrays.
+    #[allow(deprecated)]
+    let device = burn::tensor::Device::ndarray();
+    let v = cap.view(1, 2).unwrap();
+    let t = v.image_tensor(&device);
+    assert_eq!(t.dims(), [12, 8, 3]);
+    let flat: Vec<f32> = t.into_data().try_to_vec::<f32>().unwrap();
+    assert_eq!(flat, v.image.iter().copied().collect::<Vec<_>>());
+    let m: Vec<f32> = v
+        .mask_tensor(&device)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    assert_eq!(m, v.mask.iter().copied().collect::<Vec<_>>());
+    assert_eq!(v.cloth_mask_tensor(&device).unwrap().dims(), [12, 8]);
+
     let v = cap.view_named(2, "Cam002").unwrap();
     assert_eq!((v.frame, v.camera_name.as_str()), (2, "Cam002"));
     assert!(cap.view(3, 0).is_err());

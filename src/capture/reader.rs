@@ -16,6 +16,7 @@ use super::options::{CameraId, CaptureOptions, FrameRange, HeaderCheck, SplitSpe
 use super::split::{SIGGRAPH_TEST_CAMERAS, farthest_point_views};
 use crate::body::{BodySequence, load_smpl_params};
 use crate::{Error, Result};
+use burn::tensor::{Device, Tensor, TensorData};
 use glam::DVec3;
 use ndarray::{Array2, Array3};
 use rayon::prelude::*;
@@ -63,6 +64,31 @@ pub struct View {
     pub mask: Array2<f32>,
     /// Clothing mask `[H, W]` (channel 0 / 255) when the capture has `cloth_masks/`.
     pub cloth_mask: Option<Array2<f32>>,
+}
+
+impl View {
+    /// The image as a `[H, W, 3]` tensor on `device` (same values as [`View::image`]).
+    pub fn image_tensor(&self, device: &Device) -> Tensor<3> {
+        let (h, w, _) = self.image.dim();
+        let data: Vec<f32> = self.image.iter().copied().collect();
+        Tensor::from_data(TensorData::new(data, [h, w, 3]), device)
+    }
+
+    /// The foreground mask as a `[H, W]` tensor on `device`.
+    pub fn mask_tensor(&self, device: &Device) -> Tensor<2> {
+        mask_to_tensor(&self.mask, device)
+    }
+
+    /// The clothing mask as a `[H, W]` tensor on `device`, when the capture has cloth masks.
+    pub fn cloth_mask_tensor(&self, device: &Device) -> Option<Tensor<2>> {
+        self.cloth_mask.as_ref().map(|m| mask_to_tensor(m, device))
+    }
+}
+
+fn mask_to_tensor(mask: &Array2<f32>, device: &Device) -> Tensor<2> {
+    let (h, w) = mask.dim();
+    let data: Vec<f32> = mask.iter().copied().collect();
+    Tensor::from_data(TensorData::new(data, [h, w]), device)
 }
 
 /// An opened, validated capture.
