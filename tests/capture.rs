@@ -696,3 +696,53 @@ fn cli_capture_info_prints_cameras_frames_sizes_and_split() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("Cam002_mask000001.png"), "{stderr}");
 }
+
+#[test]
+fn writer_then_reader_round_trips_quantised_values() {
+    use pica::capture::{CaptureWriter, RgbFormat};
+    let tmp = TempDir::new("writer");
+    let cams = three_cams();
+    let fake = Fake::new(three_cams());
+    let writer = CaptureWriter::new(&tmp.0, RgbFormat::Png);
+    writer.write_calibration(&fake.calibration()).unwrap();
+    let image_of = |ci: usize, f: u32, w: usize, h: usize| {
+        ndarray::Array3::from_shape_fn((h, w, 3), |(y, x, k)| {
+            // Off-grid values and out-of-range ones (clamped on write).
+            ((x * 3 + y * 5 + k * 7 + ci + f as usize) as f32 * 0.0371) - 0.1
+        })
+    };
+    let mask_of =
+        |w: usize, h: usize| Array2::from_shape_fn((h, w), |(y, x)| (x + 2 * y) as f32 / 30.0);
+    for (ci, c) in cams.iter().enumerate() {
+        let (w, h) = (c.width as usize, c.height as usize);
+        for f in 0..2 {
+            let p = writer
+                .write_rgb(&c.name, f, &image_of(ci, f, w, h))
+                .unwrap();
+            assert_eq!(p, rgb_path(&tmp.0, &c.name, f, "png"));
+            writer.write_mask(&c.name, f, &mask_of(w, h)).unwrap();
+            writer.write_cloth_mask(&c.name, f, &mask_of(w, h)).unwrap();
+        }
+    }
+    let cap = open(&tmp.0).unwrap();
+    assert_eq!(cap.frames(), &[0, 1]);
+    for (ci, c) in cams.iter().enumerate() {
+        let (w, h) = (c.width as usize, c.height as usize);
+        let v = cap.view(1, ci).unwrap();
+        let want = image_of(ci, 1, w, h);
+        for (got, want) in v.image.iter().zip(want.iter()) {
+            let q = (want.clamp(0.0, 1.0) * 255.0).round() / 255.0;
+            assert_eq!(*got, q);
+        }
+        let m = mask_of(w, h);
+        for (got, want) in v.cloth_mask.unwrap().iter().zip(m.iter()) {
+            assert!((got - want.min(1.0)).abs() <= 0.5 / 255.0 + 1e-6);
+        }
+    }
+    // Shapes are checked.
+    assert!(
+        writer
+            .write_rgb("Cam001", 5, &ndarray::Array3::zeros((4, 4, 4)))
+            .is_err()
+    );
+}
