@@ -746,3 +746,23 @@ fn writer_then_reader_round_trips_quantised_values() {
             .is_err()
     );
 }
+
+#[test]
+fn sixteen_bit_masks_are_divided_by_65535() {
+    let tmp = TempDir::new("mask16");
+    let mut fake = Fake::new(ring(1, 6, 4));
+    fake.frames = vec![0];
+    fake.cloth = false;
+    fake.write(&tmp.0);
+    image::ImageBuffer::<Luma<u16>, Vec<u16>>::from_fn(6, 4, |x, y| {
+        Luma([(x * 10000 + y * 1000) as u16])
+    })
+    .save(mask_path(&tmp.0, "Cam001", 0))
+    .unwrap();
+    let v = open(&tmp.0).unwrap().view(0, 0).unwrap();
+    for y in 0..4 {
+        for x in 0..6 {
+            assert_eq!(v.mask[[y, x]], (x * 10000 + y * 1000) as f32 / 65535.0);
+        }
+    }
+}

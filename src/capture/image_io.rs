@@ -85,14 +85,14 @@ pub fn read_mask(path: &Path, expected: (u32, u32)) -> Result<Array2<f32>> {
     check_size(path, &img, expected)?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     let channels = usize::from(img.color().channel_count());
-    let data: Vec<f32> = if is_16_bit(&img) {
-        let raw: Vec<u16> = match img {
-            DynamicImage::ImageLuma16(b) => b.into_raw(),
-            DynamicImage::ImageLumaA16(b) => b.into_raw(),
-            DynamicImage::ImageRgb16(b) => b.into_raw(),
-            DynamicImage::ImageRgba16(b) => b.into_raw(),
-            _ => unreachable!("is_16_bit"),
-        };
+    let raw16: Option<&[u16]> = match &img {
+        DynamicImage::ImageLuma16(b) => Some(b.as_raw()),
+        DynamicImage::ImageLumaA16(b) => Some(b.as_raw()),
+        DynamicImage::ImageRgb16(b) => Some(b.as_raw()),
+        DynamicImage::ImageRgba16(b) => Some(b.as_raw()),
+        _ => None,
+    };
+    let data: Vec<f32> = if let Some(raw) = raw16 {
         raw.chunks_exact(channels)
             .map(|p| f32::from(p[0]) / 65535.0)
             .collect()

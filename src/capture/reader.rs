@@ -570,14 +570,14 @@ fn select_frames(
         *all.last().expect("non-empty"),
     );
     if let Some(end) = range.end
-        && end > last + 1
+        && end > last.saturating_add(1)
     {
         return Err(Error::format(
             root.join(ImageKind::Rgb.dir()),
             "frame range",
             format!(
                 "an end ≤ {} (frames {first}..={last} on disk), got {}:{end}",
-                last + 1,
+                last.saturating_add(1),
                 range.start
             ),
         ));
