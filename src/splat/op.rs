@@ -86,10 +86,10 @@ pub trait SplatBackend: Backend {
 /// Host copy of an ndarray float tensor: a memcpy when it is contiguous f32 (also when shared
 /// with the caller, where `into_data` would iterate element by element), else a conversion.
 fn floats(t: FloatTensor<NdArray>) -> Vec<f32> {
-    if let burn::backend::ndarray::NdArrayTensor::F32(storage) = &t {
-        if let Some(slice) = storage.view().as_slice() {
-            return slice.to_vec();
-        }
+    if let burn::backend::ndarray::NdArrayTensor::F32(storage) = &t
+        && let Some(slice) = storage.view().as_slice()
+    {
+        return slice.to_vec();
     }
     burn::backend::read_sync(NdArray::float_into_data(t))
         .expect("splat: an ndarray tensor is always readable")
@@ -99,10 +99,10 @@ fn floats(t: FloatTensor<NdArray>) -> Vec<f32> {
 
 /// Host copy of an ndarray int tensor as u32 (the op writes them as i64, values < 2³²).
 fn ints(t: IntTensor<NdArray>) -> Vec<u32> {
-    if let burn::backend::ndarray::NdArrayTensor::I64(storage) = &t {
-        if let Some(slice) = storage.view().as_slice() {
-            return slice.iter().map(|&v| v as u32).collect();
-        }
+    if let burn::backend::ndarray::NdArrayTensor::I64(storage) = &t
+        && let Some(slice) = storage.view().as_slice()
+    {
+        return slice.iter().map(|&v| v as u32).collect();
     }
     burn::backend::read_sync(NdArray::int_into_data(t))
         .expect("splat: an ndarray tensor is always readable")
