@@ -245,6 +245,12 @@ struct RunReport<'a> {
 
 fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     let config = load_config(&args)?;
+    if config.runtime.threads > 0 {
+        // Process-wide; ignored if the pool already exists.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(config.runtime.threads)
+            .build_global();
+    }
     let fps = config.solver.fps;
     let scene = build_scene(&args, fps, args.frames)?;
     let available = scene

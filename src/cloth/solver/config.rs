@@ -94,10 +94,12 @@ impl SolverConfig {
     }
 }
 
-/// A `pica cloth simulate` config file: `[solver]` and `[material]` tables.
+/// A `pica cloth simulate` config file: `[runtime]`, `[solver]` and `[material]` tables.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct ClothSimConfig {
+    /// Threads (the solver runs native f64 code on rayon, not Burn tensors) and seed.
+    pub runtime: crate::config::RuntimeConfig,
     pub solver: SolverConfig,
     /// The garment material ρ (all four keys: density, lame_mu, lame_lambda, bending).
     pub material: crate::cloth::Material,
@@ -105,6 +107,7 @@ pub struct ClothSimConfig {
 
 impl Validate for ClothSimConfig {
     fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.nested("runtime", &self.runtime)?;
         check.nested("solver", &self.solver)?;
         for (key, v) in [
             ("density", self.material.density),
