@@ -16,6 +16,8 @@
 mod autodiff;
 pub mod constants;
 pub mod cpu;
+#[cfg(feature = "wgpu")]
+pub mod cube;
 pub mod op;
 
 pub use cpu::{RasterMode, RenderOptions};

@@ -63,7 +63,7 @@ pub struct SplatGradsPrimitive<B: Backend> {
 
 /// The differentiable Gaussian rasterizer (gsplat 1.5.3 "classic" semantics; see
 /// [`super::constants`]). Shapes are validated by [`super::render`] before this is called.
-#[backend_extension(Autodiff, NdArray)]
+#[backend_extension(Autodiff, NdArray, Cube: cfg(feature = "wgpu"))]
 pub trait SplatBackend: Backend {
     /// Projection, tile binning and compositing.
     fn splat_forward(
