@@ -64,7 +64,8 @@ impl SceneData {
             s.scales
                 .extend((0..3).map(|_| r.uniform(0.03f64.ln(), 0.3f64.ln()).exp()));
             s.opacities.push(r.uniform(0.05, 0.95));
-            s.features.extend((0..channels).map(|_| r.uniform(0.0, 1.0)));
+            s.features
+                .extend((0..channels).map(|_| r.uniform(0.0, 1.0)));
         }
         s
     }
@@ -172,7 +173,11 @@ fn check_fd(seed: u64, mode: RasterMode, depth: bool, off_screen: bool) {
         for (k, (u, w)) in [(0.8, 0.1), (-0.1, 0.75)].into_iter().enumerate() {
             let world = camera.rotation.transpose()
                 * (Vec3::new(u * 3.0, w * 3.0, 3.0) - camera.translation);
-            data.means[3 * k..3 * k + 3].copy_from_slice(&[world.x as f64, world.y as f64, world.z as f64]);
+            data.means[3 * k..3 * k + 3].copy_from_slice(&[
+                world.x as f64,
+                world.y as f64,
+                world.z as f64,
+            ]);
             data.scales[3 * k..3 * k + 3].copy_from_slice(&[0.35, 0.3, 0.32]);
             data.opacities[k] = 0.9;
         }
@@ -258,7 +263,13 @@ struct OpGrads {
 }
 
 /// `v` is `[H, W, C (+1 depth)]` and `v_alpha` is `[H, W]`.
-fn op_grads(data: &SceneData, camera: &Camera, opts: RenderOptions, v: &[f32], v_alpha: &[f32]) -> OpGrads {
+fn op_grads(
+    data: &SceneData,
+    camera: &Camera,
+    opts: RenderOptions,
+    v: &[f32],
+    v_alpha: &[f32],
+) -> OpGrads {
     let device = autodiff_device();
     let g = data.gaussians(&device);
     let g = Gaussians {
@@ -315,8 +326,14 @@ fn autodiff_op_matches_f64_backward() {
     let data = SceneData::random(11, 30, 3, 1.0);
     let camera = test_camera(48, 40);
     for opts in [
-        RenderOptions { mode: RasterMode::Classic, depth: true },
-        RenderOptions { mode: RasterMode::Antialiased, depth: false },
+        RenderOptions {
+            mode: RasterMode::Classic,
+            depth: true,
+        },
+        RenderOptions {
+            mode: RasterMode::Antialiased,
+            depth: false,
+        },
     ] {
         let cam = CameraParams::<f64>::from_camera(&camera);
         let fwd = cpu::forward(&data.scene(), &cam, opts);
@@ -364,7 +381,10 @@ struct Fixture {
 }
 
 fn load_fixture(name: &str) -> Fixture {
-    let path = format!("{}/tests/fixtures/splat/{name}.npz", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/tests/fixtures/splat/{name}.npz",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let mut z = pica::io::npz::NpzArchive::open(&path).unwrap();
     let mut f = |k: &str| -> Vec<f64> { z.f32(k).unwrap().iter().map(|&v| v as f64).collect() };
     // Inputs are stored in f64; reading through f32 is what the op consumes anyway.
@@ -392,7 +412,14 @@ fn load_fixture(name: &str) -> Fixture {
     ];
     let mut z = pica::io::npz::NpzArchive::open(&path).unwrap();
     let size: Vec<i64> = z.i64("size").unwrap().iter().copied().collect();
-    let aa = z.i64("antialiased").unwrap().iter().copied().next().unwrap() == 1;
+    let aa = z
+        .i64("antialiased")
+        .unwrap()
+        .iter()
+        .copied()
+        .next()
+        .unwrap()
+        == 1;
     let depth = z.i64("depth").unwrap().iter().copied().next().unwrap() == 1;
     let visible: Vec<i64> = z.i64("visible").unwrap().iter().copied().collect();
     let channels = background.len();
@@ -426,7 +453,11 @@ fn load_fixture(name: &str) -> Fixture {
         },
         camera,
         opts: RenderOptions {
-            mode: if aa { RasterMode::Antialiased } else { RasterMode::Classic },
+            mode: if aa {
+                RasterMode::Antialiased
+            } else {
+                RasterMode::Classic
+            },
             depth,
         },
         render,
@@ -449,7 +480,10 @@ fn check_fixture(name: &str) {
         .map(|i| fx.render[i])
         .collect();
     // Images: absolute error ≤ 1e-4 per pixel.
-    for (what, got, want) in [("image", &got.rendered, &features_ref), ("alpha", &got.alpha, &fx.alpha)] {
+    for (what, got, want) in [
+        ("image", &got.rendered, &features_ref),
+        ("alpha", &got.alpha, &fx.alpha),
+    ] {
         let err = got
             .iter()
             .zip(want.iter())
@@ -458,8 +492,22 @@ fn check_fixture(name: &str) {
         assert!(err <= 1e-4, "{name} {what}: max abs error {err:.3e} > 1e-4");
     }
     // Gradients: within 1e-3 of the largest reference magnitude of each array.
-    let names = ["means", "quats", "scales", "opacities", "features", "background"];
-    let gots = [&got.means, &got.quats, &got.scales, &got.opacities, &got.features, &got.background];
+    let names = [
+        "means",
+        "quats",
+        "scales",
+        "opacities",
+        "features",
+        "background",
+    ];
+    let gots = [
+        &got.means,
+        &got.quats,
+        &got.scales,
+        &got.opacities,
+        &got.features,
+        &got.background,
+    ];
     for ((n, g), want) in names.iter().zip(gots).zip(&fx.grads) {
         assert_close(&format!("{name} grad {n}"), g, want, 1e-3);
     }
@@ -467,9 +515,15 @@ fn check_fixture(name: &str) {
     // keeps, and what it drops contributes nothing (zero reference gradient).
     assert_eq!(fx.visible.len(), fx.data.len());
     for (i, (&ours, &theirs)) in got.visible.iter().zip(&fx.visible).enumerate() {
-        assert!(!ours || theirs == 1, "{name}: Gaussian {i} visible here but culled by gsplat");
+        assert!(
+            !ours || theirs == 1,
+            "{name}: Gaussian {i} visible here but culled by gsplat"
+        );
         if theirs == 0 {
-            assert_eq!(fx.grads[3][i], 0.0, "{name}: gsplat-culled Gaussian {i} has a gradient");
+            assert_eq!(
+                fx.grads[3][i], 0.0,
+                "{name}: gsplat-culled Gaussian {i} has a gradient"
+            );
         }
     }
 }

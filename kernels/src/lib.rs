@@ -23,4 +23,13 @@
 //! buffer ([`splat::params`]) and the record layout as a comptime [`splat::ProjLayout`], both
 //! filled from `pica::splat::constants`.
 
+// Kernel bodies are lowered by `#[cube]`, which accepts a subset of Rust (no iterators, no
+// `div_ceil`), and the negated comparisons are deliberate NaN guards (NaN fails `!(x > 0)`'s
+// inner test, so it is culled), mirroring the CPU path.
+#![allow(
+    clippy::neg_cmp_op_on_partial_ord,
+    clippy::manual_div_ceil,
+    clippy::needless_range_loop
+)]
+
 pub mod splat;

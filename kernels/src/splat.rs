@@ -807,7 +807,7 @@ pub fn background_grad(
     let mut half = 128usize;
     while half > 0usize {
         if tid < half {
-            sm[tid] = sm[tid] + sm[tid + half];
+            sm[tid] += sm[tid + half];
         }
         sync_cube();
         half /= 2usize;
