@@ -12,6 +12,20 @@
 //!
 //! Invalid Gaussians — any non-finite value, a non-positive scale, a zero quaternion — are
 //! culled (contribute nothing, get zero gradients); they never produce a NaN image.
+//!
+//! Use (on `Device::ndarray().autodiff()` for training):
+//! ```text
+//! let out = splat::render(&gaussians, &camera, background, RenderOptions::default())?;
+//! let loss = (out.features - target).abs().mean();
+//! let grads = loss.backward();
+//! let v_means = gaussians.means.grad(&grads);          // also quats, scales, opacities, features
+//! let grad2d = out.grad2d_probe.grad(&grads);           // ‖∂L/∂mean2d‖ per Gaussian, pixels
+//! ```
+//!
+//! For a GPU port: the op is [`op::SplatBackend`]; its forward returns the buffers the backward
+//! consumes ([`op::SplatForwardPrimitive`]: projected records `[N, constants::proj::LANES]`,
+//! `gid_from_isect`, `tile_offsets`, final transmittance, per-pixel end index), one CubeCL
+//! kernel per [`cpu`] stage fills the same buffers, and the `Autodiff` impl is shared.
 
 mod autodiff;
 pub mod constants;
@@ -105,6 +119,18 @@ pub struct SplatOutput {
     pub num_intersections: usize,
 }
 
+/// The backends [`SplatBackend`] is implemented for (ndarray, with or without autodiff).
+fn check_backend(device: &burn::tensor::Device) -> Result<()> {
+    use burn::backend::DispatchDevice;
+    match device.clone().without_autodiff().as_dispatch() {
+        DispatchDevice::NdArray(_) => Ok(()),
+        other => Err(Error::Backend(format!(
+            "the Gaussian rasterizer runs on the ndarray backend only so far (got {other:?}); \
+             set runtime.backend = \"ndarray\""
+        ))),
+    }
+}
+
 /// Renders `gaussians` from `camera` over `background` (`[C]`).
 pub fn render(
     gaussians: &Gaussians,
@@ -117,6 +143,7 @@ pub fn render(
     let n = gaussians.len();
     let c = gaussians.channels();
     let device = gaussians.means.device();
+    check_backend(&device)?;
     let mut probe = Tensor::<1>::zeros([n], &device);
     if device.is_autodiff() {
         probe = probe.require_grad();

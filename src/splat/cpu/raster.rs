@@ -9,14 +9,20 @@
 //!
 //! Layout: the rasterizer reads *packed per-intersection records in tile order* (geometry lanes
 //! `isect::*` and the channel values), so one tile streams through one contiguous range. Tiles
-//! run in parallel; each pixel stops early. The backward pass writes per-intersection gradient
-//! records (each intersection belongs to exactly one tile, so tiles write disjoint ranges) that
-//! are then reduced per Gaussian in intersection order — deterministic for any thread count.
+//! run in parallel (rayon). Inside a tile the loop is record-major, like a GPU block walking its
+//! batch: each record, in depth order, updates only the pixels inside its ellipse `σ ≤ σmax`
+//! (where `α ≥ ALPHA_THRESHOLD` is possible; see `isect::SIGMA_MAX`), so every pixel still sees
+//! its Gaussians front to back with exactly the per-pixel arithmetic above; finished pixels are
+//! skipped and the tile stops when all are finished. The backward pass walks each tile's records
+//! back to front the same way, recovering `T` before each Gaussian as `T/(1 − α)` (as gsplat),
+//! and writes per-intersection gradient records (each intersection belongs to exactly one tile,
+//! so tiles write disjoint ranges) that are then reduced per Gaussian in intersection order —
+//! deterministic for any thread count.
 
 use super::bins::{TileBins, TileGrid};
 use super::real::Real;
 use crate::splat::constants::{
-    ALPHA_THRESHOLD, MAX_ALPHA, TILE_SIZE, TRANSMITTANCE_THRESHOLD, isect, proj,
+    ALPHA_THRESHOLD, MAX_ALPHA, REACH_MARGIN, TILE_SIZE, TRANSMITTANCE_THRESHOLD, isect, proj,
 };
 use rayon::prelude::*;
 
@@ -40,6 +46,8 @@ pub fn pack<F: Real>(
     let mut geom = vec![F::zero(); m * isect::GEOM_LANES];
     let mut values = vec![F::zero(); m * channels];
     const CHUNK: usize = 4096;
+    let alpha_min = F::c(ALPHA_THRESHOLD);
+    let margin = F::c(REACH_MARGIN);
     geom.par_chunks_mut(CHUNK * isect::GEOM_LANES)
         .zip(values.par_chunks_mut((CHUNK * channels).max(1)))
         .enumerate()
@@ -55,6 +63,12 @@ pub fn pack<F: Real>(
                 out[isect::CONIC_B] = rec[proj::CONIC_B];
                 out[isect::CONIC_C] = rec[proj::CONIC_C];
                 out[isect::OPACITY] = rec[proj::OPACITY];
+                let (a, b, c) = (rec[proj::CONIC_A], rec[proj::CONIC_B], rec[proj::CONIC_C]);
+                let det = a * c - b * b;
+                let sigma_max = (rec[proj::OPACITY] / alpha_min).ln() + margin;
+                out[isect::SIGMA_MAX] = sigma_max;
+                // Σyy = a / det(conic).
+                out[isect::REACH_Y] = (F::c(2.0) * sigma_max * a / det).sqrt();
                 values_of(g, &mut vs[k * channels..(k + 1) * channels]);
             }
         });
@@ -80,15 +94,109 @@ fn tile_pixels(t: usize, grid: TileGrid, width: u32, height: u32) -> (u32, u32, 
     )
 }
 
-/// `σ` and the unclamped `o·e^{−σ}` of one record at offset `(dx, dy)`.
+/// `σ = ½(a·dx² + c·dy²) + b·dx·dy` of one record at offset `(dx, dy)`.
 #[inline(always)]
-fn sigma_of<F: Real>(g: &[F], px: F, py: F) -> (F, F, F) {
-    let dx = g[isect::MEAN_X] - px;
-    let dy = g[isect::MEAN_Y] - py;
-    let half = F::c(0.5);
-    let sigma = half * (g[isect::CONIC_A] * dx * dx + g[isect::CONIC_C] * dy * dy)
-        + g[isect::CONIC_B] * dx * dy;
-    (sigma, dx, dy)
+fn sigma_at<F: Real>(g: &[F], dx: F, dy: F) -> F {
+    F::c(0.5) * (g[isect::CONIC_A] * dx * dx + g[isect::CONIC_C] * dy * dy)
+        + g[isect::CONIC_B] * dx * dy
+}
+
+/// Per-tile pixel-centre coordinates and tile geometry, shared by forward and backward.
+struct TileFrame<F> {
+    /// Pixel centres `x + ½` (image coordinates) of the tile's columns and rows.
+    px: Vec<F>,
+    py: Vec<F>,
+    x0: u32,
+    y0: u32,
+    tw: u32,
+    th: u32,
+}
+
+impl<F: Real> TileFrame<F> {
+    fn new(t: usize, grid: TileGrid, width: u32, height: u32) -> Self {
+        let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
+        Self {
+            px: (x0..x1).map(|x| F::c(x as f64 + 0.5)).collect(),
+            py: (y0..y1).map(|y| F::c(y as f64 + 0.5)).collect(),
+            x0,
+            y0,
+            tw: x1 - x0,
+            th: y1 - y0,
+        }
+    }
+
+    /// Tile-local rows `[r0, r1)` a record can reach (`|dy| ≤ REACH_Y`, widened to whole pixels).
+    #[inline]
+    fn rows(&self, g: &[F]) -> (u32, u32) {
+        let c = g[isect::MEAN_Y] - F::c(self.y0 as f64 + 0.5);
+        let r = g[isect::REACH_Y];
+        (clip_floor(c - r, self.th), clip_ceil(c + r, self.th))
+    }
+
+    /// Tile-local columns `[x0, x1)` of row `dy = mean_y − py` inside the ellipse `σ ≤ σmax`:
+    /// `σ = ½a(dx + b·dy/a)² + ½(det/a)·dy²`, so `|dx + b·dy/a| ≤ √((2σmax − det·dy²/a)/a)`,
+    /// widened to whole pixels. Every pixel outside has `σ > σmax`, i.e. `α < ALPHA_THRESHOLD`.
+    #[inline(always)]
+    fn columns(&self, e: &Ellipse<F>, dy: F) -> (u32, u32) {
+        let rhs = (e.two_sigma_max - e.det_over_a * dy * dy) * e.inv_a;
+        if rhs < F::zero() {
+            return (0, 0);
+        }
+        let r = rhs.sqrt();
+        let centre = e.centre_x + e.b_over_a * dy;
+        (
+            clip_floor(centre - r, self.tw),
+            clip_ceil(centre + r, self.tw),
+        )
+    }
+}
+
+/// Per-record constants of [`TileFrame::columns`], computed once per record and tile.
+struct Ellipse<F> {
+    two_sigma_max: F,
+    det_over_a: F,
+    inv_a: F,
+    b_over_a: F,
+    /// Mean x in tile-local pixel-index units (pixel x has centre `x + ½`).
+    centre_x: F,
+}
+
+impl<F: Real> Ellipse<F> {
+    #[inline(always)]
+    fn new(g: &[F], frame: &TileFrame<F>) -> Self {
+        let (a, b, c) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
+        let inv_a = F::one() / a;
+        Self {
+            two_sigma_max: F::c(2.0) * g[isect::SIGMA_MAX],
+            det_over_a: (a * c - b * b) * inv_a,
+            inv_a,
+            b_over_a: b * inv_a,
+            centre_x: g[isect::MEAN_X] - F::c(frame.x0 as f64 + 0.5),
+        }
+    }
+}
+
+/// `floor(v)` clipped to `[0, n]` (v finite).
+#[inline(always)]
+fn clip_floor<F: Real>(v: F, n: u32) -> u32 {
+    clip(v.floor(), n)
+}
+
+/// `ceil(v) + 1` clipped to `[0, n]` (an exclusive end).
+#[inline(always)]
+fn clip_ceil<F: Real>(v: F, n: u32) -> u32 {
+    clip(v.ceil() + F::one(), n)
+}
+
+#[inline(always)]
+fn clip<F: Real>(v: F, n: u32) -> u32 {
+    if v <= F::zero() {
+        0
+    } else if v >= F::c(n as f64) {
+        n
+    } else {
+        v.to_u32().unwrap_or(0)
+    }
 }
 
 /// What the forward pass produces and the backward pass reads.
@@ -122,7 +230,6 @@ pub fn rasterize_forward<F: Real>(
     let tiles: Vec<(Vec<F>, Vec<F>, Vec<u32>)> = (0..grid.count())
         .into_par_iter()
         .map(|t| {
-            let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
             let range = bins.range(t);
             let geom = &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES];
             let vals = &packed.values[range.start * ch..range.end * ch];
@@ -130,36 +237,54 @@ pub fn rasterize_forward<F: Real>(
             let mut colour = vec![F::zero(); tp * ch];
             let mut final_t = vec![F::one(); tp];
             let mut ends = vec![0u32; tp];
-            let mut acc = vec![F::zero(); ch];
-            for y in y0..y1 {
-                let py = F::c(y as f64 + 0.5);
-                for x in x0..x1 {
-                    let px = F::c(x as f64 + 0.5);
-                    let local = ((y - y0) * TILE_SIZE + (x - x0)) as usize;
-                    acc.fill(F::zero());
-                    let mut t_cur = F::one();
-                    let mut end = 0u32;
-                    for k in 0..count {
-                        let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
-                        let (sigma, _, _) = sigma_of(g, px, py);
-                        let alpha = (g[isect::OPACITY] * (-sigma).exp()).min(max_alpha);
+            // Pixels that are inside the image but not yet finished.
+            let frame = TileFrame::<F>::new(t, grid, width, height);
+            let mut done = vec![true; tp];
+            for y in 0..frame.th {
+                for x in 0..frame.tw {
+                    done[(y * TILE_SIZE + x) as usize] = false;
+                }
+            }
+            let mut active = (frame.tw * frame.th) as usize;
+            // Record-major: each record (in depth order) updates the pixels of its ellipse, so
+            // every pixel still sees its Gaussians front to back.
+            for k in 0..count {
+                if active == 0 {
+                    break;
+                }
+                let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
+                let v_k = &vals[k * ch..(k + 1) * ch];
+                let opac = g[isect::OPACITY];
+                let (r0, r1) = frame.rows(g);
+                let ellipse = Ellipse::new(g, &frame);
+                for y in r0..r1 {
+                    let dy = g[isect::MEAN_Y] - frame.py[y as usize];
+                    let (c0, c1) = frame.columns(&ellipse, dy);
+                    for x in c0..c1 {
+                        let local = (y * TILE_SIZE + x) as usize;
+                        if done[local] {
+                            continue;
+                        }
+                        let dx = g[isect::MEAN_X] - frame.px[x as usize];
+                        let sigma = sigma_at(g, dx, dy);
+                        let alpha = (opac * (-sigma).exp()).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
                             continue;
                         }
+                        let t_cur = final_t[local];
                         let next_t = t_cur * (F::one() - alpha);
                         if next_t <= t_min {
-                            break;
+                            done[local] = true;
+                            active -= 1;
+                            continue;
                         }
                         let vis = alpha * t_cur;
-                        for (a, v) in acc.iter_mut().zip(&vals[k * ch..(k + 1) * ch]) {
+                        for (a, v) in colour[local * ch..(local + 1) * ch].iter_mut().zip(v_k) {
                             *a += *v * vis;
                         }
-                        t_cur = next_t;
-                        end = k as u32 + 1;
+                        final_t[local] = next_t;
+                        ends[local] = k as u32 + 1;
                     }
-                    colour[local * ch..(local + 1) * ch].copy_from_slice(&acc);
-                    final_t[local] = t_cur;
-                    ends[local] = end;
                 }
             }
             (colour, final_t, ends)
@@ -196,7 +321,7 @@ pub fn rasterize_forward<F: Real>(
 
 /// Number of lanes of a per-intersection gradient record: geometry lanes, then channels.
 pub fn grad_lanes(channels: usize) -> usize {
-    isect::GEOM_LANES + channels
+    isect::GRAD_LANES + channels
 }
 
 /// Backward rasterization. Returns per-intersection gradient records
@@ -222,6 +347,7 @@ pub fn rasterize_backward<F: Real>(
     let max_alpha = F::c(MAX_ALPHA);
     let alpha_min = F::c(ALPHA_THRESHOLD);
     let half = F::c(0.5);
+    let tp = (TILE_SIZE * TILE_SIZE) as usize;
     let m = bins.num_intersections();
     let mut grads = vec![F::zero(); m * lanes];
 
@@ -243,51 +369,74 @@ pub fn rasterize_backward<F: Real>(
             if range.is_empty() && n_bg == 0 {
                 return v_bg;
             }
-            let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
             let geom = &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES];
             let vals = &packed.values[range.start * ch..range.end * ch];
-            let mut buffer = vec![F::zero(); ch];
-            for y in y0..y1 {
-                let py = F::c(y as f64 + 0.5);
-                for x in x0..x1 {
-                    let px = F::c(x as f64 + 0.5);
-                    let pix = y as usize * w + x as usize;
+            let frame = TileFrame::<F>::new(t, grid, width, height);
+            // Tile-local copies of the per-pixel inputs, and the state of the back-to-front
+            // walk: transmittance before the current Gaussian, Σ_{j behind} v_j·α_j·T_j.
+            let mut t_final = vec![F::zero(); tp];
+            let mut ends = vec![0u32; tp];
+            let mut v_loc = vec![F::zero(); tp * stride];
+            let mut bg_dot = vec![F::zero(); tp];
+            let mut last = 0usize;
+            for y in 0..frame.th {
+                for x in 0..frame.tw {
+                    let local = (y * TILE_SIZE + x) as usize;
+                    let pix = (frame.y0 + y) as usize * w + (frame.x0 + x) as usize;
+                    let tf = final_t[pix];
+                    t_final[local] = tf;
+                    ends[local] = pixel_ends[pix];
+                    last = last.max(pixel_ends[pix] as usize);
                     let v_pix = &v_rendered[pix * stride..(pix + 1) * stride];
-                    let t_final = final_t[pix];
-                    let mut bg_dot = F::zero();
+                    v_loc[local * stride..(local + 1) * stride].copy_from_slice(v_pix);
                     for c in 0..n_bg {
-                        v_bg[c] += t_final * v_pix[c];
-                        bg_dot += background[c] * v_pix[c];
+                        v_bg[c] += tf * v_pix[c];
+                        bg_dot[local] += background[c] * v_pix[c];
                     }
-                    let v_alpha_pix = v_pix[ch];
-                    let mut t_cur = t_final;
-                    buffer.fill(F::zero());
-                    for k in (0..pixel_ends[pix] as usize).rev() {
-                        let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
-                        let (sigma, dx, dy) = sigma_of(g, px, py);
-                        let opac = g[isect::OPACITY];
+                }
+            }
+            let mut t_cur = t_final.clone();
+            let mut buffer = vec![F::zero(); tp * ch];
+            for k in (0..last).rev() {
+                let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
+                let v_k = &vals[k * ch..(k + 1) * ch];
+                let opac = g[isect::OPACITY];
+                let (a, b, c) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
+                let out = &mut tile_grads[k * lanes..(k + 1) * lanes];
+                let (r0, r1) = frame.rows(g);
+                let ellipse = Ellipse::new(g, &frame);
+                for y in r0..r1 {
+                    let dy = g[isect::MEAN_Y] - frame.py[y as usize];
+                    let (c0, c1) = frame.columns(&ellipse, dy);
+                    for x in c0..c1 {
+                        let local = (y * TILE_SIZE + x) as usize;
+                        if k as u32 >= ends[local] {
+                            continue;
+                        }
+                        let dx = g[isect::MEAN_X] - frame.px[x as usize];
+                        let sigma = sigma_at(g, dx, dy);
                         let vis = (-sigma).exp();
                         let alpha = (opac * vis).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
                             continue;
                         }
+                        let v_pix = &v_loc[local * stride..(local + 1) * stride];
+                        let tf = t_final[local];
                         let ra = F::one() / (F::one() - alpha);
-                        t_cur *= ra;
-                        let fac = alpha * t_cur;
-                        let out = &mut tile_grads[k * lanes..(k + 1) * lanes];
-                        let v_k = &vals[k * ch..(k + 1) * ch];
+                        let t_k = t_cur[local] * ra;
+                        t_cur[local] = t_k;
+                        let fac = alpha * t_k;
+                        let buf = &mut buffer[local * ch..(local + 1) * ch];
                         let mut v_alpha = F::zero();
-                        for c in 0..ch {
-                            out[isect::GEOM_LANES + c] += fac * v_pix[c];
-                            v_alpha += (v_k[c] * t_cur - buffer[c] * ra) * v_pix[c];
-                            buffer[c] += v_k[c] * fac;
+                        for j in 0..ch {
+                            out[isect::GRAD_LANES + j] += fac * v_pix[j];
+                            v_alpha += (v_k[j] * t_k - buf[j] * ra) * v_pix[j];
+                            buf[j] += v_k[j] * fac;
                         }
-                        v_alpha += t_final * ra * v_alpha_pix;
-                        v_alpha -= t_final * ra * bg_dot;
+                        v_alpha += tf * ra * v_pix[ch];
+                        v_alpha -= tf * ra * bg_dot[local];
                         if opac * vis <= max_alpha {
                             let v_sigma = -opac * vis * v_alpha;
-                            let (a, b, c) =
-                                (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
                             out[isect::CONIC_A] += half * v_sigma * dx * dx;
                             out[isect::CONIC_B] += v_sigma * dx * dy;
                             out[isect::CONIC_C] += half * v_sigma * dy * dy;
