@@ -124,6 +124,8 @@ fn check_backend(device: &burn::tensor::Device) -> Result<()> {
     use burn::backend::DispatchDevice;
     match device.clone().without_autodiff().as_dispatch() {
         DispatchDevice::NdArray(_) => Ok(()),
+        #[cfg(feature = "wgpu")]
+        DispatchDevice::Cube(_) => Ok(()), // the CubeCL kernels of `cube.rs`
         other => Err(Error::Backend(format!(
             "the Gaussian rasterizer runs on the ndarray backend only so far (got {other:?}); \
              set runtime.backend = \"ndarray\""
