@@ -254,8 +254,8 @@ fn assert_rel(name: &str, got: &[f32], want: &[f32], tol: f32) {
 }
 
 /// wgpu and CPU agree on `data` under `opts`.
-fn check_parity(data: &SceneData, camera: &Camera, opts: RenderOptions) {
-    let Some(gpu) = wgpu_device() else { return };
+fn check_parity(data: &SceneData, camera: &Camera, opts: RenderOptions) -> Option<usize> {
+    let gpu = wgpu_device()?;
     let cpu = run(&Device::ndarray(), data, camera, opts);
     let gpu = run(&gpu, data, camera, opts);
     assert_abs("features", &gpu.features, &cpu.features, 1e-4);
@@ -279,6 +279,7 @@ fn check_parity(data: &SceneData, camera: &Camera, opts: RenderOptions) {
         );
         assert_rel(name, g, c, 1e-3);
     }
+    Some(cpu.gid_from_isect.len())
 }
 
 // ---------------------------------------------------------------- parity
@@ -306,7 +307,13 @@ fn wgpu_matches_cpu_antialiased_depth_c4() {
 #[test]
 fn wgpu_matches_cpu_dense_opaque() {
     let data = SceneData::random(13, 700, 2, 2.0, 0.6);
-    check_parity(&data, &test_camera(36, 28), RenderOptions::default());
+    if let Some(m) = check_parity(&data, &test_camera(36, 28), RenderOptions::default()) {
+        let tiles = 3 * 2;
+        assert!(
+            m > 256 * tiles,
+            "{m} intersections: some tile needs several batches"
+        );
+    }
 }
 
 // ---------------------------------------------------------------- invariants on wgpu
@@ -407,9 +414,9 @@ fn wgpu_timings() {
             }
             let both = t.elapsed().as_secs_f64() / reps as f64;
             eprintln!(
-                "{name}: N = {n}, 256×192, {:.1} intersections/px: forward {:.1} ms, \
+                "{name}: N = {n}, 256×192, {:.1} intersections per pixel (M·256/(H·W)): forward {:.1} ms, \
                  forward+backward {:.1} ms",
-                isect as f64 / (256.0 * 192.0),
+                isect as f64 * 256.0 / (256.0 * 192.0),
                 fwd * 1e3,
                 both * 1e3
             );
