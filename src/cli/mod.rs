@@ -3,6 +3,7 @@
 mod body;
 mod cloth;
 mod makehuman;
+mod synth;
 
 use clap::{Parser, Subcommand};
 
@@ -25,6 +26,9 @@ pub enum Command {
     /// Cloth physics: evaluation (HOOD metrics).
     #[command(subcommand)]
     Cloth(cloth::ClothCommand),
+    /// Synthetic data with ground truth: procedural motions.
+    #[command(subcommand)]
+    Synth(synth::SynthCommand),
 }
 
 pub fn init_logging(verbose: u8) {
@@ -46,5 +50,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Body(cmd) => body::run(cmd),
         Command::Cloth(cmd) => cloth::run(cmd),
+        Command::Synth(cmd) => synth::run(cmd),
     }
 }

@@ -16,6 +16,7 @@
 
 pub mod ground;
 pub mod limits;
+pub mod preview;
 pub mod rig;
 pub mod smpl_params;
 
