@@ -46,7 +46,7 @@ pub const WALK_HIP: f64 = 0.35;
 /// Walk: peak swing knee flexion (rad).
 pub const WALK_KNEE: f64 = 1.0;
 /// Walk: ankle dorsi/plantar flexion amplitude (rad).
-pub const WALK_ANKLE: f64 = 0.25;
+pub const WALK_ANKLE: f64 = 0.1;
 /// Walk: counter arm swing amplitude (rad).
 pub const WALK_ARM: f64 = 0.3;
 /// Walk: pelvis yaw amplitude (rad).
@@ -207,8 +207,10 @@ struct Clock<'a> {
     spec: &'a MotionSpec,
 }
 
-/// Walk cycle, phase `φ = 2π f t`: hip `A_h sin φ` (right leg in antiphase), knee
-/// `A_k ((1 + cos(φ + 0.4)) / 2)²` (one-way, peaking in swing), ankle `A_a sin(φ + 1.2)`,
+/// Walk cycle, phase `φ = 2π f t`: hip `A_h sin φ` (right leg in antiphase; heel strike at
+/// φ = π/2, toe-off at 3π/2), knee `A_k ((1 + cos(φ + 0.5)) / 2)⁴` (one-way, peaking early in
+/// swing, nearly straight with zero rate at heel strike), ankle `−A_a sin φ + 0.3 knee` (toe
+/// up at heel strike, down at push-off, lifted in swing),
 /// shoulders in antiphase to the hips, elbows slightly flexed, pelvis yaw, forward travel.
 fn walk(skel: &Skeleton, c: &Clock, f: &mut Frame) {
     let a = c.spec.amplitude * c.e;
@@ -219,24 +221,24 @@ fn walk(skel: &Skeleton, c: &Clock, f: &mut Frame) {
         let r = |role: Role| if side { role.mirror() } else { role };
         let p = phi + offset;
         let hip = WALK_HIP * p.sin();
-        let knee = WALK_KNEE * (0.5 * (1.0 + (p + 0.4).cos())).powi(2);
-        let ankle = WALK_ANKLE * (p + 1.2).sin();
+        let knee = WALK_KNEE * (0.5 * (1.0 + (p + 0.5).cos())).powi(4);
+        let ankle = -WALK_ANKLE * p.sin() + 0.3 * knee;
         f.rotate(
             skel,
             r(Role::LeftHip),
-            skel.swing_axis(r(Role::LeftHip), forward),
+            skel.sagittal_axis(r(Role::LeftHip), forward),
             a * hip,
         );
         f.rotate(
             skel,
             r(Role::LeftKnee),
-            skel.swing_axis(r(Role::LeftKnee), -forward),
+            skel.sagittal_axis(r(Role::LeftKnee), -forward),
             a * knee,
         );
         f.rotate(
             skel,
             r(Role::LeftAnkle),
-            skel.swing_axis(r(Role::LeftAnkle), DVec3::Y),
+            skel.sagittal_axis(r(Role::LeftAnkle), DVec3::Y),
             a * ankle,
         );
         // The arm swings with the opposite leg.
@@ -324,19 +326,19 @@ fn squat(skel: &Skeleton, c: &Clock, f: &mut Frame) {
         f.rotate(
             skel,
             r(Role::LeftHip),
-            skel.swing_axis(r(Role::LeftHip), DVec3::Z),
+            skel.sagittal_axis(r(Role::LeftHip), DVec3::Z),
             hip,
         );
         f.rotate(
             skel,
             r(Role::LeftKnee),
-            skel.swing_axis(r(Role::LeftKnee), -DVec3::Z),
+            skel.sagittal_axis(r(Role::LeftKnee), -DVec3::Z),
             knee,
         );
         f.rotate(
             skel,
             r(Role::LeftAnkle),
-            skel.swing_axis(r(Role::LeftAnkle), DVec3::Y),
+            skel.sagittal_axis(r(Role::LeftAnkle), DVec3::Y),
             knee - hip,
         );
         f.rotate(

@@ -9,9 +9,10 @@ use super::rig::{Role, Skeleton};
 use crate::body::BodyModel;
 use glam::{DQuat, DVec3};
 
-/// Soft-minimum temperature for the floor contact (metres): the grounded body floats at most
-/// `T · ln(n)` above the floor, with n the number of contact points within a few T of the lowest.
-pub const CONTACT_TEMPERATURE: f64 = 0.002;
+/// Soft-minimum temperature between the two feet (metres): the hand-over of the contact from
+/// one foot to the other is smoothed over a few millimetres of height difference, and the
+/// grounded soles sink at most `T ln 2` below the rest floor (never float above it).
+pub const CONTACT_TEMPERATURE: f64 = 0.008;
 /// Sole vertices: rest height within this of the lowest foot vertex (metres).
 pub const SOLE_BAND: f64 = 0.03;
 /// A vertex belongs to a foot when its skinning weight on ankle + toe joints reaches this.
@@ -42,6 +43,8 @@ pub struct Soles {
     points: Vec<DVec3>,
     /// Sparse weights per point: (joint, weight).
     weights: Vec<Vec<(usize, f64)>>,
+    /// Which foot each point belongs to (0 left, 1 right).
+    side: Vec<usize>,
     rest_contact: f64,
 }
 
@@ -55,6 +58,8 @@ impl Soles {
             Role::RightFoot,
         ]
         .map(|r| skel.joint(r));
+        let left_weight =
+            |v: usize| (model.weights[[v, feet[0]]] + model.weights[[v, feet[1]]]) as f64;
         let foot_verts: Vec<usize> = (0..model.vertex_count())
             .filter(|&v| {
                 feet.iter()
@@ -76,8 +81,14 @@ impl Soles {
             .fold(f64::INFINITY, f64::min);
         let mut points = Vec::new();
         let mut weights = Vec::new();
+        let mut side = Vec::new();
         for &v in &candidates {
             if y(v) <= lowest + SOLE_BAND {
+                side.push(if left_weight(v) >= 0.5 * FOOT_WEIGHT {
+                    0
+                } else {
+                    1
+                });
                 let r = model.v_template.row(v);
                 points.push(DVec3::new(r[0] as f64, r[1] as f64, r[2] as f64));
                 weights.push(
@@ -95,12 +106,13 @@ impl Soles {
         let mut soles = Soles {
             points,
             weights,
+            side,
             rest_contact: 0.0,
         };
         // The rest reference goes through the same arithmetic as a posed frame, so the rest
         // pose lifts by exactly 0.
         let rest_fk = forward_kinematics(skel, &vec![DQuat::IDENTITY; skel.joint_count()]);
-        soles.rest_contact = soft_min(soles.posed(skel, &rest_fk).iter().map(|p| p.y));
+        soles.rest_contact = soles.contact(&soles.posed(skel, &rest_fk));
         soles
     }
 
@@ -125,10 +137,20 @@ impl Soles {
             .collect()
     }
 
-    /// Vertical translation that puts the posed soles' soft-minimum height where the rest
-    /// soles' is: `Δy = softmin(rest) − softmin(posed)`; exactly 0 for the rest pose.
+    /// Contact height of posed sole points: the soft minimum over the two feet of each foot's
+    /// lowest point, `softmin(min_left, min_right)`.
+    fn contact(&self, posed: &[DVec3]) -> f64 {
+        let mut low = [f64::INFINITY; 2];
+        for (p, &s) in posed.iter().zip(&self.side) {
+            low[s] = low[s].min(p.y);
+        }
+        soft_min(low.into_iter().filter(|y| y.is_finite()))
+    }
+
+    /// Vertical translation that puts the posed soles' contact height where the rest soles' is:
+    /// `Δy = contact(rest) − contact(posed)`; exactly 0 for the rest pose.
     pub fn lift(&self, skel: &Skeleton, fk: &[(DQuat, DVec3)]) -> f64 {
-        self.rest_contact - soft_min(self.posed(skel, fk).iter().map(|p| p.y))
+        self.rest_contact - self.contact(&self.posed(skel, fk))
     }
 }
 

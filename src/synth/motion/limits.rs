@@ -14,7 +14,14 @@ use glam::DVec3;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Limit {
     /// Only about the axis that swings the bone towards `target`, angle in `[min, max]` rad.
-    Hinge { target: DVec3, min: f64, max: f64 },
+    /// With `sagittal`, the axis lies in the body's sagittal plane
+    /// ([`Skeleton::sagittal_axis`]); otherwise it is [`Skeleton::swing_axis`].
+    Hinge {
+        target: DVec3,
+        sagittal: bool,
+        min: f64,
+        max: f64,
+    },
     /// Any axis, `‖θ‖ ≤ max` rad.
     Cone { max: f64 },
 }
@@ -24,16 +31,19 @@ pub const HINGE_OFF_AXIS: f64 = 1e-3;
 
 const KNEE: Limit = Limit::Hinge {
     target: DVec3::NEG_Z,
+    sagittal: true,
     min: 0.0,
     max: 2.62,
 };
 const ELBOW: Limit = Limit::Hinge {
     target: DVec3::Z,
+    sagittal: false,
     min: 0.0,
     max: 2.62,
 };
 const ANKLE: Limit = Limit::Hinge {
     target: DVec3::Y,
+    sagittal: true,
     min: -0.79,
     max: 0.70,
 };
@@ -92,7 +102,7 @@ pub fn check_joint_limits(model: &BodyModel, seq: &BodySequence) -> Result<()> {
                     format!(
                         "{}: frame {t}, joint `{}`: {why}",
                         seq.source().display(),
-                        role.cmu_name()
+                        model.joint_names[j]
                     ),
                 ))
             };
@@ -102,8 +112,17 @@ pub fn check_joint_limits(model: &BodyModel, seq: &BodySequence) -> Result<()> {
                         return fail(format!("rotation {:.3} rad > {max} rad", aa.length()));
                     }
                 }
-                Limit::Hinge { target, min, max } => {
-                    let axis = skel.swing_axis(role, target);
+                Limit::Hinge {
+                    target,
+                    sagittal,
+                    min,
+                    max,
+                } => {
+                    let axis = if sagittal {
+                        skel.sagittal_axis(role, target)
+                    } else {
+                        skel.swing_axis(role, target)
+                    };
                     let angle = aa.dot(axis);
                     let off = (aa - angle * axis).length();
                     if off > HINGE_OFF_AXIS {

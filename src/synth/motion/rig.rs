@@ -276,6 +276,20 @@ impl Skeleton {
         }
     }
 
+    /// Hinge axis in the body's sagittal (Y–Z) plane: like [`Skeleton::swing_axis`] with the
+    /// bone's sideways (X) component removed first, so the axis is ±X for a bone in or near
+    /// that plane. Leg joints use it: flexing about X keeps every leg joint's sideways position,
+    /// so an abducted rest leg does not swing its foot inwards.
+    pub fn sagittal_axis(&self, role: Role, target: DVec3) -> DVec3 {
+        let b = self.bone(role);
+        let axis = DVec3::new(0.0, b.y, b.z).cross(DVec3::new(0.0, target.y, target.z));
+        if axis.length() < 1e-6 {
+            DVec3::X
+        } else {
+            axis.normalize()
+        }
+    }
+
     /// Rest hip-to-ankle length (mean of both legs), metres.
     pub fn leg_length(&self) -> f64 {
         0.5 * ((self.rest(Role::LeftAnkle) - self.rest(Role::LeftHip)).length()
