@@ -104,7 +104,7 @@ pub fn render_frame(
             label: 1.0,
         },
     ];
-    let target = root + Vec3::new(0.0, 0.0, 0.0);
+    let target = root;
     let cams = [Vec3::Z, Vec3::X].map(|dir| {
         Camera::look_at(
             target + dir * CAMERA_DISTANCE + Vec3::Y * 0.4,
