@@ -1,8 +1,10 @@
 //! clap subcommands. Each submodule owns one command group and stays thin.
 
 mod body;
+mod capture;
 mod cloth;
 mod makehuman;
+mod render;
 mod synth;
 
 use clap::{Parser, Subcommand};
@@ -23,9 +25,14 @@ pub enum Command {
     /// Body models: inspect, pose, import the CC0 MakeHuman body.
     #[command(subcommand)]
     Body(body::BodyCommand),
-    /// Cloth physics: evaluation (HOOD metrics).
+    /// Capture folders (ActorsHQ layout): inspect and validate.
+    #[command(subcommand)]
+    Capture(capture::CaptureCommand),
+    /// Cloth physics: the implicit solver (simulate) and HOOD's metrics (eval).
     #[command(subcommand)]
     Cloth(cloth::ClothCommand),
+    /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.
+    Render(render::RenderArgs),
     /// Synthetic data with ground truth: procedural motions.
     #[command(subcommand)]
     Synth(synth::SynthCommand),
@@ -49,7 +56,9 @@ pub fn init_logging(verbose: u8) {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Body(cmd) => body::run(cmd),
+        Command::Capture(cmd) => capture::run(cmd),
         Command::Cloth(cmd) => cloth::run(cmd),
+        Command::Render(args) => render::run(args),
         Command::Synth(cmd) => synth::run(cmd),
     }
 }

@@ -34,7 +34,8 @@ pub struct SplatInputsPrimitive<B: Backend> {
 /// Forward outputs and the intermediates the backward reuses.
 #[derive(ExtensionType, Clone, Debug)]
 pub struct SplatForwardPrimitive<B: Backend> {
-    /// `[H, W, C + depth + 1]`: features (with background), accumulated depth if requested, alpha.
+    /// Flat `[H·W·(C + depth + 1)]` in [`cpu::OutputLayout`]: features `[H·W, C]` (with
+    /// background), accumulated depth `[H·W]` if requested, alpha `[H·W]`.
     pub rendered: FloatTensor<B>,
     /// `[N, proj::LANES]` projected records (zeros for culled Gaussians).
     pub projected: FloatTensor<B>,
@@ -82,14 +83,27 @@ pub trait SplatBackend: Backend {
     ) -> SplatGradsPrimitive<Self>;
 }
 
+/// Host copy of an ndarray float tensor: a memcpy when it is contiguous f32 (also when shared
+/// with the caller, where `into_data` would iterate element by element), else a conversion.
 fn floats(t: FloatTensor<NdArray>) -> Vec<f32> {
+    if let burn::backend::ndarray::NdArrayTensor::F32(storage) = &t {
+        if let Some(slice) = storage.view().as_slice() {
+            return slice.to_vec();
+        }
+    }
     burn::backend::read_sync(NdArray::float_into_data(t))
         .expect("splat: an ndarray tensor is always readable")
         .try_into_vec_as::<f32>()
         .expect("splat: float tensor converts to f32")
 }
 
+/// Host copy of an ndarray int tensor as u32 (the op writes them as i64, values < 2³²).
 fn ints(t: IntTensor<NdArray>) -> Vec<u32> {
+    if let burn::backend::ndarray::NdArrayTensor::I64(storage) = &t {
+        if let Some(slice) = storage.view().as_slice() {
+            return slice.iter().map(|&v| v as u32).collect();
+        }
+    }
     burn::backend::read_sync(NdArray::int_into_data(t))
         .expect("splat: an ndarray tensor is always readable")
         .try_into_vec_as::<i64>()
@@ -165,11 +179,11 @@ impl SplatBackend for NdArray {
         let cam = CameraParams::<f32>::from_camera(&camera);
         let fwd = cpu::forward(&host.scene(), &cam, options);
         let (h, w) = (camera.height as usize, camera.width as usize);
-        let stride = options.raster_channels(host.channels) + 1;
+        let len = fwd.rendered.len();
         let n = host.opacities.len();
         let m = fwd.bins.num_intersections();
         SplatForwardPrimitive {
-            rendered: float_tensor(fwd.rendered, &[h, w, stride], &device),
+            rendered: float_tensor(fwd.rendered, &[len], &device),
             projected: float_tensor(fwd.projected, &[n, super::constants::proj::LANES], &device),
             final_t: float_tensor(fwd.final_t, &[h, w], &device),
             gid_from_isect: int_tensor(&fwd.bins.gid_from_isect, &[m], &device),
