@@ -5,6 +5,7 @@ mod capture;
 mod cloth;
 mod makehuman;
 mod render;
+mod synth;
 
 use clap::{Parser, Subcommand};
 
@@ -32,6 +33,9 @@ pub enum Command {
     Cloth(cloth::ClothCommand),
     /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.
     Render(render::RenderArgs),
+    /// Synthetic data with ground truth: procedural motions.
+    #[command(subcommand)]
+    Synth(synth::SynthCommand),
 }
 
 pub fn init_logging(verbose: u8) {
@@ -55,5 +59,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Capture(cmd) => capture::run(cmd),
         Command::Cloth(cmd) => cloth::run(cmd),
         Command::Render(args) => render::run(args),
+        Command::Synth(cmd) => synth::run(cmd),
     }
 }
