@@ -709,6 +709,7 @@ fn eval_of_a_resting_cloth_is_gravity_only() {
         cloth: vec![rest.clone(); 4],
         body: None,
         material: None,
+        pinned: vec![],
     };
     let dir = std::env::temp_dir().join(format!("pica-cloth-eval-{}", std::process::id()));
     let path = dir.join("rest.npz");
@@ -766,6 +767,7 @@ fn eval_frame_equals_incremental_potential() {
             faces: s.body_faces.clone(),
         }),
         material: None,
+        pinned: vec![],
     };
     let config = EvalConfig {
         params: PotentialParams::default(),
@@ -829,6 +831,7 @@ fn sequence_errors_name_file_and_field() {
         cloth: vec![rest.clone(); 2],
         body: None,
         material: None,
+        pinned: vec![],
     };
     let path = dir.join("short.npz");
     write_sequence(&path, &seq);
@@ -889,6 +892,7 @@ fn cli_cloth_eval_prints_table_and_writes_json() {
             faces: bf,
         }),
         material: None,
+        pinned: vec![],
     };
     let path = dir.join("fall.npz");
     write_sequence(&path, &seq);

@@ -1195,4 +1195,55 @@ mod against_eval {
         assert!(g > 1e-2 * weight, "nudged frame |∇E| {g}");
         std::fs::remove_dir_all(&dir).ok();
     }
+
+    #[test]
+    fn pinned_vertices_are_left_out_of_the_gradient_norm() {
+        // A square sagging from its four pinned corners: the pins carry the cloth's weight as
+        // constraint forces, the free vertices are at a stationary point of the potential.
+        let s = pinned_square(8, 0.3, 1.0);
+        let model =
+            ClothModel::new(s.rest.clone(), s.faces.clone(), &Material::default(), false).unwrap();
+        let config = SolverConfig {
+            tolerance: 1e-9,
+            ..SolverConfig::default()
+        };
+        let mut sim = ClothSimulator::new(model, config, s.pinned.clone()).unwrap();
+        let mut frames = vec![sim.positions().to_vec()];
+        for _ in 0..5 {
+            assert!(sim.step(None, None).unwrap().converged);
+            frames.push(sim.positions().to_vec());
+        }
+        let dir = std::env::temp_dir().join(format!("pica-cloth-pins-eval-{}", std::process::id()));
+        let path = dir.join("seq.npz");
+        let seq = ClothSequence {
+            faces: s.faces.clone(),
+            frames,
+            material: Material::default(),
+            fps: 30.0,
+            body: None,
+            pinned: s.pinned.clone(),
+        };
+        seq.save_npz(&path).unwrap();
+        let loaded = EvalSequence::load_npz(&path).unwrap();
+        let mut pins: Vec<u32> = s.pinned.iter().map(|&p| p as u32).collect();
+        pins.sort_unstable();
+        let mut got = loaded.pinned.clone();
+        got.sort_unstable();
+        assert_eq!(got, pins);
+        let weight = 0.2 * 0.09 * 9.81 / s.rest.len() as f64;
+        let with_pins = evaluate(&loaded, &EvalConfig::default(), |_| {}).unwrap();
+        for f in &with_pins.frames {
+            assert!(
+                f.grad_norm < 1e-3 * weight,
+                "free-vertex |∇E| {}",
+                f.grad_norm
+            );
+        }
+        // Counting the pins (the old behaviour) makes the norm large: the check can fail.
+        let mut unpinned = loaded.clone();
+        unpinned.pinned.clear();
+        let all = evaluate(&unpinned, &EvalConfig::default(), |_| {}).unwrap();
+        assert!(all.frames.last().unwrap().grad_norm > 1e-1 * weight);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

@@ -3,7 +3,7 @@
 //!
 //! For every frame `t ≥ 2`, with the canonical (rest) geometry and one material:
 //! `(prev, pos, pred) = (x(t−2), x(t−1), x(t))`, body `(y(t−1), y(t))`, `dt = 1/30` s; all six
-//! energy terms of the incremental potential, their `total`, `grad_norm = mean_i ‖∂total/∂x_i(t)‖₂`
+//! energy terms of the incremental potential, their `total`, `grad_norm = mean_i ‖∂total/∂x_i(t)‖₂` over the free (unpinned) vertices
 //! (how far the frame is from a stationary point of the potential, i.e. from an implicit-Euler
 //! solution), and the penetration fraction: the share of cloth vertices whose signed distance to
 //! the closest body point at frame `t` (along that face's normal) is below ε = 1 mm.
@@ -47,6 +47,9 @@ pub struct EvalSequence {
     pub body: Option<BodySequence>,
     /// The material the sequence was made with, if the file records one.
     pub material: Option<Material>,
+    /// Pinned (kinematic) vertices, if the file records them (`pinned`): they carry constraint
+    /// forces, not a minimiser's zero gradient, so the gradient norm leaves them out.
+    pub pinned: Vec<u32>,
 }
 
 /// A body mesh sequence: `frames[t][v]` (same frame count as the cloth) and triangles.
@@ -158,12 +161,27 @@ impl EvalSequence {
         } else {
             None
         };
+        let pinned = match npz.i64_opt("pinned")? {
+            Some(a) => {
+                let v: Vec<i64> = a.iter().copied().collect();
+                if let Some(i) = v.iter().position(|&i| i < 0 || i as usize >= nv) {
+                    return Err(Error::format(
+                        path,
+                        "pinned",
+                        format!("vertex indices in 0..{nv} (element {i} is {})", v[i]),
+                    ));
+                }
+                v.into_iter().map(|i| i as u32).collect()
+            }
+            None => Vec::new(),
+        };
         Ok(Self {
             rest,
             cloth_faces,
             cloth,
             body,
             material,
+            pinned,
         })
     }
 
@@ -267,6 +285,13 @@ pub fn evaluate(
     }
     let garment = Garment::from_f64(seq.rest.clone(), seq.cloth_faces.clone())?;
     let params = config.params;
+    let mut free = vec![true; nv];
+    for &p in &seq.pinned {
+        if let Some(f) = free.get_mut(p as usize) {
+            *f = false;
+        }
+    }
+    let free_count = free.iter().filter(|&&f| f).count().max(1);
     // Closest body points of every cloth frame k ≥ 1 on body frame k (BVH refitted per frame):
     // frame t uses k = t−1 for the potential's correspondence and k = t for penetration.
     let pairs: Vec<Correspondence> = match &seq.body {
@@ -318,7 +343,14 @@ pub fn evaluate(
                 0.0,
             ),
         };
-        let grad_norm = grad.iter().map(|g| g.length()).sum::<f64>() / nv as f64;
+        // Mean over free vertices (pinned ones carry constraint forces).
+        let grad_norm = grad
+            .iter()
+            .zip(&free)
+            .filter(|(_, f)| **f)
+            .map(|(g, _)| g.length())
+            .sum::<f64>()
+            / free_count as f64;
         frames.push(FrameMetrics {
             frame: t,
             terms: values,
