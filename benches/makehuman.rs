@@ -7,7 +7,6 @@
 //! Run: `cargo bench --profile dev --bench makehuman`
 //! (with the wheel: `PICA_MPFB2=/tmp/anny/data/mpfb2 cargo bench --profile dev --bench makehuman`).
 
-use glam::Vec3;
 use indicatif::ProgressBar;
 use pica::body::makehuman::{self, ImportOptions};
 use pica::geometry::decimate::decimate;
@@ -25,32 +24,11 @@ fn best_ms<T>(reps: usize, mut f: impl FnMut() -> T) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// A bumpy closed sphere with `n_lat × n_lon` quads split in two.
+/// A bumpy closed sphere with `n_lat × n_lon` quads (≈ 2 n_lat n_lon faces).
 fn bumpy_sphere(n_lat: usize, n_lon: usize) -> Mesh {
-    let mut pos = vec![Vec3::Y];
-    for i in 1..n_lat {
-        let th = std::f32::consts::PI * i as f32 / n_lat as f32;
-        for j in 0..n_lon {
-            let ph = 2.0 * std::f32::consts::PI * j as f32 / n_lon as f32;
-            let r = 1.0 + 0.05 * (5.0 * th).sin() * (7.0 * ph).cos();
-            pos.push(r * Vec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin()));
-        }
-    }
-    pos.push(-Vec3::Y);
-    let s = (pos.len() - 1) as u32;
-    let ring = |i: usize, j: usize| (1 + (i - 1) * n_lon + j % n_lon) as u32;
-    let mut faces = Vec::new();
-    for j in 0..n_lon {
-        faces.push([0, ring(1, j + 1), ring(1, j)]);
-        faces.push([s, ring(n_lat - 1, j), ring(n_lat - 1, j + 1)]);
-    }
-    for i in 1..n_lat - 1 {
-        for j in 0..n_lon {
-            faces.push([ring(i, j), ring(i, j + 1), ring(i + 1, j + 1)]);
-            faces.push([ring(i, j), ring(i + 1, j + 1), ring(i + 1, j)]);
-        }
-    }
-    Mesh::new(pos, faces).expect("valid sphere")
+    pica::geometry::uv_sphere(n_lat, n_lon, |th, ph| {
+        1.0 + 0.05 * (5.0 * th).sin() * (7.0 * ph).cos()
+    })
 }
 
 fn main() {

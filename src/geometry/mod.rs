@@ -26,6 +26,7 @@ mod mesh;
 mod nearest;
 mod normals;
 mod obj;
+mod primitives;
 mod sampling;
 mod tensor;
 mod topology;
@@ -49,6 +50,7 @@ pub use normals::{
     vertex_normals_angle_weighted,
 };
 pub use obj::{ObjMesh, ObjUvs, obj_string, parse_obj, read_obj, write_mesh_obj, write_obj};
+pub use primitives::{icosphere, uv_sphere};
 pub use sampling::{
     BaryLayout, DEFAULT_POINTS_PER_FACE, FaceSamples, MAX_LAYOUT_POINTS, sample_faces,
     spread_layout, uniform_barycentric,
