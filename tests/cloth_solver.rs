@@ -428,6 +428,7 @@ fn assembled_potential_gradient_and_hessian_match_fd() {
             margin: 2e-3,
         },
         contacts,
+        face_contacts: Vec::new(),
         friction,
         free: vec![true; n],
     };
@@ -488,6 +489,7 @@ fn inertia_vanishes_at_the_ballistic_prediction() {
             margin: 2e-3,
         },
         contacts: vec![None; n],
+        face_contacts: Vec::new(),
         friction: vec![None; n],
         free: vec![true; n],
     };
@@ -616,6 +618,7 @@ mod scenes {
                 margin: 0.0,
             },
             contacts: vec![None; nv],
+            face_contacts: Vec::new(),
             friction: vec![None; nv],
             free,
         };

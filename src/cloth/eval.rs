@@ -6,7 +6,12 @@
 //! energy terms of the incremental potential, their `total`, `grad_norm = mean_i ‖∂total/∂x_i(t)‖₂` over the free (unpinned) vertices
 //! (how far the frame is from a stationary point of the potential, i.e. from an implicit-Euler
 //! solution), and the penetration fraction: the share of cloth vertices whose signed distance to
-//! the closest body point at frame `t` (along that face's normal) is below ε = 1 mm.
+//! the closest body point at frame `t` (along that face's normal) is below ε = 1 mm. Next to it,
+//! the face-based body-vertex penetration fraction
+//! ([`crate::cloth::solver::contact::body_vertex_penetration_fraction`]): the share of body
+//! vertices over or under the cloth (within [`BODY_CONTACT_RADIUS`]) that are on the wrong side
+//! of their closest cloth face by the body's outward normal — body features cutting through
+//! cloth faces between cloth vertices, which the vertex fraction cannot see.
 //!
 //! Choices: the collision term defaults to HOOD's metric variant (ε = 1 mm, weight 1,
 //! [`CollisionParams::hood_metric`]); the cloth-body correspondence of the collision and friction
@@ -34,6 +39,10 @@ use std::path::Path;
 
 /// Penetration margin of the penetration fraction, m (HOOD `collision_metrics.py`).
 pub const PENETRATION_EPS: f64 = 1e-3;
+
+/// Body vertices farther than this from the cloth are left out of the face-based metric, m
+/// (the solver's default `contact_radius`).
+pub const BODY_CONTACT_RADIUS: f64 = 0.05;
 
 /// A cloth sequence on an optional body sequence.
 #[derive(Debug, Clone)]
@@ -199,6 +208,10 @@ pub struct FrameMetrics {
     pub total: f64,
     pub grad_norm: f64,
     pub penetration_fraction: f64,
+    /// Face-based: fraction of the body vertices over or under the cloth that are on the wrong
+    /// side of it (0 without a body; absent in reports written before it existed).
+    #[serde(default)]
+    pub body_vertex_penetration_fraction: f64,
 }
 
 /// The whole evaluation: per-frame metrics and their means over frames.
@@ -218,6 +231,10 @@ pub struct MeanMetrics {
     pub total: f64,
     pub grad_norm: f64,
     pub penetration_fraction: f64,
+    /// Face-based: fraction of the body vertices over or under the cloth that are on the wrong
+    /// side of it (0 without a body; absent in reports written before it existed).
+    #[serde(default)]
+    pub body_vertex_penetration_fraction: f64,
 }
 
 /// Evaluation settings: HOOD's protocol by default.
@@ -227,6 +244,8 @@ pub struct EvalConfig {
     pub params: PotentialParams,
     /// Margin of the penetration fraction, m.
     pub penetration_eps: f64,
+    /// Radius of the face-based metric's body-vertex search, m.
+    pub body_contact_radius: f64,
 }
 
 impl Default for EvalConfig {
@@ -238,6 +257,7 @@ impl Default for EvalConfig {
                 ..PotentialParams::default()
             },
             penetration_eps: PENETRATION_EPS,
+            body_contact_radius: BODY_CONTACT_RADIUS,
         }
     }
 }
@@ -292,6 +312,16 @@ pub fn evaluate(
         }
     }
     let free_count = free.iter().filter(|&&f| f).count().max(1);
+    let cloth_faces: Vec<[usize; 3]> = seq
+        .cloth_faces
+        .iter()
+        .map(|f| f.map(|v| v as usize))
+        .collect();
+    let body_faces: Vec<[usize; 3]> = seq
+        .body
+        .as_ref()
+        .map(|b| b.faces.iter().map(|f| f.map(|v| v as usize)).collect())
+        .unwrap_or_default();
     // Closest body points of every cloth frame k ≥ 1 on body frame k (BVH refitted per frame):
     // frame t uses k = t−1 for the potential's correspondence and k = t for penetration.
     let pairs: Vec<Correspondence> = match &seq.body {
@@ -313,6 +343,20 @@ pub fn evaluate(
     for t in 2..seq.frame_count() {
         let (x_prev, x_t, x_next) = (&seq.cloth[t - 2], &seq.cloth[t - 1], &seq.cloth[t]);
         let v: Vec<DVec3> = x_t.iter().zip(x_prev).map(|(a, b)| *a - *b).collect();
+        let body_vertex_penetration = match &seq.body {
+            Some(body) => {
+                crate::cloth::solver::contact::body_vertex_penetration_fraction(
+                    x_next,
+                    &cloth_faces,
+                    &body.frames[t],
+                    &body_faces,
+                    config.body_contact_radius,
+                    config.penetration_eps,
+                )?
+                .0
+            }
+            None => 0.0,
+        };
         let ((values, grad), penetration) = match &seq.body {
             Some(body) => {
                 let now = BodySurface::new(&body.frames[t], &body.faces)?;
@@ -357,6 +401,7 @@ pub fn evaluate(
             total: values.total(),
             grad_norm,
             penetration_fraction: penetration,
+            body_vertex_penetration_fraction: body_vertex_penetration,
         });
         on_frame(t);
     }
@@ -375,7 +420,7 @@ fn mean_metrics(frames: &[FrameMetrics]) -> MeanMetrics {
         return MeanMetrics::default();
     }
     let mut terms = [0.0; 6];
-    let (mut total, mut grad, mut pen) = (0.0, 0.0, 0.0);
+    let (mut total, mut grad, mut pen, mut face_pen) = (0.0, 0.0, 0.0, 0.0);
     for f in frames {
         for (acc, v) in terms.iter_mut().zip(f.terms.to_array()) {
             *acc += v / n as f64;
@@ -383,6 +428,7 @@ fn mean_metrics(frames: &[FrameMetrics]) -> MeanMetrics {
         total += f.total / n as f64;
         grad += f.grad_norm / n as f64;
         pen += f.penetration_fraction / n as f64;
+        face_pen += f.body_vertex_penetration_fraction / n as f64;
     }
     MeanMetrics {
         n_steps: n,
@@ -397,6 +443,7 @@ fn mean_metrics(frames: &[FrameMetrics]) -> MeanMetrics {
         total,
         grad_norm: grad,
         penetration_fraction: pen,
+        body_vertex_penetration_fraction: face_pen,
     }
 }
 
@@ -407,14 +454,14 @@ impl EvalReport {
         for name in TERM_NAMES
             .iter()
             .copied()
-            .chain(["total", "grad_norm", "penetration"])
+            .chain(["total", "grad_norm", "penetration", "body_pen"])
         {
             s += &format!(" {name:>12}");
         }
         s.push('\n');
-        let row = |label: String, terms: &EnergyValues, total: f64, g: f64, p: f64| {
+        let row = |label: String, terms: &EnergyValues, total: f64, g: f64, p: f64, q: f64| {
             let mut r = format!("{label:>6}");
-            for v in terms.to_array().iter().chain(&[total, g, p]) {
+            for v in terms.to_array().iter().chain(&[total, g, p, q]) {
                 r += &format!(" {v:>12.4e}");
             }
             r.push('\n');
@@ -427,6 +474,7 @@ impl EvalReport {
                 f.total,
                 f.grad_norm,
                 f.penetration_fraction,
+                f.body_vertex_penetration_fraction,
             );
         }
         let m = &self.mean;
@@ -436,6 +484,7 @@ impl EvalReport {
             m.total,
             m.grad_norm,
             m.penetration_fraction,
+            m.body_vertex_penetration_fraction,
         );
         s
     }

@@ -29,6 +29,9 @@ pub struct SolverConfig {
     pub collision_margin: f64,
     /// Cloth vertices farther than this from the body get no contact in a step, m.
     pub contact_radius: f64,
+    /// Also keep body vertices on their side of the cloth faces (the body-vertex → cloth-face
+    /// penalty, [`super::contact::FaceContact`]), not only cloth vertices outside the body.
+    pub body_vertex_contacts: bool,
     /// Friction coefficient μ (HOOD: 0.5); 0 disables friction.
     pub friction: f64,
     /// Slip per step below which friction is static (IPC's ε_v Δt), m.
@@ -53,6 +56,7 @@ impl Default for SolverConfig {
             collision_weight: 5e5,
             collision_margin: 2e-3,
             contact_radius: 0.05,
+            body_vertex_contacts: true,
             friction: 0.5,
             friction_slip: 1e-4,
             projection: Projection::StressClamp,

@@ -168,3 +168,133 @@ pub fn penetration_fraction(
         .count();
     hits as f64 / cloth.len() as f64
 }
+
+/// A body vertex held against one cloth triangle for a step (the second contact term).
+///
+/// **Body-vertex → cloth-face collision** (research note §4.5; the cloth-vertex penalty above
+/// cannot stop a sharp body feature from cutting through a cloth face between its vertices): a
+/// body vertex `y` (at the step's end) is paired at the step's start with its closest cloth
+/// triangle `f`, barycentrics `b` fixed, and the side `s` of the face it must stay on. With the
+/// lagged oriented normal `m = s n_f` the signed distance is `d = (y − Σ_k b_k x_k)·m` and the
+/// energy `E = w max(ε − d, 0)³`. Gradient `∂E/∂x_k = 3w(ε−d)² b_k m`; Hessian blocks
+/// `∂²E/∂x_k∂x_l = 6w(ε−d) b_k b_l m mᵀ` (rank one, PSD).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceContact {
+    /// Index of the cloth face in [`super::ClothModel::faces`].
+    pub face: usize,
+    /// The body vertex's position at the end of the step.
+    pub body_point: DVec3,
+    /// Barycentrics of the closest point on the face (at the step's start).
+    pub barycentric: [f64; 3],
+    /// `s n_f`: the unit face normal pointing from the cloth to the side the body must stay on.
+    pub normal: DVec3,
+}
+
+impl FaceContact {
+    /// `Σ_k b_k x_k` for the face's corners `x`.
+    #[inline]
+    pub fn cloth_point(&self, x: &[DVec3; 3]) -> DVec3 {
+        x[0] * self.barycentric[0] + x[1] * self.barycentric[1] + x[2] * self.barycentric[2]
+    }
+
+    /// `d = (y − Σ_k b_k x_k)·m`.
+    #[inline]
+    pub fn distance(&self, x: &[DVec3; 3]) -> f64 {
+        (self.body_point - self.cloth_point(x)).dot(self.normal)
+    }
+}
+
+impl Penalty {
+    /// `max(ε − d, 0)` of a face contact.
+    #[inline]
+    fn face_gap(&self, x: &[DVec3; 3], c: &FaceContact) -> f64 {
+        (self.margin - c.distance(x)).max(0.0)
+    }
+
+    /// `w max(ε − d, 0)³` of a face contact.
+    #[inline]
+    pub fn face_energy(&self, x: &[DVec3; 3], c: &FaceContact) -> f64 {
+        let s = self.face_gap(x, c);
+        self.weight * s * s * s
+    }
+
+    /// `[3w(ε−d)² b_k m]_k`: the gradient with respect to the face's three corners.
+    #[inline]
+    pub fn face_gradient(&self, x: &[DVec3; 3], c: &FaceContact) -> [DVec3; 3] {
+        let s = self.face_gap(x, c);
+        let g = 3.0 * self.weight * s * s * c.normal;
+        c.barycentric.map(|b| g * b)
+    }
+
+    /// `6w(ε−d) m mᵀ`; block `(k, l)` of the Hessian is this times `b_k b_l`.
+    #[inline]
+    pub fn face_hessian_core(&self, x: &[DVec3; 3], c: &FaceContact) -> DMat3 {
+        let s = self.face_gap(x, c);
+        outer(c.normal, c.normal) * (6.0 * self.weight * s)
+    }
+}
+
+/// Whether the offset `r = y − q` of a point `y` from its closest point `q` on a face with unit
+/// normal `n` runs along the normal: its tangential part `|r − (r·n)n|` is at most `tolerance`.
+/// False for points beside the surface (past a boundary edge) rather than over or under it.
+#[inline]
+pub fn projects_into_face(r: DVec3, n: DVec3, tolerance: f64) -> bool {
+    (r - n * r.dot(n)).length() <= tolerance
+}
+
+/// Area-weighted unit vertex normals of a mesh (outward for an outward-wound mesh; zero for
+/// unused vertices).
+pub fn vertex_normals(positions: &[DVec3], faces: &[[usize; 3]]) -> Vec<DVec3> {
+    let mut n = vec![DVec3::ZERO; positions.len()];
+    for f in faces {
+        let a = (positions[f[1]] - positions[f[0]]).cross(positions[f[2]] - positions[f[0]]);
+        for &v in f {
+            n[v] += a;
+        }
+    }
+    n.iter().map(|v| v.normalize_or_zero()).collect()
+}
+
+/// The face-based penetration metric: of the body vertices within `radius` of the cloth whose
+/// closest cloth point lies over or under a face (offset within `tolerance` of the face normal,
+/// [`projects_into_face`]) and whose outward vertex normal `n_b` clearly faces along or against
+/// that face's normal `n_f` (|n_f·n_b| > ½), the fraction on the wrong side: the side the
+/// body's outward normal points to, `((y − q)·n_f)(n_f·n_b) > 0`, i.e. where the cloth is inside
+/// the body there — skin showing through. HOOD's vertex metric ([`penetration_fraction`])
+/// cannot see a body feature cutting through a face between cloth vertices; this does.
+/// Returns `(fraction, counted vertices)`; `(0, 0)` when no body vertex is near the cloth.
+pub fn body_vertex_penetration_fraction(
+    cloth: &[DVec3],
+    cloth_faces: &[[usize; 3]],
+    body: &[DVec3],
+    body_faces: &[[usize; 3]],
+    radius: f64,
+    tolerance: f64,
+) -> crate::Result<(f64, usize)> {
+    let surface = super::closest::BodySurface::new(cloth, cloth_faces)?;
+    let normals = vertex_normals(body, body_faces);
+    let (mut counted, mut wrong) = (0usize, 0usize);
+    for (y, n_b) in body.iter().zip(&normals) {
+        let Some(sp) = surface.closest(*y, radius) else {
+            continue;
+        };
+        let r = *y - sp.point;
+        let along = sp.normal.dot(*n_b);
+        if sp.normal == DVec3::ZERO
+            || along.abs() <= 0.5
+            || !projects_into_face(r, sp.normal, tolerance)
+        {
+            continue;
+        }
+        counted += 1;
+        if r.dot(sp.normal) * along > 0.0 {
+            wrong += 1;
+        }
+    }
+    let fraction = if counted == 0 {
+        0.0
+    } else {
+        wrong as f64 / counted as f64
+    };
+    Ok((fraction, counted))
+}

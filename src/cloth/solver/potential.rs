@@ -9,7 +9,7 @@
 // Index loops mirror the element equations (vertex v, axis a, column k).
 #![allow(clippy::needless_range_loop)]
 
-use super::contact::{Contact, FrictionAnchor, Penalty};
+use super::contact::{Contact, FaceContact, FrictionAnchor, Penalty};
 use super::linalg::{BlockSparse, block_of};
 use super::model::ClothModel;
 use super::stvk::Projection;
@@ -47,6 +47,9 @@ pub struct StepProblem<'a> {
     pub gravity: f64,
     pub penalty: Penalty,
     pub contacts: Vec<Option<Contact>>,
+    /// Body vertices held on their side of a cloth face ([`FaceContact`]); their penalty is
+    /// added to `collision` (same `w`, `ε`).
+    pub face_contacts: Vec<FaceContact>,
     pub friction: Vec<Option<FrictionAnchor>>,
     /// `false` for pinned vertices.
     pub free: Vec<bool>,
@@ -92,7 +95,17 @@ impl StepProblem<'_> {
                 t.friction += fr.energy(x[i]);
             }
         }
+        t.collision += self.face_contact_energy(x);
         t
+    }
+
+    /// `Σ_j w max(ε − d_j, 0)³` over the body-vertex face contacts at `x`.
+    pub fn face_contact_energy(&self, x: &[DVec3]) -> f64 {
+        let faces = &self.model.faces;
+        self.face_contacts
+            .iter()
+            .map(|c| self.penalty.face_energy(&Self::corners3(x, &faces[c.face]), c))
+            .sum()
     }
 
     /// The total energy at `x`.
@@ -126,6 +139,13 @@ impl StepProblem<'_> {
             })
             .collect();
         for (f, fg) in m.faces.iter().zip(face_grads) {
+            for k in 0..3 {
+                g[f[k]] += fg[k];
+            }
+        }
+        for c in &self.face_contacts {
+            let f = &m.faces[c.face];
+            let fg = self.penalty.face_gradient(&Self::corners3(x, f), c);
             for k in 0..3 {
                 g[f[k]] += fg[k];
             }
@@ -172,6 +192,19 @@ impl StepProblem<'_> {
         for (slots, fh) in m.face_slots.iter().zip(&face_h) {
             for k in 0..9 {
                 h.add_at(slots[k], block_of(fh, k / 3, k % 3));
+            }
+        }
+        for c in &self.face_contacts {
+            let core = self
+                .penalty
+                .face_hessian_core(&Self::corners3(x, &m.faces[c.face]), c);
+            if core == DMat3::ZERO {
+                continue;
+            }
+            let b = c.barycentric;
+            let slots = &m.face_slots[c.face];
+            for k in 0..9 {
+                h.add_at(slots[k], core * (b[k / 3] * b[k % 3]));
             }
         }
         let hinge_h: Vec<[[f64; 12]; 12]> = m

@@ -11,9 +11,9 @@
 // Index loops mirror the element equations (vertex v, axis a, column k).
 #![allow(clippy::needless_range_loop)]
 
-use super::closest::BodySurface;
+use super::closest::{BodySurface, face_normal};
 use super::config::SolverConfig;
-use super::contact::{Contact, FrictionAnchor, Penalty};
+use super::contact::{Contact, FaceContact, FrictionAnchor, Penalty, projects_into_face, vertex_normals};
 use super::linalg::BlockSparse;
 use super::model::ClothModel;
 use super::newton::{self, NewtonSettings};
@@ -184,6 +184,7 @@ impl ClothSimulator {
                 margin: self.config.collision_margin,
             },
             contacts,
+            face_contacts: Vec::new(),
             friction: vec![None; n],
             free: self.free.clone(),
         }
@@ -300,6 +301,10 @@ impl ClothSimulator {
                 };
                 let (ys, ye) = (lerp(t0), lerp(t1));
                 self.find_contacts(&mut problem, &x0, b.faces, &ys, &ye);
+                if self.config.body_vertex_contacts {
+                    problem.face_contacts =
+                        self.find_face_contacts(&x0, b.faces, &ys, &ye);
+                }
                 report.contacts = problem.contacts.iter().filter(|c| c.is_some()).count();
             }
             let mut x = target;
@@ -339,6 +344,67 @@ impl ClothSimulator {
         self.hessian = hessian;
         self.velocity = step_v.iter().map(|v| *v * substeps as f64).collect();
         report
+    }
+
+    /// Body-vertex → cloth-face contacts of one step: each body vertex `y_j` (at the step's end)
+    /// within `contact_radius` of the cloth at the step's start `x0` is paired with its closest
+    /// cloth face (barycentrics fixed). The side it must stay on is the side it is on at the
+    /// step's start, `sign((y_j(t) − x_b(t))·n_f)`, unless that contradicts the body's outward
+    /// vertex normal `n_b` (the face clearly faces along or against it, |n_f·n_b| > ½, and the
+    /// body vertex is on the side the outward normal points to): then the start state is
+    /// already penetrating and the side is `−sign(n_f·n_b)`, i.e. the cloth goes back outside.
+    /// Body vertices beside the cloth rather than over or under it (offset from the closest
+    /// point more than ε off the face normal: past a hem or an opening) get no contact, so
+    /// the penalty does not push a boundary edge sideways.
+    fn find_face_contacts(
+        &self,
+        x0: &[DVec3],
+        body_faces: &[[usize; 3]],
+        body_start: &[DVec3],
+        body_end: &[DVec3],
+    ) -> Vec<FaceContact> {
+        let faces = &self.model.faces;
+        let Ok(cloth) = BodySurface::new(x0, faces) else {
+            return Vec::new();
+        };
+        let body_normals = vertex_normals(body_start, body_faces);
+        let radius = self.config.contact_radius;
+        let margin = self.config.collision_margin;
+        let mut out = Vec::new();
+        for j in 0..body_end.len() {
+            let Some(sp) = cloth.closest(body_end[j], radius) else {
+                continue;
+            };
+            let n_f = face_normal(x0, faces[sp.face]);
+            if n_f == DVec3::ZERO {
+                continue;
+            }
+            let f = faces[sp.face];
+            let b = sp.barycentric;
+            let x_b = x0[f[0]] * b[0] + x0[f[1]] * b[1] + x0[f[2]] * b[2];
+            if !projects_into_face(body_end[j] - x_b, n_f, margin) {
+                continue;
+            }
+            let start_side = if (body_start[j] - x_b).dot(n_f) >= 0.0 {
+                1.0
+            } else {
+                -1.0
+            };
+            let along = n_f.dot(body_normals[j]);
+            // The body should lie on the side its outward normal points away from.
+            let side = if along.abs() > 0.5 && start_side * along > 0.0 {
+                -along.signum()
+            } else {
+                start_side
+            };
+            out.push(FaceContact {
+                face: sp.face,
+                body_point: body_end[j],
+                barycentric: b,
+                normal: n_f * side,
+            });
+        }
+        out
     }
 
     /// Contacts (closest body point at the step's end) and lagged friction anchors.
@@ -388,3 +454,4 @@ impl ClothSimulator {
         }
     }
 }
+
