@@ -132,7 +132,10 @@ fn face_penalty_gradient_and_hessian_match_finite_differences() {
                 let gp = PENALTY.face_gradient(&xp, &c);
                 let gm = PENALTY.face_gradient(&xm, &c);
                 let core = PENALTY.face_hessian_core(&x, &c);
-                let hscale = core.to_cols_array().iter().fold(0.0f64, |s, q| s.max(q.abs()));
+                let hscale = core
+                    .to_cols_array()
+                    .iter()
+                    .fold(0.0f64, |s, q| s.max(q.abs()));
                 for k in 0..3 {
                     let fd_col = (gp[k] - gm[k]) / (2.0 * h);
                     let an = core.col(a) * (b[k] * b[v]);
@@ -238,7 +241,11 @@ fn face_contacts_assemble_into_the_step_potential() {
         let xp: Vec<DVec3> = x.iter().zip(&dir).map(|(p, d)| *p + *d * h).collect();
         let xm: Vec<DVec3> = x.iter().zip(&dir).map(|(p, d)| *p - *d * h).collect();
         let (gp, gm) = (grad_diff(&xp), grad_diff(&xm));
-        let fd: Vec<DVec3> = gp.iter().zip(&gm).map(|(p, q)| (*p - *q) / (2.0 * h)).collect();
+        let fd: Vec<DVec3> = gp
+            .iter()
+            .zip(&gm)
+            .map(|(p, q)| (*p - *q) / (2.0 * h))
+            .collect();
         let an: Vec<DVec3> = a.iter().zip(&b).map(|(p, q)| *p - *q).collect();
         let scale = fd.iter().map(|v| v.length()).fold(0.0, f64::max);
         assert!(scale > 0.0);
@@ -327,6 +334,7 @@ fn a_body_spike_stays_below_the_sheet_and_goes_through_without_the_term() {
         -0.5 * eps
     );
     let without = spike_through_sheet(false);
+    eprintln!("apex height above the sheet: {with:e} m with, {without:e} m without");
     assert!(
         without > 0.01,
         "negative control: without body-vertex contacts the apex should cut through, \

@@ -451,10 +451,11 @@ impl EvalReport {
     /// A text table: one row per frame and a final row of means (J, J/m, fraction).
     pub fn table(&self) -> String {
         let mut s = format!("{:>6}", "frame");
-        for name in TERM_NAMES
-            .iter()
-            .copied()
-            .chain(["total", "grad_norm", "penetration", "body_pen"])
+        for name in
+            TERM_NAMES
+                .iter()
+                .copied()
+                .chain(["total", "grad_norm", "penetration", "body_pen"])
         {
             s += &format!(" {name:>12}");
         }

@@ -104,7 +104,10 @@ impl StepProblem<'_> {
         let faces = &self.model.faces;
         self.face_contacts
             .iter()
-            .map(|c| self.penalty.face_energy(&Self::corners3(x, &faces[c.face]), c))
+            .map(|c| {
+                self.penalty
+                    .face_energy(&Self::corners3(x, &faces[c.face]), c)
+            })
             .sum()
     }
 

@@ -13,7 +13,9 @@
 
 use super::closest::{BodySurface, face_normal};
 use super::config::SolverConfig;
-use super::contact::{Contact, FaceContact, FrictionAnchor, Penalty, projects_into_face, vertex_normals};
+use super::contact::{
+    Contact, FaceContact, FrictionAnchor, Penalty, projects_into_face, vertex_normals,
+};
 use super::linalg::BlockSparse;
 use super::model::ClothModel;
 use super::newton::{self, NewtonSettings};
@@ -302,8 +304,7 @@ impl ClothSimulator {
                 let (ys, ye) = (lerp(t0), lerp(t1));
                 self.find_contacts(&mut problem, &x0, b.faces, &ys, &ye);
                 if self.config.body_vertex_contacts {
-                    problem.face_contacts =
-                        self.find_face_contacts(&x0, b.faces, &ys, &ye);
+                    problem.face_contacts = self.find_face_contacts(&x0, b.faces, &ys, &ye);
                 }
                 report.contacts = problem.contacts.iter().filter(|c| c.is_some()).count();
             }
@@ -454,4 +455,3 @@ impl ClothSimulator {
         }
     }
 }
-
