@@ -361,3 +361,94 @@ fn the_switch_is_on_by_default_and_read_from_toml() {
         "{bad}"
     );
 }
+
+mod metric {
+    use super::{cone, sheet};
+    use glam::DVec3;
+    use pica::cloth::eval::{BodySequence, EvalConfig, EvalSequence, evaluate};
+    use pica::cloth::solver::contact::body_vertex_penetration_fraction;
+
+    /// A static sheet and a cone whose apex rises through one of its faces: HOOD's vertex
+    /// fraction sees nothing (no cloth vertex is near the cone), the face-based fraction counts
+    /// the apex once it is above the sheet.
+    #[test]
+    fn face_metric_sees_a_spike_through_a_face_that_the_vertex_metric_misses() {
+        let n = 8;
+        let h = 0.3 / n as f64;
+        let (rest, faces) = sheet(n, 0.3);
+        let apex = DVec3::new((3.0 + 2.0 / 3.0) * h, 0.0, (3.0 + 1.0 / 3.0) * h);
+        let heights = [-0.01, -0.005, -0.003, 0.004, 0.02];
+        let (_, body_faces) = cone(apex, 0.01, 0.1, 12);
+        let seq = EvalSequence {
+            rest: rest.clone(),
+            cloth_faces: faces.iter().map(|f| f.map(|v| v as u32)).collect(),
+            cloth: vec![rest.clone(); heights.len()],
+            body: Some(BodySequence {
+                frames: heights
+                    .iter()
+                    .map(|&y| cone(apex + DVec3::Y * y, 0.01, 0.1, 12).0)
+                    .collect(),
+                faces: body_faces.iter().map(|f| f.map(|v| v as u32)).collect(),
+            }),
+            material: None,
+            pinned: vec![],
+        };
+        let report = evaluate(&seq, &EvalConfig::default(), |_| {}).unwrap();
+        let face: Vec<f64> = report
+            .frames
+            .iter()
+            .map(|f| f.body_vertex_penetration_fraction)
+            .collect();
+        // Frames t = 2, 3, 4 (apex 3 mm below, 4 mm above, 2 cm above); only the apex counts.
+        assert_eq!(face, vec![0.0, 1.0, 1.0]);
+        assert!(report.frames.iter().all(|f| f.penetration_fraction == 0.0));
+        assert!((report.mean.body_vertex_penetration_fraction - 2.0 / 3.0).abs() < 1e-12);
+        let table = report.table();
+        assert!(
+            table.contains("body_pen") && table.contains("penetration"),
+            "{table}"
+        );
+        let dir = std::env::temp_dir().join(format!("pica-cc-metric-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("eval.json");
+        report.write_json(&path).unwrap();
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(json["frames"][1]["body_vertex_penetration_fraction"], 1.0);
+        assert_eq!(json["frames"][1]["penetration_fraction"], 0.0);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn body_vertices_beside_the_cloth_or_far_away_are_not_counted() {
+        let (rest, faces) = sheet(4, 0.2);
+        // Apex just above the sheet level but 2 cm outside its edge: beside, not over it.
+        let (beside, bf) = cone(DVec3::new(-0.02, 1e-3, 0.1), 0.01, 0.1, 8);
+        assert_eq!(
+            body_vertex_penetration_fraction(&rest, &faces, &beside, &bf, 0.05, 1e-3).unwrap(),
+            (0.0, 0)
+        );
+        // Apex 10 cm above the middle: outside the search radius.
+        let (far, bf) = cone(DVec3::new(0.1, 0.1, 0.1), 0.01, 0.02, 8);
+        assert_eq!(
+            body_vertex_penetration_fraction(&rest, &faces, &far, &bf, 0.05, 1e-3).unwrap(),
+            (0.0, 0)
+        );
+        // Apex 1 cm below the middle: counted, on the right side.
+        let (below, bf) = cone(DVec3::new(0.11, -0.01, 0.09), 0.01, 0.1, 8);
+        assert_eq!(
+            body_vertex_penetration_fraction(&rest, &faces, &below, &bf, 0.05, 1e-3).unwrap(),
+            (0.0, 1)
+        );
+        // Flipping the cloth's winding does not change the answer (the side comes from the
+        // body normal, not the cloth's orientation).
+        let flipped: Vec<[usize; 3]> = faces.iter().map(|f| [f[0], f[2], f[1]]).collect();
+        let (above, bf) = cone(DVec3::new(0.11, 0.005, 0.09), 0.01, 0.1, 8);
+        for fs in [&faces, &flipped] {
+            assert_eq!(
+                body_vertex_penetration_fraction(&rest, fs, &above, &bf, 0.05, 1e-3).unwrap(),
+                (1.0, 1)
+            );
+        }
+    }
+}

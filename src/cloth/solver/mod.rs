@@ -17,6 +17,10 @@
 //!   term (exact in tension); the nearest-PSD eigen projection is available (`projection`).
 //! - Collision: closest point on the body surface (not the nearest face centroid), its face
 //!   normal, matched from the start-of-step cloth positions against the end-of-step body.
+//!   A second term (`body_vertex_contacts`, on by default) keeps each body vertex near the cloth
+//!   on the side of its closest cloth face it started the step on (the same cubic penalty with
+//!   barycentrics and a lagged face normal, [`contact::FaceContact`]): without it, sharp body
+//!   features (hips, knees) cut through cloth faces between cloth vertices.
 //! - Friction: IPC-style lagged smooth friction with the normal force of the previous step's
 //!   penalty and the body point's actual slip (HOOD's quirks are not reproduced, see
 //!   [`contact`]).

@@ -2,7 +2,9 @@
 //!
 //! Each frame (Δt = 1/fps) is split into `n` implicit-Euler steps; the body and pinned targets
 //! move linearly within the frame. Per step: the contacts are found from the start-of-step cloth
-//! positions against the end-of-step body (closest point on the body surface), the lagged
+//! positions against the end-of-step body (closest point on the body surface), the body-vertex
+//! face contacts from the end-of-step body vertices against the start-of-step cloth (closest
+//! cloth face, side from the start of the step), the lagged
 //! friction anchors from the body's motion over the step with the normal force `λ` that the
 //! collision penalty exerted at the end of the previous step (IPC's lagging), then [`newton::minimise`] solves the
 //! step from the inertial prediction. If a step fails to converge the whole frame is redone with
@@ -52,6 +54,8 @@ pub struct FrameReport {
     pub contacts: usize,
     /// Of those, vertices inside the collision margin (penalty active) at the end of the frame.
     pub active_contacts: usize,
+    /// Body vertices held on their side of a cloth face in the last step.
+    pub body_vertex_contacts: usize,
     pub seconds: f64,
 }
 
@@ -284,6 +288,7 @@ impl ClothSimulator {
             terms: EnergyTerms::default(),
             contacts: 0,
             active_contacts: 0,
+            body_vertex_contacts: 0,
             seconds: 0.0,
         };
         let mut hessian = std::mem::replace(&mut self.hessian, BlockSparse::with_pattern(0, []));
@@ -305,6 +310,7 @@ impl ClothSimulator {
                 self.find_contacts(&mut problem, &x0, b.faces, &ys, &ye);
                 if self.config.body_vertex_contacts {
                     problem.face_contacts = self.find_face_contacts(&x0, b.faces, &ys, &ye);
+                    report.body_vertex_contacts = problem.face_contacts.len();
                 }
                 report.contacts = problem.contacts.iter().filter(|c| c.is_some()).count();
             }
