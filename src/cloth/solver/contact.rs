@@ -236,7 +236,9 @@ impl Penalty {
 
 /// Whether the offset `r = y − q` of a point `y` from its closest point `q` on a face with unit
 /// normal `n` runs along the normal: its tangential part `|r − (r·n)n|` is at most `tolerance`.
-/// False for points beside the surface (past a boundary edge) rather than over or under it.
+/// False for points beside the surface (past a boundary edge, an opening) rather than over or
+/// under it. (A slack growing with `|r·n|` was tried: on the skirt drape it paired thigh
+/// vertices below the hem and doubled the Newton iterations.)
 #[inline]
 pub fn projects_into_face(r: DVec3, n: DVec3, tolerance: f64) -> bool {
     (r - n * r.dot(n)).length() <= tolerance

@@ -24,6 +24,7 @@ use super::newton::{self, NewtonSettings};
 use super::potential::{EnergyTerms, StepProblem};
 use crate::{Error, Result};
 use glam::DVec3;
+use rayon::prelude::*;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -377,41 +378,50 @@ impl ClothSimulator {
         let body_normals = vertex_normals(body_start, body_faces);
         let radius = self.config.contact_radius;
         let margin = self.config.collision_margin;
-        let mut out = Vec::new();
-        for j in 0..body_end.len() {
-            let Some(sp) = cloth.closest(body_end[j], radius) else {
-                continue;
-            };
-            let n_f = face_normal(x0, faces[sp.face]);
-            if n_f == DVec3::ZERO {
-                continue;
-            }
-            let f = faces[sp.face];
-            let b = sp.barycentric;
-            let x_b = x0[f[0]] * b[0] + x0[f[1]] * b[1] + x0[f[2]] * b[2];
-            if !projects_into_face(body_end[j] - x_b, n_f, margin) {
-                continue;
-            }
-            let start_side = if (body_start[j] - x_b).dot(n_f) >= 0.0 {
-                1.0
-            } else {
-                -1.0
-            };
-            let along = n_f.dot(body_normals[j]);
-            // The body should lie on the side its outward normal points away from.
-            let side = if along.abs() > 0.5 && start_side * along > 0.0 {
-                -along.signum()
-            } else {
-                start_side
-            };
-            out.push(FaceContact {
-                face: sp.face,
-                body_point: body_end[j],
-                barycentric: b,
-                normal: n_f * side,
-            });
-        }
-        out
+        // Only body vertices in the cloth's bounding box grown by the radius can be near it.
+        let (lo, hi) = x0.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let (lo, hi) = (lo - DVec3::splat(radius), hi + DVec3::splat(radius));
+        (0..body_end.len())
+            .into_par_iter()
+            .filter_map(|j| {
+                let y = body_end[j];
+                if y.cmplt(lo).any() || y.cmpgt(hi).any() {
+                    return None;
+                }
+                let sp = cloth.closest(y, radius)?;
+                let f = faces[sp.face];
+                let n_f = face_normal(x0, f);
+                if n_f == DVec3::ZERO {
+                    return None;
+                }
+                let b = sp.barycentric;
+                let x_b = x0[f[0]] * b[0] + x0[f[1]] * b[1] + x0[f[2]] * b[2];
+                if !projects_into_face(y - x_b, n_f, margin) {
+                    return None;
+                }
+                let start_side = if (body_start[j] - x_b).dot(n_f) >= 0.0 {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let along = n_f.dot(body_normals[j]);
+                // The body should lie on the side its outward normal points away from.
+                let side = if along.abs() > 0.5 && start_side * along > 0.0 {
+                    -along.signum()
+                } else {
+                    start_side
+                };
+                Some(FaceContact {
+                    face: sp.face,
+                    body_point: y,
+                    barycentric: b,
+                    normal: n_f * side,
+                })
+            })
+            .collect()
     }
 
     /// Contacts (closest body point at the step's end) and lagged friction anchors.
