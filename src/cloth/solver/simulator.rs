@@ -2,7 +2,9 @@
 //!
 //! Each frame (Δt = 1/fps) is split into `n` implicit-Euler steps; the body and pinned targets
 //! move linearly within the frame. Per step: the contacts are found from the start-of-step cloth
-//! positions against the end-of-step body (closest point on the body surface), the lagged
+//! positions against the end-of-step body (closest point on the body surface), the body-vertex
+//! face contacts from the end-of-step body vertices against the start-of-step cloth (closest
+//! cloth face, side from the start of the step), the lagged
 //! friction anchors from the body's motion over the step with the normal force `λ` that the
 //! collision penalty exerted at the end of the previous step (IPC's lagging), then [`newton::minimise`] solves the
 //! step from the inertial prediction. If a step fails to converge the whole frame is redone with
@@ -11,15 +13,18 @@
 // Index loops mirror the element equations (vertex v, axis a, column k).
 #![allow(clippy::needless_range_loop)]
 
-use super::closest::BodySurface;
+use super::closest::{BodySurface, face_normal};
 use super::config::SolverConfig;
-use super::contact::{Contact, FrictionAnchor, Penalty};
+use super::contact::{
+    Contact, FaceContact, FrictionAnchor, Penalty, projects_into_face, vertex_normals,
+};
 use super::linalg::BlockSparse;
 use super::model::ClothModel;
 use super::newton::{self, NewtonSettings};
 use super::potential::{EnergyTerms, StepProblem};
 use crate::{Error, Result};
 use glam::DVec3;
+use rayon::prelude::*;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -50,6 +55,8 @@ pub struct FrameReport {
     pub contacts: usize,
     /// Of those, vertices inside the collision margin (penalty active) at the end of the frame.
     pub active_contacts: usize,
+    /// Body vertices held on their side of a cloth face in the last step.
+    pub body_vertex_contacts: usize,
     pub seconds: f64,
 }
 
@@ -184,6 +191,7 @@ impl ClothSimulator {
                 margin: self.config.collision_margin,
             },
             contacts,
+            face_contacts: Vec::new(),
             friction: vec![None; n],
             free: self.free.clone(),
         }
@@ -281,6 +289,7 @@ impl ClothSimulator {
             terms: EnergyTerms::default(),
             contacts: 0,
             active_contacts: 0,
+            body_vertex_contacts: 0,
             seconds: 0.0,
         };
         let mut hessian = std::mem::replace(&mut self.hessian, BlockSparse::with_pattern(0, []));
@@ -300,6 +309,10 @@ impl ClothSimulator {
                 };
                 let (ys, ye) = (lerp(t0), lerp(t1));
                 self.find_contacts(&mut problem, &x0, b.faces, &ys, &ye);
+                if self.config.body_vertex_contacts {
+                    problem.face_contacts = self.find_face_contacts(&x0, b.faces, &ys, &ye);
+                    report.body_vertex_contacts = problem.face_contacts.len();
+                }
                 report.contacts = problem.contacts.iter().filter(|c| c.is_some()).count();
             }
             let mut x = target;
@@ -339,6 +352,76 @@ impl ClothSimulator {
         self.hessian = hessian;
         self.velocity = step_v.iter().map(|v| *v * substeps as f64).collect();
         report
+    }
+
+    /// Body-vertex → cloth-face contacts of one step: each body vertex `y_j` (at the step's end)
+    /// within `contact_radius` of the cloth at the step's start `x0` is paired with its closest
+    /// cloth face (barycentrics fixed). The side it must stay on is the side it is on at the
+    /// step's start, `sign((y_j(t) − x_b(t))·n_f)`, unless that contradicts the body's outward
+    /// vertex normal `n_b` (the face clearly faces along or against it, |n_f·n_b| > ½, and the
+    /// body vertex is on the side the outward normal points to): then the start state is
+    /// already penetrating and the side is `−sign(n_f·n_b)`, i.e. the cloth goes back outside.
+    /// Body vertices beside the cloth rather than over or under it (offset from the closest
+    /// point more than ε off the face normal: past a hem or an opening) get no contact, so
+    /// the penalty does not push a boundary edge sideways.
+    fn find_face_contacts(
+        &self,
+        x0: &[DVec3],
+        body_faces: &[[usize; 3]],
+        body_start: &[DVec3],
+        body_end: &[DVec3],
+    ) -> Vec<FaceContact> {
+        let faces = &self.model.faces;
+        let Ok(cloth) = BodySurface::new(x0, faces) else {
+            return Vec::new();
+        };
+        let body_normals = vertex_normals(body_start, body_faces);
+        let radius = self.config.contact_radius;
+        let margin = self.config.collision_margin;
+        // Only body vertices in the cloth's bounding box grown by the radius can be near it.
+        let (lo, hi) = x0.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let (lo, hi) = (lo - DVec3::splat(radius), hi + DVec3::splat(radius));
+        (0..body_end.len())
+            .into_par_iter()
+            .filter_map(|j| {
+                let y = body_end[j];
+                if y.cmplt(lo).any() || y.cmpgt(hi).any() {
+                    return None;
+                }
+                let sp = cloth.closest(y, radius)?;
+                let f = faces[sp.face];
+                let n_f = face_normal(x0, f);
+                if n_f == DVec3::ZERO {
+                    return None;
+                }
+                let b = sp.barycentric;
+                let x_b = x0[f[0]] * b[0] + x0[f[1]] * b[1] + x0[f[2]] * b[2];
+                if !projects_into_face(y - x_b, n_f, margin) {
+                    return None;
+                }
+                let start_side = if (body_start[j] - x_b).dot(n_f) >= 0.0 {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let along = n_f.dot(body_normals[j]);
+                // The body should lie on the side its outward normal points away from.
+                let side = if along.abs() > 0.5 && start_side * along > 0.0 {
+                    -along.signum()
+                } else {
+                    start_side
+                };
+                Some(FaceContact {
+                    face: sp.face,
+                    body_point: y,
+                    barycentric: b,
+                    normal: n_f * side,
+                })
+            })
+            .collect()
     }
 
     /// Contacts (closest body point at the step's end) and lagged friction anchors.
