@@ -94,11 +94,11 @@ fn tile_pixels(t: usize, grid: TileGrid, width: u32, height: u32) -> (u32, u32, 
     )
 }
 
-/// `σ = ½(a·dx² + c·dy²) + b·dx·dy` of one record at offset `(dx, dy)`.
+/// `σ = ½(a·dx² + c·dy²) + b·dx·dy` of one record at offset `(dx, dy)`, given the row-invariant
+/// `c_dy2 = c·dy·dy` (hoisted out of the row; the rounding is that of the full expression).
 #[inline(always)]
-fn sigma_at<F: Real>(g: &[F], dx: F, dy: F) -> F {
-    F::c(0.5) * (g[isect::CONIC_A] * dx * dx + g[isect::CONIC_C] * dy * dy)
-        + g[isect::CONIC_B] * dx * dy
+fn sigma_at<F: Real>(a: F, b: F, c_dy2: F, dx: F, dy: F) -> F {
+    F::c(0.5) * (a * dx * dx + c_dy2) + b * dx * dy
 }
 
 /// Per-tile pixel-centre coordinates and tile geometry, shared by forward and backward.
@@ -176,26 +176,34 @@ impl<F: Real> Ellipse<F> {
     }
 }
 
-/// `floor(v)` clipped to `[0, n]` (v finite).
+/// `floor(v)` clipped to `[0, n]` (v finite). Written without `floor` (a libm call on the
+/// baseline x86-64 target): `floor(v) ≤ 0 ⇔ v < 1`, `floor(v) ≥ n ⇔ v ≥ n`, and in between
+/// `v > 0`, so truncation is the floor.
 #[inline(always)]
 fn clip_floor<F: Real>(v: F, n: u32) -> u32 {
-    clip(v.floor(), n)
-}
-
-/// `ceil(v) + 1` clipped to `[0, n]` (an exclusive end).
-#[inline(always)]
-fn clip_ceil<F: Real>(v: F, n: u32) -> u32 {
-    clip(v.ceil() + F::one(), n)
-}
-
-#[inline(always)]
-fn clip<F: Real>(v: F, n: u32) -> u32 {
-    if v <= F::zero() {
+    if v < F::one() {
         0
     } else if v >= F::c(n as f64) {
         n
     } else {
         v.to_u32().unwrap_or(0)
+    }
+}
+
+/// `ceil(v) + 1` clipped to `[0, n]` (an exclusive end), without `ceil`:
+/// `ceil(v) + 1 ≤ 0 ⇔ v ≤ −1`, `ceil(v) + 1 ≥ n ⇔ v > n − 2`, and in between
+/// `ceil(v) = trunc(v) + [trunc(v) < v]` (`trunc(v) = 0` on `(−1, 0]`).
+#[inline(always)]
+fn clip_ceil<F: Real>(v: F, n: u32) -> u32 {
+    if !(v > -F::one()) {
+        0 // also NaN, as `clip(NaN)` was
+    } else if v > F::c(n as f64 - 2.0) {
+        n
+    } else if v <= F::zero() {
+        1
+    } else {
+        let t = v.to_u32().unwrap_or(0);
+        t + u32::from(F::c(t as f64) < v) + 1
     }
 }
 
@@ -301,35 +309,55 @@ pub fn rasterize_forward<F: Real>(
                 let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
                 let v_k = &vals[k * ch..(k + 1) * ch];
                 let opac = g[isect::OPACITY];
+                let (mx, my) = (g[isect::MEAN_X], g[isect::MEAN_Y]);
+                let (ca, cb, cc) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
                 let (r0, r1) = frame.rows(g);
                 let ellipse = Ellipse::new(g, &frame);
+                let k_end = k as u32 + 1;
                 for y in r0..r1 {
-                    let dy = g[isect::MEAN_Y] - frame.py[y as usize];
+                    let dy = my - frame.py[y as usize];
                     let (c0, c1) = frame.columns(&ellipse, dy);
-                    for x in c0..c1 {
-                        let local = (y * TILE_SIZE + x) as usize;
-                        if done[local] {
+                    if c0 >= c1 {
+                        continue;
+                    }
+                    // Row-invariant part of σ (see `sigma_at`).
+                    let cdd = cc * dy * dy;
+                    let row = (y * TILE_SIZE) as usize;
+                    let (c0, c1) = (c0 as usize, c1 as usize);
+                    let done_row = &mut done[row + c0..row + c1];
+                    let t_row = &mut final_t[row + c0..row + c1];
+                    let ends_row = &mut ends[row + c0..row + c1];
+                    let px_row = &frame.px[c0..c1];
+                    let colour_row = &mut colour[(row + c0) * ch..(row + c1) * ch];
+                    for (i, (((d, tr), e), &px)) in done_row
+                        .iter_mut()
+                        .zip(t_row.iter_mut())
+                        .zip(ends_row.iter_mut())
+                        .zip(px_row)
+                        .enumerate()
+                    {
+                        if *d {
                             continue;
                         }
-                        let dx = g[isect::MEAN_X] - frame.px[x as usize];
-                        let sigma = sigma_at(g, dx, dy);
+                        let dx = mx - px;
+                        let sigma = sigma_at(ca, cb, cdd, dx, dy);
                         let alpha = (opac * (-sigma).exp()).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
                             continue;
                         }
-                        let t_cur = final_t[local];
+                        let t_cur = *tr;
                         let next_t = t_cur * (F::one() - alpha);
                         if next_t <= t_min {
-                            done[local] = true;
+                            *d = true;
                             active -= 1;
                             continue;
                         }
                         let vis = alpha * t_cur;
-                        for (a, v) in colour[local * ch..(local + 1) * ch].iter_mut().zip(v_k) {
+                        for (a, v) in colour_row[i * ch..(i + 1) * ch].iter_mut().zip(v_k) {
                             *a += *v * vis;
                         }
-                        final_t[local] = next_t;
-                        ends[local] = k as u32 + 1;
+                        *tr = next_t;
+                        *e = k_end;
                     }
                 }
             }
@@ -453,18 +481,29 @@ pub fn rasterize_backward<F: Real>(
                 let opac = g[isect::OPACITY];
                 let (a, b, c) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
                 let out = &mut tile_grads[k * lanes..(k + 1) * lanes];
+                let (mx, my) = (g[isect::MEAN_X], g[isect::MEAN_Y]);
                 let (r0, r1) = frame.rows(g);
                 let ellipse = Ellipse::new(g, &frame);
+                let k32 = k as u32;
+                // The record's geometry gradients, summed in registers in the same pixel order
+                // as before, written once.
+                let mut acc = [F::zero(); isect::GRAD_LANES];
+                let (v_values, _) = out[isect::GRAD_LANES..].split_at_mut(ch);
                 for y in r0..r1 {
-                    let dy = g[isect::MEAN_Y] - frame.py[y as usize];
+                    let dy = my - frame.py[y as usize];
                     let (c0, c1) = frame.columns(&ellipse, dy);
-                    for x in c0..c1 {
-                        let local = (y * TILE_SIZE + x) as usize;
-                        if k as u32 >= ends[local] {
+                    if c0 >= c1 {
+                        continue;
+                    }
+                    let cdd = c * dy * dy;
+                    let row = (y * TILE_SIZE) as usize;
+                    for x in c0 as usize..c1 as usize {
+                        let local = row + x;
+                        if k32 >= ends[local] {
                             continue;
                         }
-                        let dx = g[isect::MEAN_X] - frame.px[x as usize];
-                        let sigma = sigma_at(g, dx, dy);
+                        let dx = mx - frame.px[x];
+                        let sigma = sigma_at(a, b, cdd, dx, dy);
                         let vis = (-sigma).exp();
                         let alpha = (opac * vis).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
@@ -478,24 +517,30 @@ pub fn rasterize_backward<F: Real>(
                         let fac = alpha * t_k;
                         let buf = &mut buffer[local * ch..(local + 1) * ch];
                         let mut v_alpha = F::zero();
-                        for j in 0..ch {
-                            out[isect::GRAD_LANES + j] += fac * v_pix[j];
-                            v_alpha += (v_k[j] * t_k - buf[j] * ra) * v_pix[j];
-                            buf[j] += v_k[j] * fac;
+                        for (((o, &vp), &vk), bj) in v_values
+                            .iter_mut()
+                            .zip(&v_pix[..ch])
+                            .zip(v_k)
+                            .zip(buf.iter_mut())
+                        {
+                            *o += fac * vp;
+                            v_alpha += (vk * t_k - *bj * ra) * vp;
+                            *bj += vk * fac;
                         }
                         v_alpha += tf * ra * v_pix[ch];
                         v_alpha -= tf * ra * bg_dot[local];
                         if opac * vis <= max_alpha {
                             let v_sigma = -opac * vis * v_alpha;
-                            out[isect::CONIC_A] += half * v_sigma * dx * dx;
-                            out[isect::CONIC_B] += v_sigma * dx * dy;
-                            out[isect::CONIC_C] += half * v_sigma * dy * dy;
-                            out[isect::MEAN_X] += v_sigma * (a * dx + b * dy);
-                            out[isect::MEAN_Y] += v_sigma * (b * dx + c * dy);
-                            out[isect::OPACITY] += vis * v_alpha;
+                            acc[isect::CONIC_A] += half * v_sigma * dx * dx;
+                            acc[isect::CONIC_B] += v_sigma * dx * dy;
+                            acc[isect::CONIC_C] += half * v_sigma * dy * dy;
+                            acc[isect::MEAN_X] += v_sigma * (a * dx + b * dy);
+                            acc[isect::MEAN_Y] += v_sigma * (b * dx + c * dy);
+                            acc[isect::OPACITY] += vis * v_alpha;
                         }
                     }
                 }
+                out[..isect::GRAD_LANES].copy_from_slice(&acc);
             }
             v_bg
         })
