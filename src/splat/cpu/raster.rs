@@ -195,8 +195,8 @@ fn clip_floor<F: Real>(v: F, n: u32) -> u32 {
 /// `ceil(v) = trunc(v) + [trunc(v) < v]` (`trunc(v) = 0` on `(−1, 0]`).
 #[inline(always)]
 fn clip_ceil<F: Real>(v: F, n: u32) -> u32 {
-    if !(v > -F::one()) {
-        0 // also NaN, as `clip(NaN)` was
+    if v.is_nan() || v <= -F::one() {
+        0 // NaN too, as `clip(NaN)` gave
     } else if v > F::c(n as f64 - 2.0) {
         n
     } else if v <= F::zero() {
@@ -311,6 +311,7 @@ pub fn rasterize_forward<F: Real>(
                 let opac = g[isect::OPACITY];
                 let (mx, my) = (g[isect::MEAN_X], g[isect::MEAN_Y]);
                 let (ca, cb, cc) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
+                let smax = g[isect::SIGMA_MAX];
                 let (r0, r1) = frame.rows(g);
                 let ellipse = Ellipse::new(g, &frame);
                 let k_end = k as u32 + 1;
@@ -341,6 +342,9 @@ pub fn rasterize_forward<F: Real>(
                         }
                         let dx = mx - px;
                         let sigma = sigma_at(ca, cb, cdd, dx, dy);
+                        if sigma > smax {
+                            continue; // α < ALPHA_THRESHOLD for sure (`isect::SIGMA_MAX`)
+                        }
                         let alpha = (opac * (-sigma).exp()).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
                             continue;
@@ -485,6 +489,7 @@ pub fn rasterize_backward<F: Real>(
                 let (r0, r1) = frame.rows(g);
                 let ellipse = Ellipse::new(g, &frame);
                 let k32 = k as u32;
+                let smax = g[isect::SIGMA_MAX];
                 // The record's geometry gradients, summed in registers in the same pixel order
                 // as before, written once.
                 let mut acc = [F::zero(); isect::GRAD_LANES];
@@ -504,6 +509,9 @@ pub fn rasterize_backward<F: Real>(
                         }
                         let dx = mx - frame.px[x];
                         let sigma = sigma_at(a, b, cdd, dx, dy);
+                        if sigma > smax {
+                            continue; // α < ALPHA_THRESHOLD for sure (`isect::SIGMA_MAX`)
+                        }
                         let vis = (-sigma).exp();
                         let alpha = (opac * vis).min(max_alpha);
                         if sigma < F::zero() || alpha < alpha_min {
