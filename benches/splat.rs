@@ -24,6 +24,22 @@
 //!
 //! Stages for 20k at 256×192 (CPU ms): project 2, tile bins + sort 2, pack 2, rasterize
 //! forward 28, rasterize backward 44.
+//!
+//! Before/after the raster loop work of branch `splat-speed` (hoisted per-record constants,
+//! per-row slices, register accumulation in the backward, floor/ceil without libm calls, a
+//! per-pixel `σ > σmax` skip before `exp`; bit-identical output), same command, back to back,
+//! 2026-12-13, `--profile dev`, 7 reps, load average ≈ 6 (wall ≈ CPU: about one core free), ms
+//! wall / CPU:
+//!
+//! | N | image | CPU-path fwd old → new | CPU-path fwd+bwd old → new | op fwd+bwd old → new |
+//! |---|---|---|---|---|
+//! | 2k | 256×192 | 8.4 / 4.3 → 5.3 / 4.3 | 14.4 / 14.3 → 13.1 / 11.4 | 17.0 / 17.1 → 14.6 / 12.9 |
+//! | 20k | 256×192 | 46.0 / 40.0 → 30.2 / 28.6 | 100.0 / 98.6 → 78.0 / 72.9 | 101.0 / 94.3 → 87.5 / 81.4 |
+//! | 2k | 512×512 | 19.5 / 18.6 → 17.5 / 17.1 | 45.1 / 52.9 → 44.1 / 44.3 | 92.8 / 87.1 → 70.5 / 70.0 |
+//! | 20k | 512×512 | 187 / 176 → 143 / 133 | 429 / 414 → 384 / 374 | 470 / 440 → 405 / 403 |
+//!
+//! Stages for 20k at 256×192 in that run (wall / CPU ms), old → new: rasterize forward
+//! 38.3 / 37.1 → 33.6 / 32.9, rasterize backward 54.5 / 52.9 → 46.2 / 47.1.
 #![allow(deprecated)] // Device::ndarray
 
 use burn::tensor::{Device, Tensor, TensorData};
