@@ -541,11 +541,17 @@ pub fn rasterize_forward(
     let t_min = params[params::TRANSMITTANCE_THRESHOLD];
     let c_count = channels as usize;
     let depth_lanes = comptime!(if with_depth { 1usize } else { 0usize });
-    let stride = c_count + depth_lanes + 1;
+    // Output layout (pica::splat::cpu::OutputLayout): features interleaved [H·W, C], then the
+    // depth plane [H·W] if enabled, then the alpha plane [H·W].
+    let npix = (width * height) as usize;
+    let alpha_plane = npix * (c_count + depth_lanes);
     let pix = (py * width + px) as usize;
     if inside {
-        for c in 0..c_count + depth_lanes {
-            rendered[pix * stride + c] = 0.0f32;
+        for c in 0..c_count {
+            rendered[pix * c_count + c] = 0.0f32;
+        }
+        if with_depth {
+            rendered[npix * c_count + pix] = 0.0f32;
         }
     }
     let pxf = f32::cast_from(px) + 0.5f32;
@@ -599,10 +605,10 @@ pub fn rasterize_forward(
                     let vis = alpha * t;
                     let g = sm_gid[k] as usize;
                     for c in 0..c_count {
-                        rendered[pix * stride + c] += features[g * c_count + c] * vis;
+                        rendered[pix * c_count + c] += features[g * c_count + c] * vis;
                     }
                     if with_depth {
-                        rendered[pix * stride + c_count] += sm_geom[o + 6] * vis;
+                        rendered[npix * c_count + pix] += sm_geom[o + 6] * vis;
                     }
                     t = next_t;
                     last = (base - start + k + 1) as u32;
@@ -617,9 +623,9 @@ pub fn rasterize_forward(
 
     if inside {
         for c in 0..c_count {
-            rendered[pix * stride + c] += t * background[c];
+            rendered[pix * c_count + c] += t * background[c];
         }
-        rendered[pix * stride + stride - 1] = 1.0f32 - t;
+        rendered[alpha_plane + pix] = 1.0f32 - t;
         final_t[pix] = t;
         pixel_ends[pix] = last;
     }
@@ -678,7 +684,8 @@ pub fn rasterize_backward(
     let c_count = channels as usize;
     let depth_lanes = comptime!(if with_depth { 1usize } else { 0usize });
     let ch = c_count + depth_lanes;
-    let stride = ch + 1;
+    // Gradient of the output, in the forward's layout (features [H·W, C], depth plane, alpha plane).
+    let npix = (width * height) as usize;
     let pix = (py * width + px) as usize;
 
     let mut end_k = 0u32;
@@ -688,9 +695,9 @@ pub fn rasterize_backward(
     if inside {
         end_k = pixel_ends[pix];
         t_final = final_t[pix];
-        v_alpha_pix = v_rendered[pix * stride + ch];
+        v_alpha_pix = v_rendered[npix * ch + pix];
         for c in 0..c_count {
-            bg_dot += background[c] * v_rendered[pix * stride + c];
+            bg_dot += background[c] * v_rendered[pix * c_count + c];
         }
         for c in 0..ch {
             scratch[pix * ch + c] = 0.0f32;
@@ -747,7 +754,7 @@ pub fn rasterize_backward(
                         let g = sm_gid[local] as usize;
                         let mut v_alpha = 0.0f32;
                         for c in 0..c_count {
-                            let v_c = v_rendered[pix * stride + c];
+                            let v_c = v_rendered[pix * c_count + c];
                             let val = features[g * c_count + c];
                             v_features[g * c_count + c].fetch_add(fac * v_c);
                             let s = pix * ch + c;
@@ -755,7 +762,7 @@ pub fn rasterize_backward(
                             scratch[s] += val * fac;
                         }
                         if with_depth {
-                            let v_c = v_rendered[pix * stride + c_count];
+                            let v_c = v_rendered[npix * c_count + pix];
                             let val = sm_geom[o + 6];
                             v_geom[g * vgrad::LANES + vgrad::DEPTH].fetch_add(fac * v_c);
                             let s = pix * ch + c_count;
@@ -781,7 +788,8 @@ pub fn rasterize_backward(
     }
 }
 
-/// `∂L/∂bg_c = Σ_pixels T_final·v_c`: one cube of 256 units per channel `c` (`CUBE_POS_X`),
+/// `∂L/∂bg_c = Σ_pixels T_final·v_c` (`v` interleaved `[H·W, stride]`, stride = the feature
+/// count C): one cube of 256 units per channel `c` (`CUBE_POS_X`),
 /// strided partial sums, then a shared-memory tree (fixed order: deterministic).
 #[cube(launch)]
 pub fn background_grad(

@@ -327,7 +327,8 @@ impl SplatBackend for CubeBackend {
         // Stage 3: rasterize.
         let stride = options.raster_channels(c) + 1;
         let (wu, hu) = (w as usize, h as usize);
-        let rendered = alloc.empty(&[hu, wu, stride], DType::F32);
+        // Flat, in `cpu::OutputLayout` (what `splat::render` slices).
+        let rendered = alloc.empty(&[hu * wu * stride], DType::F32);
         let final_t = alloc.empty(&[hu, wu], DType::F32);
         let pixel_ends = alloc.empty(&[hu, wu], DType::I32);
         kernels::rasterize_forward::launch(
@@ -391,7 +392,6 @@ impl SplatBackend for CubeBackend {
         let n = opacities.shape().num_elements();
         let c = background.shape().num_elements();
         let ch = options.raster_channels(c);
-        let stride = ch + 1;
         let (w, h) = (camera.width, camera.height);
         let (wu, hu) = (w as usize, h as usize);
         let grid = TileGrid::new(w, h);
@@ -437,7 +437,8 @@ impl SplatBackend for CubeBackend {
             arg(&v_rendered),
             arg(&v_background),
             (hu * wu) as u32,
-            stride as u32,
+            // Features are interleaved [H·W, C] in the output layout.
+            c as u32,
         );
 
         let v_means = alloc.zeros(&[n, 3], DType::F32);
