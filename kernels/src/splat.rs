@@ -95,6 +95,63 @@ fn quad2(a0: f32, a1: f32, g00: f32, g01: f32, g10: f32, g11: f32, b0: f32, b1: 
 /// `[near, far]`, `det Σ2D ≤ 0`, opacity < α threshold, off-screen box). Also writes the
 /// covered tile rectangle `[x0, x1) × [y0, y1)` (`rects[i] = (x0, x1, y0, y1)`) and its tile
 /// count.
+/// Shared by the projection forward and its backward (which recomputes instead of storing):
+/// `R(w,x,y,z)` of a unit quaternion (row-major), `M = R·diag(s)` and `Σ = M·Mᵀ`.
+#[cube]
+#[allow(clippy::too_many_arguments)]
+fn gaussian_covariance(
+    w: f32,
+    x: f32,
+    y: f32,
+    z: f32,
+    scale: &Array<f32>,
+    r: &mut Array<f32>,
+    m: &mut Array<f32>,
+    sigma: &mut Array<f32>,
+) {
+    r[0] = 1.0f32 - 2.0f32 * (y * y + z * z);
+    r[1] = 2.0f32 * (x * y - w * z);
+    r[2] = 2.0f32 * (x * z + w * y);
+    r[3] = 2.0f32 * (x * y + w * z);
+    r[4] = 1.0f32 - 2.0f32 * (x * x + z * z);
+    r[5] = 2.0f32 * (y * z - w * x);
+    r[6] = 2.0f32 * (x * z - w * y);
+    r[7] = 2.0f32 * (y * z + w * x);
+    r[8] = 1.0f32 - 2.0f32 * (x * x + y * y);
+    #[unroll]
+    for a in 0..3usize {
+        #[unroll]
+        for b in 0..3usize {
+            m[a * 3 + b] = r[a * 3 + b] * scale[b];
+        }
+    }
+    #[unroll]
+    for a in 0..3usize {
+        #[unroll]
+        for b in 0..3usize {
+            sigma[a * 3 + b] =
+                m[a * 3] * m[b * 3] + m[a * 3 + 1] * m[b * 3 + 1] + m[a * 3 + 2] * m[b * 3 + 2];
+        }
+    }
+}
+
+/// The camera rotation `W` (row-major, from the parameter buffer) and the camera-space mean
+/// `W·μ + t`.
+#[cube]
+fn camera_space_mean(params: &[f32], mean: &Array<f32>, wr: &mut Array<f32>, mc: &mut Array<f32>) {
+    #[unroll]
+    for k in 0..9usize {
+        wr[k] = params[params::ROTATION + k];
+    }
+    #[unroll]
+    for a in 0..3usize {
+        mc[a] = wr[a * 3] * mean[0]
+            + wr[a * 3 + 1] * mean[1]
+            + wr[a * 3 + 2] * mean[2]
+            + params[params::TRANSLATION + a];
+    }
+}
+
 #[cube(launch)]
 #[allow(clippy::too_many_arguments)]
 pub fn project_forward(
@@ -169,47 +226,14 @@ pub fn project_forward(
     let y = qy * inv;
     let z = qz * inv;
     let mut r = Array::<f32>::new(9usize);
-    r[0] = 1.0f32 - 2.0f32 * (y * y + z * z);
-    r[1] = 2.0f32 * (x * y - w * z);
-    r[2] = 2.0f32 * (x * z + w * y);
-    r[3] = 2.0f32 * (x * y + w * z);
-    r[4] = 1.0f32 - 2.0f32 * (x * x + z * z);
-    r[5] = 2.0f32 * (y * z - w * x);
-    r[6] = 2.0f32 * (x * z - w * y);
-    r[7] = 2.0f32 * (y * z + w * x);
-    r[8] = 1.0f32 - 2.0f32 * (x * x + y * y);
     let mut m = Array::<f32>::new(9usize);
-    #[unroll]
-    for a in 0..3usize {
-        #[unroll]
-        for b in 0..3usize {
-            m[a * 3 + b] = r[a * 3 + b] * scale[b];
-        }
-    }
     let mut sigma = Array::<f32>::new(9usize);
-    #[unroll]
-    for a in 0..3usize {
-        #[unroll]
-        for b in 0..3usize {
-            sigma[a * 3 + b] =
-                m[a * 3] * m[b * 3] + m[a * 3 + 1] * m[b * 3 + 1] + m[a * 3 + 2] * m[b * 3 + 2];
-        }
-    }
+    gaussian_covariance(w, x, y, z, &scale, &mut r, &mut m, &mut sigma);
 
     // Camera space.
     let mut wr = Array::<f32>::new(9usize);
-    #[unroll]
-    for k in 0..9usize {
-        wr[k] = params[params::ROTATION + k];
-    }
     let mut mc = Array::<f32>::new(3usize);
-    #[unroll]
-    for a in 0..3usize {
-        mc[a] = wr[a * 3] * mean[0]
-            + wr[a * 3 + 1] * mean[1]
-            + wr[a * 3 + 2] * mean[2]
-            + params[params::TRANSLATION + a];
-    }
+    camera_space_mean(params, &mean, &mut wr, &mut mc);
     let depth = mc[2];
     if !(depth >= params[params::NEAR] && depth <= params[params::FAR]) {
         terminate!();
@@ -899,45 +923,12 @@ pub fn project_backward(
     let y = qy * inv;
     let z = qz * inv;
     let mut r = Array::<f32>::new(9usize);
-    r[0] = 1.0f32 - 2.0f32 * (y * y + z * z);
-    r[1] = 2.0f32 * (x * y - w * z);
-    r[2] = 2.0f32 * (x * z + w * y);
-    r[3] = 2.0f32 * (x * y + w * z);
-    r[4] = 1.0f32 - 2.0f32 * (x * x + z * z);
-    r[5] = 2.0f32 * (y * z - w * x);
-    r[6] = 2.0f32 * (x * z - w * y);
-    r[7] = 2.0f32 * (y * z + w * x);
-    r[8] = 1.0f32 - 2.0f32 * (x * x + y * y);
     let mut m = Array::<f32>::new(9usize);
-    #[unroll]
-    for a in 0..3usize {
-        #[unroll]
-        for b in 0..3usize {
-            m[a * 3 + b] = r[a * 3 + b] * scale[b];
-        }
-    }
     let mut sigma = Array::<f32>::new(9usize);
-    #[unroll]
-    for a in 0..3usize {
-        #[unroll]
-        for b in 0..3usize {
-            sigma[a * 3 + b] =
-                m[a * 3] * m[b * 3] + m[a * 3 + 1] * m[b * 3 + 1] + m[a * 3 + 2] * m[b * 3 + 2];
-        }
-    }
+    gaussian_covariance(w, x, y, z, &scale, &mut r, &mut m, &mut sigma);
     let mut wr = Array::<f32>::new(9usize);
-    #[unroll]
-    for k in 0..9usize {
-        wr[k] = params[params::ROTATION + k];
-    }
     let mut mc = Array::<f32>::new(3usize);
-    #[unroll]
-    for a in 0..3usize {
-        mc[a] = wr[a * 3] * mean[0]
-            + wr[a * 3 + 1] * mean[1]
-            + wr[a * 3 + 2] * mean[2]
-            + params[params::TRANSLATION + a];
-    }
+    camera_space_mean(params, &mean, &mut wr, &mut mc);
     let mut ws = Array::<f32>::new(9usize);
     #[unroll]
     for a in 0..3usize {
