@@ -184,18 +184,43 @@ fn grid_1d(n: usize) -> (CubeCount, CubeDim) {
     (CubeCount::Static(cubes, 1, 1), CubeDim::new_1d(UNITS))
 }
 
+/// The op's inputs as contiguous f32 buffers (what every kernel indexes).
+struct ContiguousInputs {
+    means: CubeTensor,
+    quats: CubeTensor,
+    scales: CubeTensor,
+    opacities: CubeTensor,
+    features: CubeTensor,
+    background: CubeTensor,
+}
+
+impl From<SplatInputsPrimitive<CubeBackend>> for ContiguousInputs {
+    fn from(inputs: SplatInputsPrimitive<CubeBackend>) -> Self {
+        Self {
+            means: f32_contiguous(inputs.means),
+            quats: f32_contiguous(inputs.quats),
+            scales: f32_contiguous(inputs.scales),
+            opacities: f32_contiguous(inputs.opacities),
+            features: f32_contiguous(inputs.features),
+            background: f32_contiguous(inputs.background),
+        }
+    }
+}
+
 impl SplatBackend for CubeBackend {
     fn splat_forward(
         inputs: SplatInputsPrimitive<CubeBackend>,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatForwardPrimitive<CubeBackend> {
-        let means = f32_contiguous(inputs.means);
-        let quats = f32_contiguous(inputs.quats);
-        let scales = f32_contiguous(inputs.scales);
-        let opacities = f32_contiguous(inputs.opacities);
-        let features = f32_contiguous(inputs.features);
-        let background = f32_contiguous(inputs.background);
+        let ContiguousInputs {
+            means,
+            quats,
+            scales,
+            opacities,
+            features,
+            background,
+        } = ContiguousInputs::from(inputs);
         let alloc = Alloc::of(&means);
         let client = alloc.client.clone();
         let n = opacities.shape().num_elements();
@@ -374,12 +399,14 @@ impl SplatBackend for CubeBackend {
         camera: Camera,
         options: RenderOptions,
     ) -> SplatGradsPrimitive<CubeBackend> {
-        let means = f32_contiguous(inputs.means);
-        let quats = f32_contiguous(inputs.quats);
-        let scales = f32_contiguous(inputs.scales);
-        let opacities = f32_contiguous(inputs.opacities);
-        let features = f32_contiguous(inputs.features);
-        let background = f32_contiguous(inputs.background);
+        let ContiguousInputs {
+            means,
+            quats,
+            scales,
+            opacities,
+            features,
+            background,
+        } = ContiguousInputs::from(inputs);
         let v_rendered = f32_contiguous(v_rendered);
         let alloc = Alloc::of(&means);
         let client = alloc.client.clone();
