@@ -14,6 +14,7 @@ mod error;
 pub mod export;
 pub mod geometry;
 pub mod io;
+pub mod metrics;
 pub mod splat;
 pub mod synth;
 
