@@ -42,7 +42,10 @@ pub(crate) fn check_pair(what: &str, pred: &Tensor<3>, target: &Tensor<3>) -> Re
         ));
     }
     if dims.contains(&0) {
-        return Err(Error::invalid(what, format!("empty image of shape {dims:?}")));
+        return Err(Error::invalid(
+            what,
+            format!("empty image of shape {dims:?}"),
+        ));
     }
     Ok(dims)
 }

@@ -12,7 +12,9 @@ pub fn psnr_from_mse(mse: f64) -> f64 {
 /// `−10·log10(MSE)` as a tensor, with `MSE` floored at 1e-20 so identical images give a large
 /// finite value (200 dB) instead of +∞.
 fn psnr_of_mse(mse: Tensor<1>) -> Tensor<1> {
-    mse.clamp_min(1e-20).log().mul_scalar(-10.0 / std::f64::consts::LN_10)
+    mse.clamp_min(1e-20)
+        .log()
+        .mul_scalar(-10.0 / std::f64::consts::LN_10)
 }
 
 /// Full-image PSNR: `10·log10(1 / mean((pred − target)²))` over all pixels and channels
@@ -40,7 +42,10 @@ pub fn psnr_masked(pred: Tensor<3>, target: Tensor<3>, mask: Tensor<2>) -> Resul
     if count < 0.5 {
         return Err(Error::invalid("psnr_masked mask", "no pixel has mask > 0"));
     }
-    let sq = (pred - target).powi_scalar(2).sum_dim(2).squeeze_dim::<2>(2);
+    let sq = (pred - target)
+        .powi_scalar(2)
+        .sum_dim(2)
+        .squeeze_dim::<2>(2);
     let mse = (sq * inside).sum().div_scalar(count as f64 * c as f64);
     Ok(psnr_of_mse(mse))
 }

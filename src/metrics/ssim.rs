@@ -45,8 +45,7 @@ fn gaussian_blur(x: Tensor<4>, device: &Device) -> Tensor<4> {
         TensorData::new(taps.clone(), [n, 1, SSIM_WINDOW, 1]),
         device,
     );
-    let horizontal =
-        Tensor::<4>::from_data(TensorData::new(taps, [n, 1, 1, SSIM_WINDOW]), device);
+    let horizontal = Tensor::<4>::from_data(TensorData::new(taps, [n, 1, 1, SSIM_WINDOW]), device);
     let x = conv2d(
         x,
         vertical,
@@ -88,7 +87,8 @@ pub fn ssim(pred: Tensor<3>, target: Tensor<3>) -> Result<Tensor<1>> {
     let var_x = xx - mu_xx.clone();
     let var_y = yy - mu_yy.clone();
     let cov = xy - mu_xy.clone();
-    let numerator = (mu_xy.mul_scalar(2.0).add_scalar(SSIM_C1)) * cov.mul_scalar(2.0).add_scalar(SSIM_C2);
+    let numerator =
+        (mu_xy.mul_scalar(2.0).add_scalar(SSIM_C1)) * cov.mul_scalar(2.0).add_scalar(SSIM_C2);
     let denominator = (mu_xx + mu_yy).add_scalar(SSIM_C1) * (var_x + var_y).add_scalar(SSIM_C2);
     Ok((numerator / denominator).mean())
 }

@@ -32,12 +32,12 @@ pub fn ssim_skimage(pred: ArrayView3<u8>, target: ArrayView3<u8>) -> Result<f64>
     if h < SKIMAGE_WINDOW || w < SKIMAGE_WINDOW || c == 0 {
         return Err(Error::invalid(
             "ssim_skimage",
-            format!("images must be at least {SKIMAGE_WINDOW}×{SKIMAGE_WINDOW} with ≥ 1 channel, got {h}×{w}×{c}"),
+            format!(
+                "images must be at least {SKIMAGE_WINDOW}×{SKIMAGE_WINDOW} with ≥ 1 channel, got {h}×{w}×{c}"
+            ),
         ));
     }
-    let total: f64 = (0..c)
-        .map(|ch| channel_ssim(&pred, &target, ch))
-        .sum();
+    let total: f64 = (0..c).map(|ch| channel_ssim(&pred, &target, ch)).sum();
     Ok(total / c as f64)
 }
 
