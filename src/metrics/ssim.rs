@@ -6,14 +6,12 @@
 //! `μx = G∗x`, `σx² = G∗x² − μx²`, `σxy = G∗(xy) − μx μy`,
 //! `SSIM = mean over all pixels and channels of
 //! ((2μxμy + C1)(2σxy + C2)) / ((μx² + μy² + C1)(σx² + σy² + C2))`, `C1 = 0.01²`, `C2 = 0.03²`.
-//! The 2-D window is separable (`G = g gᵀ`), so the five filtered planes are two depthwise 1-D
-//! convolutions of one stacked tensor.
+//! The 2-D window is separable (`G = g gᵀ`), so the five filtered planes are two 1-D blurs of
+//! one stacked tensor.
 
 use super::check_pair;
 use crate::Result;
-use burn::tensor::module::conv2d;
-use burn::tensor::ops::ConvOptions;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 
 /// Window width of the 3DGS SSIM.
 pub const SSIM_WINDOW: usize = 11;
@@ -35,29 +33,30 @@ pub fn gaussian_window() -> [f32; SSIM_WINDOW] {
     raw.map(|v| (v / total) as f32)
 }
 
-/// Depthwise separable Gaussian blur of `x [1, N, H, W]` with zero padding ("same" size).
-fn gaussian_blur(x: Tensor<4>, device: &Device) -> Tensor<4> {
-    let [_, n, _, _] = x.dims();
+/// Separable Gaussian blur of `x [N, H, W]` with zero padding ("same" size):
+/// `y = Σ_k g_k · x_pad[k .. k + n]` along each axis. Eleven slices and scaled sums per axis:
+/// Burn ndarray's depthwise `conv2d` backward (`conv_transpose2d`) is far slower than this.
+fn gaussian_blur(x: Tensor<3>, device: &Device) -> Tensor<3> {
     let g = gaussian_window();
-    let taps: Vec<f32> = (0..n).flat_map(|_| g).collect();
     let pad = SSIM_WINDOW / 2;
-    let vertical = Tensor::<4>::from_data(
-        TensorData::new(taps.clone(), [n, 1, SSIM_WINDOW, 1]),
-        device,
-    );
-    let horizontal = Tensor::<4>::from_data(TensorData::new(taps, [n, 1, 1, SSIM_WINDOW]), device);
-    let x = conv2d(
-        x,
-        vertical,
-        None,
-        ConvOptions::new([1, 1], [pad, 0], [1, 1], n),
-    );
-    conv2d(
-        x,
-        horizontal,
-        None,
-        ConvOptions::new([1, 1], [0, pad], [1, 1], n),
-    )
+    let blur_axis = |x: Tensor<3>, dim: usize| -> Tensor<3> {
+        let mut dims = x.dims();
+        let n = dims[dim];
+        dims[dim] = pad;
+        let zeros = Tensor::<3>::zeros(dims, device);
+        let padded = Tensor::cat(vec![zeros.clone(), x, zeros], dim);
+        let mut acc: Option<Tensor<3>> = None;
+        for (k, &gk) in g.iter().enumerate() {
+            let term = padded.clone().narrow(dim, k, n).mul_scalar(gk);
+            acc = Some(match acc {
+                Some(a) => a + term,
+                None => term,
+            });
+        }
+        acc.expect("an 11-tap window")
+    };
+    let x = blur_axis(x, 1);
+    blur_axis(x, 2)
 }
 
 /// 3DGS SSIM of two `[H, W, C]` images in [0, 1], as a one-element tensor (module docs give
@@ -76,9 +75,8 @@ pub fn ssim(pred: Tensor<3>, target: Tensor<3>) -> Result<Tensor<1>> {
             x * y,
         ],
         0,
-    )
-    .unsqueeze::<4>();
-    let mut planes = gaussian_blur(stacked, &device).chunk(5, 1).into_iter();
+    );
+    let mut planes = gaussian_blur(stacked, &device).chunk(5, 0).into_iter();
     let mut next = || planes.next().expect("chunk(5) yields five planes");
     let (mu_x, mu_y, xx, yy, xy) = (next(), next(), next(), next(), next());
     let mu_xx = mu_x.clone() * mu_x.clone();

@@ -8,6 +8,7 @@
 //! [0, 1] are mapped to [−1, 1] (lpips `normalize=True`) and then through the scaling layer
 //! `(x − shift) / scale`, shift = (−0.030, −0.088, −0.188), scale = (0.458, 0.448, 0.450).
 
+mod im2col;
 pub mod layout;
 mod weights;
 
@@ -17,8 +18,8 @@ use super::check_pair;
 use crate::{Error, Result};
 use burn::module::{Module, Param};
 use burn::tensor::activation::relu;
-use burn::tensor::module::{conv2d, max_pool2d};
-use burn::tensor::ops::{ConvOptions, MaxPoolOptions};
+use burn::tensor::module::max_pool2d;
+use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 use layout::Stage;
 use ndarray::ArrayD;
@@ -35,24 +36,25 @@ const NORM_SQ_FLOOR: f64 = 1e-20;
 /// LPIPS's `normalize_tensor` epsilon.
 const NORM_EPS: f64 = 1e-10;
 
-/// One trunk convolution (+ ReLU).
+/// One trunk convolution (+ ReLU), its weight held as the im2col matrix
+/// (`im2col::conv_matrix`).
 #[derive(Module, Debug)]
 pub struct TrunkConv {
-    weight: Param<Tensor<4>>,
+    matrix: Param<Tensor<2>>,
     bias: Param<Tensor<1>>,
+    kernel: usize,
     stride: usize,
     padding: usize,
 }
 
 impl TrunkConv {
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let options = ConvOptions::new(
-            [self.stride, self.stride],
-            [self.padding, self.padding],
-            [1, 1],
-            1,
-        );
-        relu(conv2d(x, self.weight.val(), Some(self.bias.val()), options))
+        let shape = im2col::ConvShape {
+            kernel: self.kernel,
+            stride: self.stride,
+            padding: self.padding,
+        };
+        relu(im2col::conv2d(x, self.matrix.val(), self.bias.val(), shape))
     }
 }
 
@@ -81,10 +83,11 @@ impl Lpips {
             .convs
             .iter()
             .map(|c| {
-                debug_assert_eq!(c.weight.shape()[2], c.kernel);
+                let (matrix, shape, _) = im2col::conv_matrix(&c.weight, c.stride);
                 TrunkConv {
-                    weight: Param::from_tensor(tensor_from::<4>(&c.weight, device)),
+                    matrix: Param::from_tensor(im2col::matrix_tensor(matrix, shape, device)),
                     bias: Param::from_tensor(tensor_from::<1>(&c.bias, device)),
+                    kernel: c.kernel,
                     stride: c.stride,
                     padding: c.padding,
                 }
