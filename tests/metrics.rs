@@ -473,6 +473,38 @@ fn lpips_gradient_reaches_pred_and_matches_finite_differences() {
     );
 }
 
+/// Counts float parameters and those that autodiff would track.
+#[derive(Default)]
+struct TrackedParams {
+    total: usize,
+    tracked: usize,
+    values: usize,
+}
+
+impl burn::module::ModuleVisitor for TrackedParams {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let t = param.val();
+        self.total += 1;
+        self.values += t.shape().num_elements();
+        self.tracked += t.is_require_grad() as usize;
+    }
+}
+
+#[test]
+fn lpips_weights_are_frozen_constants_on_an_autodiff_device() {
+    use burn::module::Module;
+    let net = alex(&Device::ndarray().autodiff());
+    let mut visitor = TrackedParams::default();
+    net.visit(&mut visitor);
+    // 5 conv matrices + 5 biases + 5 lin heads: AlexNet-LPIPS's 2 470 848 values, plus the
+    // 64·3·(12² − 11²) = 4 416 zeros of conv1's 11×11 kernel extended to 12×12 for stride 4.
+    assert_eq!((visitor.total, visitor.values), (15, 2_470_848 + 4_416));
+    assert_eq!(
+        visitor.tracked, 0,
+        "LPIPS weights must not be tracked by autodiff"
+    );
+}
+
 // ------------------------------------------------------------------------------------- loader errors
 
 fn scratch(name: &str) -> PathBuf {
