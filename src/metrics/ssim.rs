@@ -7,11 +7,11 @@
 //! `SSIM = mean over all pixels and channels of
 //! ((2μxμy + C1)(2σxy + C2)) / ((μx² + μy² + C1)(σx² + σy² + C2))`, `C1 = 0.01²`, `C2 = 0.03²`.
 //! The 2-D window is separable (`G = g gᵀ`), so the five filtered planes are two 1-D blurs of
-//! one stacked tensor.
+//! one stacked tensor, each a product with a banded matrix.
 
 use super::check_pair;
 use crate::Result;
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// Window width of the 3DGS SSIM.
 pub const SSIM_WINDOW: usize = 11;
@@ -33,27 +33,48 @@ pub fn gaussian_window() -> [f32; SSIM_WINDOW] {
     raw.map(|v| (v / total) as f32)
 }
 
-/// Separable Gaussian blur of `x [N, H, W]` with zero padding ("same" size):
-/// `y = Σ_k g_k · x_pad[k .. k + n]` along each axis. Eleven slices and scaled sums per axis:
-/// Burn ndarray's depthwise `conv2d` backward (`conv_transpose2d`) is far slower than this.
-fn gaussian_blur(x: Tensor<3>, device: &Device) -> Tensor<3> {
+/// Rows per block of the banded blur matrix.
+const BLOCK: usize = 64;
+
+/// The banded block `M [BLOCK, BLOCK + 10]`, `M[i, i + k] = g_k`: output rows `i0 .. i0 + BLOCK`
+/// of a zero-padded blur are `M · x_pad[i0 .. i0 + BLOCK + 10]`.
+fn band_block(device: &Device) -> Tensor<2> {
     let g = gaussian_window();
+    let cols = BLOCK + SSIM_WINDOW - 1;
+    let mut m = vec![0.0f32; BLOCK * cols];
+    for i in 0..BLOCK {
+        m[i * cols + i..i * cols + i + SSIM_WINDOW].copy_from_slice(&g);
+    }
+    Tensor::from_data(TensorData::new(m, [BLOCK, cols]), device)
+}
+
+/// Separable Gaussian blur of `x [N, H, W]` with zero padding ("same" size), each axis as
+/// blocked banded matrix products (linear in the image side; on Burn ndarray a matmul and its
+/// backward are far faster than a depthwise `conv2d`, whose backward `conv_transpose2d` is
+/// naive, or than eleven shifted slices).
+fn gaussian_blur(x: Tensor<3>, device: &Device) -> Tensor<3> {
     let pad = SSIM_WINDOW / 2;
+    let band = band_block(device);
     let blur_axis = |x: Tensor<3>, dim: usize| -> Tensor<3> {
         let mut dims = x.dims();
         let n = dims[dim];
         dims[dim] = pad;
         let zeros = Tensor::<3>::zeros(dims, device);
         let padded = Tensor::cat(vec![zeros.clone(), x, zeros], dim);
-        let mut acc: Option<Tensor<3>> = None;
-        for (k, &gk) in g.iter().enumerate() {
-            let term = padded.clone().narrow(dim, k, n).mul_scalar(gk);
-            acc = Some(match acc {
-                Some(a) => a + term,
-                None => term,
-            });
-        }
-        acc.expect("an 11-tap window")
+        let blocks: Vec<Tensor<3>> = (0..n)
+            .step_by(BLOCK)
+            .map(|i0| {
+                let b = BLOCK.min(n - i0);
+                let segment = padded.clone().narrow(dim, i0, b + 2 * pad);
+                let m = band.clone().slice([0..b, 0..b + 2 * pad]);
+                if dim == 1 {
+                    m.unsqueeze::<3>().matmul(segment)
+                } else {
+                    segment.matmul(m.transpose().unsqueeze::<3>())
+                }
+            })
+            .collect();
+        Tensor::cat(blocks, dim)
     };
     let x = blur_axis(x, 1);
     blur_axis(x, 2)
