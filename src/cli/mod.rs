@@ -33,8 +33,7 @@ pub enum Command {
     Cloth(cloth::ClothCommand),
     /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.
     Render(render::RenderArgs),
-    /// Synthetic data with ground truth: procedural motions.
-    #[command(subcommand)]
+    /// Synthetic captures with ground truth (`pica synth --out DIR`) and procedural motions.
     Synth(synth::SynthCommand),
 }
 

@@ -1,7 +1,9 @@
-//! `pica synth …`: synthetic data with ground truth.
+//! `pica synth …`: synthetic captures with ground truth (`pica synth --config C --out DIR`) and
+//! procedural motions (`pica synth motion …`).
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
+use pica::synth::capture::{SynthConfig, generate as generate_capture};
 use pica::body::BodyModel;
 use pica::config::BackendKind;
 use pica::synth::motion::limits::check_joint_limits;
@@ -10,8 +12,39 @@ use pica::synth::motion::smpl_params::write_smpl_params;
 use pica::synth::motion::{DEFAULT_EASE_FRAMES, DEFAULT_FPS, MotionKind, MotionSpec, generate};
 use std::path::PathBuf;
 
+/// `pica synth [--config C] --out DIR [--set k=v] [--seed N]` makes a synthetic capture;
+/// `pica synth motion …` makes a procedural motion only.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct SynthCommand {
+    #[command(subcommand)]
+    command: Option<SynthSubcommand>,
+    #[command(flatten)]
+    capture: CaptureArgs,
+}
+
+/// Arguments of the capture generator.
+#[derive(Debug, Args)]
+pub struct CaptureArgs {
+    /// Generator config (TOML); default: the embedded configs/synth-demo.toml.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output folder (ActorsHQ layout plus ground_truth/).
+    #[arg(long, required = true)]
+    out: Option<PathBuf>,
+    /// Config overrides, e.g. --set cameras.count=12.
+    #[arg(long = "set")]
+    overrides: Vec<String>,
+    /// Seed of the body-parameter noise (overrides runtime.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+}
+
 #[derive(Debug, Subcommand)]
-pub enum SynthCommand {
+pub enum SynthSubcommand {
     /// Procedural body motion on a model's skeleton (walk, arm swing, twist, squat, turn, and
     /// the training / held-out presets), written as a pica motion .npz and/or smpl_params.npz.
     Motion(MotionArgs),
@@ -65,9 +98,50 @@ fn parse_kind(s: &str) -> Result<MotionKind, String> {
 }
 
 pub fn run(cmd: SynthCommand) -> anyhow::Result<()> {
-    match cmd {
-        SynthCommand::Motion(args) => motion(args),
+    match cmd.command {
+        Some(SynthSubcommand::Motion(args)) => motion(args),
+        None => capture(cmd.capture),
     }
+}
+
+fn capture(a: CaptureArgs) -> anyhow::Result<()> {
+    let out = a.out.context("--out DIR is required")?;
+    let mut config = SynthConfig::load(a.config.as_deref(), &a.overrides)?;
+    if let Some(seed) = a.seed {
+        config.runtime.seed = seed;
+    }
+    let r = generate_capture(&config, &out, !a.quiet)
+        .with_context(|| format!("generating the synthetic capture in {}", out.display()))?;
+    println!(
+        "wrote {}: body {} faces, garment {} vertices ({} pinned), {} cameras at {:.2} m",
+        out.display(),
+        r.body_faces,
+        r.garment_vertices,
+        r.pinned_vertices,
+        r.train.cameras.len(),
+        r.camera_distance
+    );
+    for (name, s) in [("training", &r.train), ("held-out", &r.heldout)] {
+        println!(
+            "{name:>9}: {} ({} frames, {} cameras, {} images); cloth vertices within 1 mm of the body {:.2}%, deepest {:.1} mm; body vertices through the cloth {:.2}% mean, {:.2}% worst frame; {:.1} Newton iterations/frame, {} unconverged",
+            s.motion,
+            s.frames,
+            s.cameras.len(),
+            s.images,
+            100.0 * s.penetration.mean_cloth_vertex_fraction,
+            1e3 * s.penetration.max_cloth_depth,
+            100.0 * s.penetration.mean_body_vertex_fraction,
+            100.0 * s.penetration.max_body_vertex_fraction,
+            s.newton_iterations_per_frame,
+            s.unconverged_frames
+        );
+    }
+    let t = &r.timings;
+    println!(
+        "time: {:.1} s (subject {:.1}, motion+LBS {:.1}, cloth {:.1}, render+write {:.1})",
+        t.total, t.subject, t.motion_and_lbs, t.cloth, t.render_and_write
+    );
+    Ok(())
 }
 
 fn motion(a: MotionArgs) -> anyhow::Result<()> {

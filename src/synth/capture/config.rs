@@ -1,0 +1,344 @@
+//! `pica synth` configuration: one TOML file (`configs/synth-demo.toml`, `configs/synth-tiny.toml`)
+//! with a table per pipeline stage. Unknown keys are rejected, ranges are checked on load
+//! ([`Validate`]), and every error names the file and the dotted key.
+
+use crate::capture::RgbFormat;
+use crate::cloth::Material;
+use crate::cloth::solver::SolverConfig;
+use crate::config::{Checker, ConfigError, RuntimeConfig, Validate};
+use crate::synth::motion::{MAX_AMPLITUDE, MAX_SPEED, MotionKind};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The embedded default configuration (`configs/synth-demo.toml`).
+pub const DEMO_CONFIG: &str = include_str!("../../../configs/synth-demo.toml");
+
+/// The whole `pica synth` config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SynthConfig {
+    /// Threads and the seed of the body-parameter noise.
+    pub runtime: RuntimeConfig,
+    pub subject: SubjectConfig,
+    pub motion: MotionConfig,
+    pub cloth: ClothConfig,
+    pub cameras: CameraRigConfig,
+    pub render: RenderConfig,
+    pub heldout: HeldoutConfig,
+    pub noise: NoiseConfig,
+}
+
+/// `[subject]`: the body, its decimation, the garment and the appearance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SubjectConfig {
+    /// Body model `.npz` (relative paths: to the working directory).
+    pub body: PathBuf,
+    /// Decimate the body to about this many faces (QEM); 0 keeps the model as it is.
+    pub body_faces: usize,
+    /// Garment OBJ in the body's rest space, with UVs (the cloth's rest shape).
+    pub garment: PathBuf,
+    /// Linear RGB of the skin.
+    pub skin: [f32; 3],
+    /// Linear RGB of the underwear band (hips to upper thighs).
+    pub underwear: [f32; 3],
+    /// Garment base and accent colours (stripes, checker band, logo).
+    pub garment_base: [f32; 3],
+    pub garment_accent: [f32; 3],
+    /// Texture resolution (texels per side).
+    pub texture_size: usize,
+}
+
+impl Default for SubjectConfig {
+    fn default() -> Self {
+        Self {
+            body: PathBuf::from("assets/body/makehuman-demo.npz"),
+            body_faces: 5000,
+            garment: PathBuf::from("assets/garments/skirt.obj"),
+            skin: [0.80, 0.58, 0.46],
+            underwear: [0.12, 0.14, 0.30],
+            garment_base: [0.70, 0.16, 0.14],
+            garment_accent: [0.95, 0.80, 0.25],
+            texture_size: 256,
+        }
+    }
+}
+
+/// `[motion]`: the training and held-out motions ([`crate::synth::motion::generate`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionConfig {
+    /// Motion kind name of the training sequence (`train`, `walk`, `arms`, …).
+    pub train: String,
+    pub train_frames: usize,
+    /// Motion kind name of the held-out sequence (`heldout`, `squat`, …).
+    pub heldout: String,
+    pub heldout_frames: usize,
+    pub fps: f64,
+    pub amplitude: f64,
+    pub speed: f64,
+    pub ease_frames: usize,
+    /// Walk on the spot instead of travelling forward.
+    pub in_place: bool,
+}
+
+impl Default for MotionConfig {
+    fn default() -> Self {
+        Self {
+            train: "train".into(),
+            train_frames: 60,
+            heldout: "heldout".into(),
+            heldout_frames: 30,
+            fps: 30.0,
+            amplitude: 1.0,
+            speed: 1.0,
+            ease_frames: crate::synth::motion::DEFAULT_EASE_FRAMES,
+            in_place: false,
+        }
+    }
+}
+
+impl MotionConfig {
+    pub fn train_kind(&self) -> crate::Result<MotionKind> {
+        self.train.parse()
+    }
+    pub fn heldout_kind(&self) -> crate::Result<MotionKind> {
+        self.heldout.parse()
+    }
+}
+
+/// `[cloth]`: the implicit solver run on the posed body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClothConfig {
+    /// Pin every garment vertex within this height (m) of its highest vertex (the waistband).
+    pub pin_top: f64,
+    /// Frames simulated on the static rest body before the motion starts (not written).
+    pub settle_frames: usize,
+    /// The known material ρ (HOOD's defaults when absent).
+    pub material: Material,
+    /// Solver settings (HOOD's defaults when absent).
+    pub solver: SolverConfig,
+}
+
+impl Default for ClothConfig {
+    fn default() -> Self {
+        Self {
+            pin_top: 0.01,
+            settle_frames: 10,
+            material: Material::default(),
+            solver: SolverConfig::default(),
+        }
+    }
+}
+
+/// `[cameras]`: rings of cameras at several elevations, aimed at the subject.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraRigConfig {
+    pub count: usize,
+    pub width: u32,
+    pub height: u32,
+    /// Focal length divided by the image width (calibration.csv's `fx`).
+    pub focal: f64,
+    /// Elevation of each ring above the aim point, degrees (cameras split evenly over rings).
+    pub elevations_deg: Vec<f64>,
+    /// Ring radius in metres; 0 fits the subject's whole trajectory into every view.
+    pub distance: f64,
+    /// With `distance = 0`: the bounding sphere is scaled by this before fitting.
+    pub margin: f64,
+}
+
+impl Default for CameraRigConfig {
+    fn default() -> Self {
+        Self {
+            count: 24,
+            width: 256,
+            height: 256,
+            focal: 1.2,
+            elevations_deg: vec![-5.0, 20.0, 45.0],
+            distance: 0.0,
+            margin: 1.08,
+        }
+    }
+}
+
+/// `[render]`: the ground-truth rasterizer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderConfig {
+    /// Samples per pixel side (2–4).
+    pub supersample: u32,
+    /// `png` (lossless) or `jpg` (as ActorsHQ).
+    pub format: String,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        Self {
+            supersample: 3,
+            format: "png".into(),
+        }
+    }
+}
+
+impl RenderConfig {
+    pub fn rgb_format(&self) -> crate::Result<RgbFormat> {
+        match self.format.as_str() {
+            "png" => Ok(RgbFormat::Png),
+            "jpg" | "jpeg" => Ok(RgbFormat::Jpeg),
+            other => Err(crate::Error::invalid(
+                "render.format",
+                format!("`png` or `jpg`, got `{other}`"),
+            )),
+        }
+    }
+}
+
+/// `[heldout]`: which cameras render the held-out motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HeldoutConfig {
+    /// Evenly spread cameras (farthest-point on view directions) of the rig.
+    pub cameras: usize,
+}
+
+impl Default for HeldoutConfig {
+    fn default() -> Self {
+        Self { cameras: 6 }
+    }
+}
+
+/// `[noise]`: Gaussian noise on the written (not the ground-truth) body parameters, to mimic
+/// imperfect fits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseConfig {
+    /// Standard deviation of every axis-angle component (root and body joints), radians.
+    pub pose_std: f64,
+    /// Standard deviation of every translation component, metres.
+    pub transl_std: f64,
+}
+
+fn check_colour(check: &Checker, key: &str, c: [f32; 3]) -> Result<(), ConfigError> {
+    if c.iter().any(|v| !(v.is_finite() && (0.02..=1.0).contains(v))) {
+        return Err(check.error(key, "three linear RGB values in [0.02, 1]", format!("{c:?}")));
+    }
+    Ok(())
+}
+
+impl Validate for SubjectConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        if self.body.as_os_str().is_empty() {
+            return Err(check.error("body", "a body model .npz path", "\"\""));
+        }
+        if self.garment.as_os_str().is_empty() {
+            return Err(check.error("garment", "a garment .obj path", "\"\""));
+        }
+        if self.body_faces != 0 {
+            check.range("body_faces", self.body_faces, 100, 10_000_000)?;
+        }
+        check_colour(check, "skin", self.skin)?;
+        check_colour(check, "underwear", self.underwear)?;
+        check_colour(check, "garment_base", self.garment_base)?;
+        check_colour(check, "garment_accent", self.garment_accent)?;
+        check.range("texture_size", self.texture_size, 8, 4096)
+    }
+}
+
+impl Validate for MotionConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        for (key, name) in [("train", &self.train), ("heldout", &self.heldout)] {
+            if let Err(e) = name.parse::<MotionKind>() {
+                return Err(check.error(key, e.to_string(), format!("`{name}`")));
+            }
+        }
+        check.range("train_frames", self.train_frames, 3, 100_000)?;
+        check.range("heldout_frames", self.heldout_frames, 3, 100_000)?;
+        check.positive("fps", self.fps)?;
+        check.range("amplitude", self.amplitude, 1e-6, MAX_AMPLITUDE)?;
+        check.range("speed", self.speed, 1e-6, MAX_SPEED)?;
+        check.range("ease_frames", self.ease_frames, 1, 100_000)
+    }
+}
+
+impl Validate for ClothConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.range("pin_top", self.pin_top, 0.0, 1.0)?;
+        check.range("settle_frames", self.settle_frames, 0, 10_000)?;
+        for (key, v) in [
+            ("density", self.material.density),
+            ("lame_mu", self.material.lame_mu),
+            ("lame_lambda", self.material.lame_lambda),
+            ("bending", self.material.bending),
+        ] {
+            check.positive(&format!("material.{key}"), v as f64)?;
+        }
+        check.nested("solver", &self.solver)
+    }
+}
+
+impl Validate for CameraRigConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.range("count", self.count, 1, 10_000)?;
+        check.range("width", self.width, 8, 16_384)?;
+        check.range("height", self.height, 8, 16_384)?;
+        check.range("focal", self.focal, 0.1, 20.0)?;
+        if self.elevations_deg.is_empty() || self.elevations_deg.len() > self.count {
+            return Err(check.error(
+                "elevations_deg",
+                format!("1 to {} ring elevations (at most one ring per camera)", self.count),
+                format!("{} rings", self.elevations_deg.len()),
+            ));
+        }
+        for (i, e) in self.elevations_deg.iter().enumerate() {
+            check.range(&format!("elevations_deg[{i}]"), *e, -80.0, 80.0)?;
+        }
+        check.range("distance", self.distance, 0.0, 1e4)?;
+        check.range("margin", self.margin, 1.0, 10.0)
+    }
+}
+
+impl Validate for RenderConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.range("supersample", self.supersample, 1, 8)?;
+        if !matches!(self.format.as_str(), "png" | "jpg" | "jpeg") {
+            return Err(check.error("format", "`png` or `jpg`", format!("`{}`", self.format)));
+        }
+        Ok(())
+    }
+}
+
+impl Validate for NoiseConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.range("pose_std", self.pose_std, 0.0, 0.5)?;
+        check.range("transl_std", self.transl_std, 0.0, 0.5)
+    }
+}
+
+impl Validate for SynthConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.nested("runtime", &self.runtime)?;
+        check.nested("subject", &self.subject)?;
+        check.nested("motion", &self.motion)?;
+        check.nested("cloth", &self.cloth)?;
+        check.nested("cameras", &self.cameras)?;
+        check.nested("render", &self.render)?;
+        check.range("heldout.cameras", self.heldout.cameras, 1, self.cameras.count)?;
+        check.nested("noise", &self.noise)
+    }
+}
+
+impl SynthConfig {
+    /// Reads `path` (or the embedded demo config for `None`) with `--set` overrides.
+    pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
+        match path {
+            Some(p) => crate::config::load_config(p, overrides),
+            None => crate::config::parse_config(
+                Path::new("<embedded configs/synth-demo.toml>"),
+                DEMO_CONFIG,
+                overrides,
+            ),
+        }
+    }
+}
