@@ -3,9 +3,9 @@
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use pica::synth::capture::{SynthConfig, generate as generate_capture};
 use pica::body::BodyModel;
 use pica::config::BackendKind;
+use pica::synth::capture::{SynthConfig, generate as generate_capture};
 use pica::synth::motion::limits::check_joint_limits;
 use pica::synth::motion::preview::write_previews;
 use pica::synth::motion::smpl_params::write_smpl_params;

@@ -115,8 +115,8 @@ pub struct ClothConfig {
     pub pin_top: f64,
     /// Frames simulated on the static rest body before the motion starts (not written).
     pub settle_frames: usize,
-    /// The known material ρ (HOOD's defaults when absent).
-    pub material: Material,
+    /// The known material ρ (HOOD's defaults for absent keys).
+    pub material: MaterialConfig,
     /// Solver settings (HOOD's defaults when absent).
     pub solver: SolverConfig,
 }
@@ -126,8 +126,45 @@ impl Default for ClothConfig {
         Self {
             pin_top: 0.01,
             settle_frames: 10,
-            material: Material::default(),
+            material: MaterialConfig::default(),
             solver: SolverConfig::default(),
+        }
+    }
+}
+
+/// `[cloth.material]`: ρ, each key defaulting to HOOD's value ([`Material::default`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MaterialConfig {
+    /// Area density, kg/m².
+    pub density: f32,
+    /// Lamé μ, Pa.
+    pub lame_mu: f32,
+    /// Lamé λ, Pa.
+    pub lame_lambda: f32,
+    /// Bending stiffness, N·m.
+    pub bending: f32,
+}
+
+impl Default for MaterialConfig {
+    fn default() -> Self {
+        let m = Material::default();
+        Self {
+            density: m.density,
+            lame_mu: m.lame_mu,
+            lame_lambda: m.lame_lambda,
+            bending: m.bending,
+        }
+    }
+}
+
+impl MaterialConfig {
+    pub fn material(&self) -> Material {
+        Material {
+            density: self.density,
+            lame_mu: self.lame_mu,
+            lame_lambda: self.lame_lambda,
+            bending: self.bending,
         }
     }
 }
@@ -221,8 +258,14 @@ pub struct NoiseConfig {
 }
 
 fn check_colour(check: &Checker, key: &str, c: [f32; 3]) -> Result<(), ConfigError> {
-    if c.iter().any(|v| !(v.is_finite() && (0.02..=1.0).contains(v))) {
-        return Err(check.error(key, "three linear RGB values in [0.02, 1]", format!("{c:?}")));
+    if c.iter()
+        .any(|v| !(v.is_finite() && (0.02..=1.0).contains(v)))
+    {
+        return Err(check.error(
+            key,
+            "three linear RGB values in [0.02, 1]",
+            format!("{c:?}"),
+        ));
     }
     Ok(())
 }
@@ -287,7 +330,10 @@ impl Validate for CameraRigConfig {
         if self.elevations_deg.is_empty() || self.elevations_deg.len() > self.count {
             return Err(check.error(
                 "elevations_deg",
-                format!("1 to {} ring elevations (at most one ring per camera)", self.count),
+                format!(
+                    "1 to {} ring elevations (at most one ring per camera)",
+                    self.count
+                ),
                 format!("{} rings", self.elevations_deg.len()),
             ));
         }
@@ -324,7 +370,12 @@ impl Validate for SynthConfig {
         check.nested("cloth", &self.cloth)?;
         check.nested("cameras", &self.cameras)?;
         check.nested("render", &self.render)?;
-        check.range("heldout.cameras", self.heldout.cameras, 1, self.cameras.count)?;
+        check.range(
+            "heldout.cameras",
+            self.heldout.cameras,
+            1,
+            self.cameras.count,
+        )?;
         check.nested("noise", &self.noise)
     }
 }

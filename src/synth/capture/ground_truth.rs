@@ -12,12 +12,12 @@
 
 use super::config::NoiseConfig;
 use super::simulate::ClothRun;
+use crate::Result;
 use crate::body::{BodyModel, BodySequence};
 use crate::cloth::Material;
 use crate::geometry::{ObjMesh, write_obj};
 use crate::io::npz::NpzOut;
 use crate::synth::motion::rig::{Role, Skeleton};
-use crate::Result;
 use glam::DVec3;
 use ndarray::{Array0, Array1, Array2, Array3};
 use serde::Serialize;
@@ -116,11 +116,7 @@ pub fn noisy_sequence(
     }
     let mut rng = SplitMix64(seed ^ stream.wrapping_mul(0xd134_2543_de82_ef95));
     let skel = Skeleton::resolve(model)?;
-    let stored: Vec<usize> = Role::ALL
-        .iter()
-        .skip(1)
-        .map(|&r| skel.joint(r))
-        .collect();
+    let stored: Vec<usize> = Role::ALL.iter().skip(1).map(|&r| skel.joint(r)).collect();
     let mut go = seq.global_orient().clone();
     let mut jp = seq.joint_pose().clone();
     let mut tr = seq.transl().clone();

@@ -6,7 +6,9 @@ use super::ground_truth::{
 };
 use super::render::{frame_meshes, render_and_write};
 use super::rig::{CameraRig, SubjectBounds, build_rig};
-use super::simulate::{ClothRun, PenetrationSummary, posed_body_frames, simulate_cloth};
+use super::simulate::{
+    ClothRun, FramePenetration, PenetrationSummary, posed_body_frames, simulate_cloth,
+};
 use super::subject::Subject;
 use crate::body::BodySequence;
 use crate::capture::split::farthest_point_views;
@@ -44,6 +46,8 @@ pub struct SequenceReport {
     pub cameras: Vec<String>,
     pub images: usize,
     pub penetration: PenetrationSummary,
+    /// Per written frame.
+    pub penetration_per_frame: Vec<FramePenetration>,
     pub unconverged_frames: usize,
     pub newton_iterations_per_frame: f64,
 }
@@ -154,6 +158,7 @@ fn sequence_report(
         cameras: cameras.iter().map(|(n, _)| n.clone()).collect(),
         images,
         penetration: run.summary(),
+        penetration_per_frame: run.penetration.clone(),
         unconverged_frames: run.unconverged_frames,
         newton_iterations_per_frame: run.newton_iterations as f64 / steps as f64,
     }
@@ -184,9 +189,14 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
 
     let clock = Instant::now();
     let model = &subject.body;
-    let train_seq = generate_motion(model, &motion(config, train_kind, config.motion.train_frames))?;
-    let heldout_seq =
-        generate_motion(model, &motion(config, heldout_kind, config.motion.heldout_frames))?;
+    let train_seq = generate_motion(
+        model,
+        &motion(config, train_kind, config.motion.train_frames),
+    )?;
+    let heldout_seq = generate_motion(
+        model,
+        &motion(config, heldout_kind, config.motion.heldout_frames),
+    )?;
     check_joint_limits(model, &train_seq)?;
     check_joint_limits(model, &heldout_seq)?;
     #[allow(deprecated)]
@@ -214,9 +224,22 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
     let settle = config.cloth.settle_frames;
     let steps = 2 * settle + train_body.len() + heldout_body.len() - 2;
     let sim_bar = bar(progress, steps as u64, "cloth");
-    let train_run = simulate_cloth(&rest, &garment_faces, train_body, &body_faces, &config.cloth, &sim_bar)?;
-    let heldout_run =
-        simulate_cloth(&rest, &garment_faces, heldout_body, &body_faces, &config.cloth, &sim_bar)?;
+    let train_run = simulate_cloth(
+        &rest,
+        &garment_faces,
+        train_body,
+        &body_faces,
+        &config.cloth,
+        &sim_bar,
+    )?;
+    let heldout_run = simulate_cloth(
+        &rest,
+        &garment_faces,
+        heldout_body,
+        &body_faces,
+        &config.cloth,
+        &sim_bar,
+    )?;
     sim_bar.finish();
     timings.cloth = clock.elapsed().as_secs_f64();
 
@@ -240,31 +263,51 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
     let clock = Instant::now();
     crate::io::create_dir(out)?;
     let gt = out.join(GROUND_TRUTH_DIR);
+    let material = config.cloth.material.material();
     let held = gt.join(HELDOUT_DIR);
     model.save_npz(out.join(BODY_MODEL_FILE))?;
     write_garment_obj(&out.join(GARMENT_TEMPLATE_FILE), &subject.garment.obj)?;
     write_garment_obj(&gt.join(GARMENT_REST_FILE), &subject.garment.obj)?;
-    write_material_json(&gt.join(MATERIAL_FILE), &config.cloth.material)?;
+    write_material_json(&gt.join(MATERIAL_FILE), &material)?;
     let fps = config.motion.fps;
-    write_cloth_npz(&gt.join(CLOTH_FILE), &train_run, &rest, &config.cloth.material, fps)?;
+    write_cloth_npz(&gt.join(CLOTH_FILE), &train_run, &rest, &material, fps)?;
     write_cloth_npz(
         &held.join(GROUND_TRUTH_DIR).join(CLOTH_FILE),
         &heldout_run,
         &rest,
-        &config.cloth.material,
+        &material,
         fps,
     )?;
     write_smpl_params(gt.join(SMPL_PARAMS_FILE), model, &train_seq)?;
     let seed = config.runtime.seed;
     let train_params = noisy_sequence(model, &train_seq, &config.noise, seed, TRAIN_NOISE_STREAM)?;
-    let held_params =
-        noisy_sequence(model, &heldout_seq, &config.noise, seed, HELDOUT_NOISE_STREAM)?;
+    let held_params = noisy_sequence(
+        model,
+        &heldout_seq,
+        &config.noise,
+        seed,
+        HELDOUT_NOISE_STREAM,
+    )?;
     let images = all.len() * train_run.cloth.len() + held_cams.len() * heldout_run.cloth.len();
     let render_bar = bar(progress, images as u64, "render");
-    let train_images =
-        write_capture(out, &all, &subject, &train_run, &train_params, config, &render_bar)?;
-    let held_images =
-        write_capture(&held, &held_cams, &subject, &heldout_run, &held_params, config, &render_bar)?;
+    let train_images = write_capture(
+        out,
+        &all,
+        &subject,
+        &train_run,
+        &train_params,
+        config,
+        &render_bar,
+    )?;
+    let held_images = write_capture(
+        &held,
+        &held_cams,
+        &subject,
+        &heldout_run,
+        &held_params,
+        config,
+        &render_bar,
+    )?;
     render_bar.finish();
     timings.render_and_write = clock.elapsed().as_secs_f64();
     timings.total = start.elapsed().as_secs_f64();

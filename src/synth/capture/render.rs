@@ -8,10 +8,10 @@
 
 use super::simulate::ClothRun;
 use super::subject::Subject;
+use crate::Result;
 use crate::capture::{Camera, CaptureWriter};
 use crate::geometry::Mesh;
 use crate::synth::raster::{RenderedFrame, Shading, Surface, render};
-use crate::Result;
 use glam::DVec3;
 use indicatif::ProgressBar;
 use ndarray::{Array2, Array3};

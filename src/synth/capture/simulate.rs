@@ -108,13 +108,20 @@ pub struct PenetrationSummary {
 /// Waistband vertices: within `band` of the highest rest vertex.
 pub fn waistband(rest: &[DVec3], band: f64) -> Vec<usize> {
     let top = rest.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
-    (0..rest.len()).filter(|&v| rest[v].y >= top - band).collect()
+    (0..rest.len())
+        .filter(|&v| rest[v].y >= top - band)
+        .collect()
 }
 
 /// Where each pinned vertex sits relative to the rest body: face, barycentrics, normal offset.
 type Attachment = Option<(usize, [f64; 3], f64)>;
 
-fn attach(rest: &[DVec3], pinned: &[usize], body: &[DVec3], faces: &[[usize; 3]]) -> Result<Vec<Attachment>> {
+fn attach(
+    rest: &[DVec3],
+    pinned: &[usize],
+    body: &[DVec3],
+    faces: &[[usize; 3]],
+) -> Result<Vec<Attachment>> {
     let surface = BodySurface::new(body, faces)?;
     Ok(pinned
         .iter()
@@ -126,14 +133,23 @@ fn attach(rest: &[DVec3], pinned: &[usize], body: &[DVec3], faces: &[[usize; 3]]
         .collect())
 }
 
-fn pin_targets(rest: &[DVec3], pinned: &[usize], at: &[Attachment], body: &[DVec3], faces: &[[usize; 3]]) -> Vec<DVec3> {
+fn pin_targets(
+    rest: &[DVec3],
+    pinned: &[usize],
+    at: &[Attachment],
+    body: &[DVec3],
+    faces: &[[usize; 3]],
+) -> Vec<DVec3> {
     pinned
         .iter()
         .zip(at)
         .map(|(&v, a)| match a {
             Some((f, b, d)) => {
                 let t = faces[*f];
-                body[t[0]] * b[0] + body[t[1]] * b[1] + body[t[2]] * b[2] + face_normal(body, t) * *d
+                body[t[0]] * b[0]
+                    + body[t[1]] * b[1]
+                    + body[t[2]] * b[2]
+                    + face_normal(body, t) * *d
             }
             None => rest[v],
         })
@@ -187,13 +203,16 @@ pub fn simulate_cloth(
 ) -> Result<ClothRun> {
     let clock = std::time::Instant::now();
     if body.is_empty() {
-        return Err(Error::invalid("cloth simulation", "the body motion has no frames"));
+        return Err(Error::invalid(
+            "cloth simulation",
+            "the body motion has no frames",
+        ));
     }
     let pinned = waistband(rest, config.pin_top);
     let model = ClothModel::new(
         rest.to_vec(),
         faces.to_vec(),
-        &config.material,
+        &config.material.material(),
         config.solver.flat_rest_bending,
     )?;
     let mut sim = ClothSimulator::new(model, config.solver.clone(), pinned.clone())?;

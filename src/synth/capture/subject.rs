@@ -169,9 +169,11 @@ pub fn body_appearance(body: &BodyModel, config: &SubjectConfig) -> Result<BodyA
         .into_iter()
         .map(|r| Vec3::new(r[0], r[1], r[2]))
         .collect();
-    let (lo, hi) = pts.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
-        (a.min(p.y), b.max(p.y))
-    });
+    let (lo, hi) = pts
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.y), b.max(p.y))
+        });
     let centre = pts.iter().copied().sum::<Vec3>() / pts.len().max(1) as f32;
     let span = (hi - lo).max(1e-6);
     let uv = |p: Vec3| {
