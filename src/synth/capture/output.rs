@@ -107,15 +107,12 @@ fn motion(config: &SynthConfig, kind: MotionKind, frames: usize) -> MotionSpec {
     }
 }
 
-fn bounds_of(run: &ClothRun) -> Option<SubjectBounds> {
-    let pts: Vec<Vec3> = run
-        .body
+fn points_of(run: &ClothRun) -> impl Iterator<Item = Vec3> + '_ {
+    run.body
         .iter()
         .chain(&run.cloth)
         .flatten()
         .map(|p: &DVec3| p.as_vec3())
-        .collect();
-    SubjectBounds::of_points(&pts)
 }
 
 /// Writes one capture folder (calibration, images, smpl_params) for `run` seen by `cameras`.
@@ -244,10 +241,9 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
     timings.cloth = clock.elapsed().as_secs_f64();
 
     // Cameras around everything either motion covers.
-    let bounds = match (bounds_of(&train_run), bounds_of(&heldout_run)) {
-        (Some(a), Some(b)) => a.union(&b),
-        _ => return Err(Error::invalid("synthetic subject", "it has no vertices")),
-    };
+    let points: Vec<Vec3> = points_of(&train_run).chain(points_of(&heldout_run)).collect();
+    let bounds = SubjectBounds::of_points(&points)
+        .ok_or_else(|| Error::invalid("synthetic subject", "it has no vertices"))?;
     let rig: CameraRig = build_rig(&config.cameras, &bounds)?;
     let all: Vec<(String, Camera)> = rig
         .names

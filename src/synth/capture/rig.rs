@@ -4,8 +4,9 @@
 //! Ring `r` (elevation `e_r`) holds `⌊K/R⌋` cameras, the first `K mod R` rings one more; camera
 //! `i` of a ring of `n` sits at azimuth `2π (i + r/R)/n` (rings staggered), on the sphere of
 //! radius `d` around the aim point `c`: `eye = c + d (cos e sin a, sin e, cos e cos a)`, looking
-//! at `c` with world +Y up in the image. With `distance = 0` the radius fits the subject's
-//! bounding sphere (radius `ρ`, scaled by the margin) into the narrower half field of view `α`:
+//! at `c` with world +Y up in the image; `c` is the centre of the box holding every body and
+//! cloth vertex of both motions. With `distance = 0` the radius fits the sphere about `c` that
+//! holds them all (radius `ρ`, scaled by the margin) into the narrower half field of view `α`:
 //! `d = ρ / sin α`, `tan α = ½ · min(w, h) / f_pix`.
 
 use super::config::CameraRigConfig;
@@ -13,35 +14,30 @@ use crate::capture::Camera;
 use crate::{Error, Result};
 use glam::{Mat3, Vec3};
 
-/// The space the subject occupies over every frame: an axis-aligned box.
+/// The space the subject occupies over every frame: its axis-aligned box, and the sphere about
+/// the box centre that holds every point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SubjectBounds {
     pub min: Vec3,
     pub max: Vec3,
+    /// Largest distance of a point from the box centre.
+    pub radius: f32,
 }
 
 impl SubjectBounds {
-    pub fn of_points<'a>(points: impl IntoIterator<Item = &'a Vec3>) -> Option<Self> {
-        let mut it = points.into_iter();
-        let first = *it.next()?;
-        let (min, max) = it.fold((first, first), |(a, b), p| (a.min(*p), b.max(*p)));
-        Some(Self { min, max })
-    }
-
-    pub fn union(&self, o: &SubjectBounds) -> Self {
-        Self {
-            min: self.min.min(o.min),
-            max: self.max.max(o.max),
-        }
+    /// The bounds of `points` (`None` when there are none).
+    pub fn of_points(points: &[Vec3]) -> Option<Self> {
+        let first = *points.first()?;
+        let (min, max) = points
+            .iter()
+            .fold((first, first), |(a, b), p| (a.min(*p), b.max(*p)));
+        let c = 0.5 * (min + max);
+        let radius = points.iter().map(|p| (*p - c).length()).fold(0.0, f32::max);
+        Some(Self { min, max, radius })
     }
 
     pub fn centre(&self) -> Vec3 {
         0.5 * (self.min + self.max)
-    }
-
-    /// Radius of the box's circumscribed sphere.
-    pub fn radius(&self) -> f32 {
-        0.5 * (self.max - self.min).length()
     }
 }
 
@@ -69,7 +65,7 @@ pub fn build_rig(config: &CameraRigConfig, bounds: &SubjectBounds) -> Result<Cam
     let distance = if config.distance > 0.0 {
         config.distance as f32
     } else {
-        bounds.radius() * config.margin as f32 / half.sin()
+        bounds.radius * config.margin as f32 / half.sin()
     };
     if !(distance.is_finite() && distance > 0.0) {
         return Err(Error::invalid(
