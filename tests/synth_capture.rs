@@ -503,6 +503,8 @@ fn bad_configs_give_errors_naming_the_key() {
         ("cloth.solver.substeps=0", "cloth.solver.substeps"),
         ("noise.pose_std=-0.1", "noise.pose_std"),
         ("subject.skin=[2.0, 0.5, 0.5]", "subject.skin"),
+        ("garment.kind=\"cape\"", "garment.kind"),
+        ("garment.segments=2", "garment.segments"),
     ] {
         let e = config_error(&[set]);
         assert!(e.contains(key) && e.contains(TINY), "--set {set}: {e}");
@@ -520,7 +522,10 @@ fn bad_configs_give_errors_naming_the_key() {
     std::fs::create_dir_all(&dir).unwrap();
     let obj = dir.join("plain.obj");
     std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
-    let cfg = tiny_config(&[&format!("subject.garment=\"{}\"", obj.display())]);
+    let cfg = tiny_config(&[
+        "garment.kind=\"obj\"",
+        &format!("garment.path=\"{}\"", obj.display()),
+    ]);
     let e = generate(&cfg, &dir.join("out"), false)
         .unwrap_err()
         .to_string();
@@ -634,4 +639,48 @@ fn cli_writes_a_capture_and_the_motion_subcommand_still_works() {
     );
     assert!(out.join("walk.npz").is_file());
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn flared_skirt_clears_the_rest_body_and_faces_outward() {
+    let model = BodyModel::load_npz("assets/body/makehuman-test.npz").unwrap();
+    let cfg = pica::synth::capture::config::GarmentConfig::default();
+    let skirt = pica::synth::capture::flared::flared_skirt(&model, &cfg).unwrap();
+    let m = &skirt.mesh;
+    assert_eq!(m.vertex_count(), (cfg.rows + 1) * cfg.segments);
+    assert_eq!(m.face_count(), 2 * cfg.rows * cfg.segments);
+    let body = model.template_mesh();
+    for p in &m.positions {
+        assert!(
+            !inside(p.as_dvec3(), &body.positions, &body.faces),
+            "skirt vertex {p} inside the body"
+        );
+    }
+    // Outward winding: every face normal points away from the skirt's vertical axis.
+    let axis = m.positions.iter().fold(Vec3::ZERO, |a, p| a + *p) / m.vertex_count() as f32;
+    for (f, n) in m.face_normals().iter().enumerate() {
+        let [a, b, c] = m.triangle(f);
+        let r = (a + b + c) / 3.0 - axis;
+        assert!(
+            n.dot(Vec3::new(r.x, 0.0, r.z)) > 0.0,
+            "face {f} faces inward"
+        );
+    }
+    // The hem is wider than the waist by the flare, and every UV lies in [0, 1]².
+    let ring_radius = |k: usize| {
+        (0..cfg.segments)
+            .map(|a| {
+                let p = m.positions[k * cfg.segments + a] - axis;
+                Vec2::new(p.x, p.z).length()
+            })
+            .sum::<f32>()
+            / cfg.segments as f32
+    };
+    assert!(ring_radius(cfg.rows) >= ring_radius(0) + cfg.flare as f32 - 1e-4);
+    let uv = skirt.uvs.unwrap();
+    assert!(
+        uv.coords
+            .iter()
+            .all(|c| (0.0..=1.0).contains(&c.x) && (0.0..=1.0).contains(&c.y))
+    );
 }

@@ -20,6 +20,7 @@ pub struct SynthConfig {
     /// Threads and the seed of the body-parameter noise.
     pub runtime: RuntimeConfig,
     pub subject: SubjectConfig,
+    pub garment: GarmentConfig,
     pub motion: MotionConfig,
     pub cloth: ClothConfig,
     pub cameras: CameraRigConfig,
@@ -36,15 +37,10 @@ pub struct SubjectConfig {
     pub body: PathBuf,
     /// Decimate the body to about this many faces (QEM); 0 keeps the model as it is.
     pub body_faces: usize,
-    /// Garment OBJ in the body's rest space, with UVs (the cloth's rest shape).
-    pub garment: PathBuf,
     /// Linear RGB of the skin.
     pub skin: [f32; 3],
     /// Linear RGB of the underwear band (hips to upper thighs).
     pub underwear: [f32; 3],
-    /// Garment base and accent colours (stripes, checker band, logo).
-    pub garment_base: [f32; 3],
-    pub garment_accent: [f32; 3],
     /// Texture resolution (texels per side).
     pub texture_size: usize,
 }
@@ -54,13 +50,76 @@ impl Default for SubjectConfig {
         Self {
             body: PathBuf::from("assets/body/makehuman-demo.npz"),
             body_faces: 5000,
-            garment: PathBuf::from("assets/garments/skirt.obj"),
             skin: [0.80, 0.58, 0.46],
             underwear: [0.12, 0.14, 0.30],
-            garment_base: [0.70, 0.16, 0.14],
-            garment_accent: [0.95, 0.80, 0.25],
             texture_size: 256,
         }
+    }
+}
+
+/// Which garment the subject wears.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GarmentKind {
+    /// A garment OBJ with UVs (`path`), e.g. the CC0 helper skirt.
+    Obj,
+    /// The procedural flared skirt fitted to the body ([`super::flared`]).
+    Flared,
+}
+
+/// `[garment]`: the garment and its texture.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GarmentConfig {
+    pub kind: GarmentKind,
+    /// `kind = "obj"`: the OBJ in the body's rest space, with UVs (the cloth's rest shape).
+    pub path: PathBuf,
+    /// `kind = "flared"`: waistband height above the hip joints, metres.
+    pub waist_above_hips: f64,
+    /// `kind = "flared"`: hem height as a fraction of the hip-to-knee drop below the hips.
+    pub hem: f64,
+    /// `kind = "flared"`: extra hem radius over the straight hang, metres.
+    pub flare: f64,
+    /// `kind = "flared"`: gap between the skirt and the rest body, metres.
+    pub clearance: f64,
+    /// `kind = "flared"`: vertices around and rings down (`rows + 1` rings).
+    pub segments: usize,
+    pub rows: usize,
+    /// Base and accent colours of the texture (stripes, checker band, logo), linear RGB.
+    pub base: [f32; 3],
+    pub accent: [f32; 3],
+}
+
+impl Default for GarmentConfig {
+    fn default() -> Self {
+        Self {
+            kind: GarmentKind::Flared,
+            path: PathBuf::from("assets/garments/skirt.obj"),
+            waist_above_hips: 0.08,
+            hem: 0.8,
+            flare: 0.08,
+            clearance: 0.008,
+            segments: 48,
+            rows: 14,
+            base: [0.70, 0.16, 0.14],
+            accent: [0.95, 0.80, 0.25],
+        }
+    }
+}
+
+impl Validate for GarmentConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        if self.kind == GarmentKind::Obj && self.path.as_os_str().is_empty() {
+            return Err(check.error("path", "a garment .obj path", "\"\""));
+        }
+        check.range("waist_above_hips", self.waist_above_hips, -0.5, 1.0)?;
+        check.range("hem", self.hem, 0.05, 2.0)?;
+        check.range("flare", self.flare, 0.0, 1.0)?;
+        check.range("clearance", self.clearance, 0.0, 0.1)?;
+        check.range("segments", self.segments, 6, 1024)?;
+        check.range("rows", self.rows, 1, 1024)?;
+        check_colour(check, "base", self.base)?;
+        check_colour(check, "accent", self.accent)
     }
 }
 
@@ -275,16 +334,11 @@ impl Validate for SubjectConfig {
         if self.body.as_os_str().is_empty() {
             return Err(check.error("body", "a body model .npz path", "\"\""));
         }
-        if self.garment.as_os_str().is_empty() {
-            return Err(check.error("garment", "a garment .obj path", "\"\""));
-        }
         if self.body_faces != 0 {
             check.range("body_faces", self.body_faces, 100, 10_000_000)?;
         }
         check_colour(check, "skin", self.skin)?;
         check_colour(check, "underwear", self.underwear)?;
-        check_colour(check, "garment_base", self.garment_base)?;
-        check_colour(check, "garment_accent", self.garment_accent)?;
         check.range("texture_size", self.texture_size, 8, 4096)
     }
 }
@@ -366,6 +420,7 @@ impl Validate for SynthConfig {
     fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
         check.nested("runtime", &self.runtime)?;
         check.nested("subject", &self.subject)?;
+        check.nested("garment", &self.garment)?;
         check.nested("motion", &self.motion)?;
         check.nested("cloth", &self.cloth)?;
         check.nested("cameras", &self.cameras)?;

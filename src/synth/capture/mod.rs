@@ -20,6 +20,7 @@
 //! Same config and seed give byte-identical files, except the `timings` entry of `synth.json`.
 
 pub mod config;
+pub mod flared;
 pub mod ground_truth;
 pub mod output;
 pub mod render;

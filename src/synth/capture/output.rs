@@ -181,7 +181,7 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
     let _ = format;
 
     let clock = Instant::now();
-    let subject = Subject::build(&config.subject)?;
+    let subject = Subject::build(&config.subject, &config.garment)?;
     timings.subject = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
@@ -241,7 +241,9 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
     timings.cloth = clock.elapsed().as_secs_f64();
 
     // Cameras around everything either motion covers.
-    let points: Vec<Vec3> = points_of(&train_run).chain(points_of(&heldout_run)).collect();
+    let points: Vec<Vec3> = points_of(&train_run)
+        .chain(points_of(&heldout_run))
+        .collect();
     let bounds = SubjectBounds::of_points(&points)
         .ok_or_else(|| Error::invalid("synthetic subject", "it has no vertices"))?;
     let rig: CameraRig = build_rig(&config.cameras, &bounds)?;

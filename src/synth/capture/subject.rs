@@ -15,7 +15,8 @@
 //! (blotches and pores, [`skin_texture`]) with an underwear band over the rest heights from
 //! 12 cm below the hip joints to 6 cm above the pelvis joint, striped so it is not flat.
 
-use super::config::SubjectConfig;
+use super::config::{GarmentConfig, GarmentKind, SubjectConfig};
+use super::flared::flared_skirt;
 use crate::body::BodyModel;
 use crate::body::makehuman::surface::{convex_vertex_combination, interpolate_row};
 use crate::geometry::decimate::decimate;
@@ -59,7 +60,7 @@ pub struct Subject {
 
 impl Subject {
     /// Loads and prepares the subject of `config`.
-    pub fn build(config: &SubjectConfig) -> Result<Self> {
+    pub fn build(config: &SubjectConfig, garment: &GarmentConfig) -> Result<Self> {
         let model = BodyModel::load_npz(&config.body)?;
         let source_faces = model.faces.len();
         let body = if config.body_faces > 0 && config.body_faces < source_faces {
@@ -68,7 +69,11 @@ impl Subject {
             model
         };
         let body_look = body_appearance(&body, config)?;
-        let garment = load_garment(&config.garment, config)?;
+        let obj = match garment.kind {
+            GarmentKind::Obj => read_obj(&garment.path)?,
+            GarmentKind::Flared => flared_skirt(&body, garment)?,
+        };
+        let garment = textured_garment(obj, &garment.path, garment, config.texture_size)?;
         Ok(Self {
             body,
             source_faces,
@@ -223,9 +228,13 @@ pub fn body_appearance(body: &BodyModel, config: &SubjectConfig) -> Result<BodyA
     Ok(BodyAppearance { uvs, texture })
 }
 
-/// Reads the garment OBJ (with UVs) and makes its texture.
-pub fn load_garment(path: &Path, config: &SubjectConfig) -> Result<GarmentAsset> {
-    let obj = read_obj(path)?;
+/// The garment mesh (with UVs; `path` names it in errors) and its texture.
+pub fn textured_garment(
+    obj: ObjMesh,
+    path: &Path,
+    config: &GarmentConfig,
+    texture_size: usize,
+) -> Result<GarmentAsset> {
     if obj.mesh.faces.is_empty() {
         return Err(Error::format(path, "f", "at least one triangle face"));
     }
@@ -242,9 +251,9 @@ pub fn load_garment(path: &Path, config: &SubjectConfig) -> Result<GarmentAsset>
         .map(|f| f.map(|i| uv.coords[i as usize]))
         .collect();
     let texture = garment_texture(
-        config.texture_size,
-        Vec3::from(config.garment_base),
-        Vec3::from(config.garment_accent),
+        texture_size,
+        Vec3::from(config.base),
+        Vec3::from(config.accent),
         GARMENT_SEED,
     );
     Ok(GarmentAsset { obj, uvs, texture })
