@@ -32,7 +32,7 @@ pub fn flared_skirt(body: &BodyModel, config: &GarmentConfig) -> Result<ObjMesh>
     let knees = 0.5 * (skel.rest(Role::LeftKnee).y + skel.rest(Role::RightKnee).y) as f32;
     let top = hips + config.waist_above_hips as f32;
     let hem = hips - config.hem as f32 * (hips - knees);
-    if !(top > hem) {
+    if top.partial_cmp(&hem) != Some(std::cmp::Ordering::Greater) {
         return Err(Error::invalid(
             "flared skirt",
             format!("the waist ({top:.3} m) must lie above the hem ({hem:.3} m)"),

@@ -2,7 +2,8 @@
 //! simulated garment, moving through a training and a held-out motion, rendered from rings of
 //! cameras into the ActorsHQ layout, with the ground truth real captures never have.
 //!
-//! Pipeline ([`generate`]): [`subject`] (body, decimation, textures, garment) → procedural
+//! Pipeline ([`generate`]): [`subject`] (body, decimation, textures, garment: the procedural
+//! [`flared`] skirt by default, or an OBJ such as the CC0 helper skirt) → procedural
 //! motions ([`crate::synth::motion::generate`], both from the rest pose) → LBS-posed body and
 //! the implicit cloth solver on it ([`simulate`]) → camera rings fitted to the subject ([`rig`])
 //! → rasterized RGB / masks / cloth masks ([`render`]) → files ([`output`], [`ground_truth`]).
