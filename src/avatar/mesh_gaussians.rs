@@ -1,0 +1,231 @@
+//! One layer of mesh-aligned Gaussians (PICA §3.1): a canonical mesh whose vertices are trained,
+//! and `k` flat Gaussians per face at fixed barycentrics.
+//!
+//! Given the layer's posed vertices `p` (`[V, 3]`), Gaussian `i` on face `f` is
+//! * mean `x_i = Σ_j b_ij p_fj + δ_i n_f` (eq. 1, `n_f` the unit face normal),
+//! * rotation `R_f = [r1 r2 r3]`, the GaMeS frame: `r1 = n_f`, `r2 = (p_f1 − c_f)/|p_f1 − c_f|`,
+//!   `r3 = r1 × r2` (`c_f` the face centre),
+//! * scales `S_i = [ε, |p_f1 − c_f| · s2_i, |p_f2 − c_f| · s3_i]` with `s = exp(σ)` of the learned
+//!   log-scales σ (3DGS's log-scale parametrisation keeps them positive),
+//! * opacity `sigmoid(o_i)` of a learned logit, and a learned feature vector `f_i`.
+
+use super::mlp::uniform;
+use crate::geometry::{
+    BaryLayout, FaceIndex, Mesh, face_frames_tensor, points_tensor, sample_faces,
+};
+use crate::{Error, Result};
+use burn::module::{Module, Param};
+use burn::tensor::activation::sigmoid;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::rngs::StdRng;
+
+/// Which part of the avatar a layer is; its label is rendered for the segmentation loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum Layer {
+    Body,
+    Clothing,
+}
+
+impl Layer {
+    /// `l_i` of PICA's segmentation loss: 0 for the body, 1 for clothing.
+    pub fn label(self) -> f32 {
+        match self {
+            Layer::Body => 0.0,
+            Layer::Clothing => 1.0,
+        }
+    }
+}
+
+/// How a layer's Gaussians start.
+#[derive(Debug, Clone, Copy)]
+pub struct GaussianInit {
+    pub points_per_face: usize,
+    /// ε, metres.
+    pub flat_scale: f32,
+    /// `s2 = s3` at initialisation.
+    pub scale: f32,
+    pub opacity: f32,
+    pub feature_dims: usize,
+    /// Features start uniform in `[−feature_scale, feature_scale]` (0: all zero).
+    pub feature_scale: f32,
+}
+
+/// The Gaussians of a layer on given posed vertices.
+#[derive(Debug, Clone)]
+pub struct LayerGaussians {
+    /// `[N, 3]`.
+    pub means: Tensor<2>,
+    /// `[N, 3, 3]`, columns `r1 = n, r2, r3`.
+    pub rotation: Tensor<3>,
+    /// `[N, 4]` unit `(w, x, y, z)`.
+    pub quats: Tensor<2>,
+    /// `[N, 3]` activated, `> 0`.
+    pub scales: Tensor<2>,
+    /// `[N]` activated.
+    pub opacities: Tensor<1>,
+}
+
+/// One layer: see the module doc.
+#[derive(Module, Debug)]
+pub struct MeshGaussians {
+    /// Canonical vertex positions `[V, 3]` (trained).
+    pub vertices: Param<Tensor<2>>,
+    /// Normal offsets δ `[N, 1]`.
+    pub offsets: Param<Tensor<2>>,
+    /// `ln s2, ln s3` `[N, 2]`.
+    pub log_scales: Param<Tensor<2>>,
+    /// Opacity logits `[N]`.
+    pub opacity_logits: Param<Tensor<1>>,
+    /// Per-Gaussian features `[N, F]` (colour-MLP input, or flattened SH coefficients).
+    pub features: Param<Tensor<2>>,
+    /// The canonical vertices at initialisation `[V, 3]` (Laplacian and distance losses).
+    pub initial_vertices: Tensor<2>,
+    #[module(skip)]
+    layer: Layer,
+    #[module(skip)]
+    faces: Vec<[u32; 3]>,
+    #[module(skip)]
+    index: FaceIndex,
+    /// Face of each Gaussian `[N]`.
+    #[module(skip)]
+    gaussian_face: Tensor<1, Int>,
+    /// Barycentrics of each Gaussian `[N, 3]`.
+    #[module(skip)]
+    bary: Tensor<2>,
+    flat_scale: f32,
+}
+
+impl MeshGaussians {
+    /// A layer on `mesh` (its positions become the canonical vertices). Errors on a mesh
+    /// without faces, a bad `points_per_face` or non-positive scales.
+    pub fn new(
+        mesh: &Mesh,
+        layer: Layer,
+        init: GaussianInit,
+        rng: &mut StdRng,
+        device: &Device,
+    ) -> Result<Self> {
+        let what = format!("{layer:?} mesh");
+        if mesh.face_count() == 0 || mesh.vertex_count() == 0 {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "needs at least one face (got {} vertices, {} faces)",
+                    mesh.vertex_count(),
+                    mesh.face_count()
+                ),
+            ));
+        }
+        if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+            return Err(Error::invalid(what, format!("vertex {i} is not finite")));
+        }
+        if !(init.flat_scale > 0.0 && init.scale > 0.0 && init.opacity > 0.0 && init.opacity < 1.0)
+        {
+            return Err(Error::invalid(
+                "Gaussian init",
+                "flat_scale and scale must be > 0 and opacity in (0, 1)",
+            ));
+        }
+        let samples = sample_faces(mesh.face_count(), BaryLayout::Spread(init.points_per_face))?;
+        let n = samples.len();
+        let vertices = points_tensor(&mesh.positions, device);
+        let face_ids: Vec<i64> = samples.face.iter().map(|&f| f as i64).collect();
+        let bary: Vec<f32> = samples.bary.iter().flatten().copied().collect();
+        let logit = (init.opacity / (1.0 - init.opacity)).ln();
+        Ok(Self {
+            vertices: Param::from_tensor(vertices.clone()),
+            offsets: Param::from_tensor(Tensor::zeros([n, 1], device)),
+            log_scales: Param::from_tensor(Tensor::full([n, 2], init.scale.ln(), device)),
+            opacity_logits: Param::from_tensor(Tensor::full([n], logit, device)),
+            features: Param::from_tensor(Tensor::from_data(
+                TensorData::new(
+                    uniform(rng, n * init.feature_dims, init.feature_scale),
+                    [n, init.feature_dims],
+                ),
+                device,
+            )),
+            initial_vertices: vertices,
+            layer,
+            faces: mesh.faces.clone(),
+            index: FaceIndex::new(&mesh.faces, device),
+            gaussian_face: Tensor::from_data(TensorData::new(face_ids, [n]), device),
+            bary: Tensor::from_data(TensorData::new(bary, [n, 3]), device),
+            flat_scale: init.flat_scale,
+        })
+    }
+
+    pub fn layer(&self) -> Layer {
+        self.layer
+    }
+    pub fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+    pub fn face_index(&self) -> &FaceIndex {
+        &self.index
+    }
+    pub fn vertex_count(&self) -> usize {
+        self.initial_vertices.dims()[0]
+    }
+    pub fn gaussian_count(&self) -> usize {
+        self.bary.dims()[0]
+    }
+    pub fn feature_dims(&self) -> usize {
+        self.features.val().dims()[1]
+    }
+    /// ε, metres.
+    pub fn flat_scale(&self) -> f32 {
+        self.flat_scale
+    }
+    /// Face of each Gaussian.
+    pub fn gaussian_faces(&self) -> Tensor<1, Int> {
+        self.gaussian_face.clone()
+    }
+    /// Barycentrics `[N, 3]`.
+    pub fn barycentrics(&self) -> Tensor<2> {
+        self.bary.clone()
+    }
+
+    /// The canonical mesh at initialisation.
+    pub fn initial_mesh(&self) -> Result<Mesh> {
+        Mesh::new(
+            crate::geometry::tensor_points(self.initial_vertices.clone())?,
+            self.faces.clone(),
+        )
+    }
+
+    /// The Gaussians on posed vertices `posed [V, 3]` (see the module doc).
+    pub fn gaussians(&self, posed: &Tensor<2>) -> Result<LayerGaussians> {
+        let v = self.vertex_count();
+        if posed.dims() != [v, 3] {
+            return Err(Error::invalid(
+                format!("posed {:?} vertices", self.layer),
+                format!("expected [{v}, 3], got {:?}", posed.dims()),
+            ));
+        }
+        let n = self.gaussian_count();
+        let frames = face_frames_tensor(posed, &self.index)?;
+        let [p1, p2, p3] = self.index.corners(posed)?;
+        let pick = |t: Tensor<2>| t.select(0, self.gaussian_face.clone());
+        let b = |k: usize| self.bary.clone().narrow(1, k, 1);
+        let normal = pick(frames.normal);
+        let means =
+            pick(p1) * b(0) + pick(p2) * b(1) + pick(p3) * b(2) + normal * self.offsets.val();
+        let rotation = frames.rotation.select(0, self.gaussian_face.clone());
+        let quats = super::quaternion::rotation_to_quaternion(rotation.clone());
+        let in_plane = pick(frames.lengths) * self.log_scales.val().exp();
+        let scales = Tensor::cat(
+            vec![
+                Tensor::full([n, 1], self.flat_scale, &posed.device()),
+                in_plane,
+            ],
+            1,
+        );
+        Ok(LayerGaussians {
+            means,
+            rotation,
+            quats,
+            scales,
+            opacities: sigmoid(self.opacity_logits.val()),
+        })
+    }
+}

@@ -1,0 +1,654 @@
+//! [`Avatar`]: the double-layer avatar (PICA §3.2) — body and clothing [`MeshGaussians`], the
+//! non-rigid [`Deformer`], LBS with trained per-frame [`FrameParams`] and clothing
+//! [`ClothSkinning`], the frame latents `h_t`, and the [`ColorNet`] (or SH colours).
+//!
+//! Posing frame `t` (PICA eq. dfm):
+//! * body: `p' = LBS_t(p + Δp_body + B_S(β) + B_P(θ_t))` with the body model's skinning weights,
+//!   where `B_S + B_P` are the model's shape and pose-corrective offsets (`v_posed − T̄` of
+//!   [`crate::body::lbs`]) and the joints come from the model's template and β, so with `p = T̄`
+//!   and `Δp = 0` this is exactly `body::lbs`;
+//! * clothing: `p' = LBS_t(p + Δp_clothing)` with the learned weights `softmax(z)` (no blend
+//!   shapes: the garment has no shape space).
+//!
+//! Novel poses ([`Avatar::render_pose`]): the pose and translation come from the given
+//! parameters, the shape is the trained β, `h_t` is replaced by the mean of the trained frame
+//! latents, the pose code is the PCA projection clamped to the training range, and the
+//! annealing weight is 1.
+
+use super::color::{ColorNet, sh_colors, sh_feature_dims};
+use super::config::{AvatarConfig, ColorMode, LaplacianKind};
+use super::deformer::{Deformer, NonRigid, NonRigidShape};
+use super::frame_params::FrameParams;
+use super::mesh_gaussians::{GaussianInit, Layer, LayerGaussians, MeshGaussians};
+use super::mlp::{part_rng, uniform};
+use super::pose_code::PoseProjection;
+use super::regularizers::{
+    HingePairs, LaplacianOperator, Regularizers, VertexNormals, collision_loss,
+};
+use super::skinning::ClothSkinning;
+use crate::body::{BodyModel, BodyParams, BodySequence, BodyTensors, PoseBatch, lbs};
+use crate::capture::Camera;
+use crate::geometry::{Mesh, tensor_points};
+use crate::splat::sh::ShDegree;
+use crate::splat::{self, Gaussians, RenderOptions};
+use crate::{Error, Result};
+use burn::module::{Module, ModuleVisitor, Param, ParamId};
+use burn::optim::GradientsParams;
+use burn::tensor::{Device, Gradients, Tensor, TensorData};
+
+/// What an avatar is built from.
+#[derive(Debug, Clone)]
+pub struct AvatarInit {
+    pub body: BodyModel,
+    /// Fitted to `body`, one frame per training frame.
+    pub poses: BodySequence,
+    /// The clothing template in the body's canonical (rest) space; `None` = single layer.
+    pub clothing: Option<Mesh>,
+}
+
+/// One rendered view.
+#[derive(Debug, Clone)]
+pub struct AvatarRender {
+    /// `[H, W, 3]`, background included.
+    pub rgb: Tensor<3>,
+    /// `[H, W]`.
+    pub alpha: Tensor<2>,
+    /// `[H, W]` `Σ w_i l_i` (clothing probability; background 0).
+    pub label: Tensor<2>,
+    /// `[N]` activated opacities (for the opacity sparsity loss).
+    pub opacities: Tensor<1>,
+}
+
+/// Posed meshes of one frame.
+#[derive(Debug, Clone)]
+pub struct PosedMeshes {
+    pub body: Mesh,
+    pub clothing: Option<Mesh>,
+}
+
+/// Parameter groups, each with its own learning rate in the trainer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum ParamGroup {
+    /// Canonical vertices of both layers.
+    Vertices,
+    /// Normal offsets δ.
+    Offsets,
+    /// Log-scales s2, s3.
+    Scales,
+    /// Opacity logits.
+    Opacity,
+    /// Per-Gaussian features (SH coefficients in SH mode).
+    Features,
+    /// Non-rigid deformation MLPs.
+    Deformer,
+    /// Colour MLP.
+    Color,
+    /// Per-frame pose and translation, shared β.
+    BodyParams,
+    /// Clothing skinning logits.
+    Skinning,
+    /// Frame latents h_t.
+    Embedding,
+}
+
+impl ParamGroup {
+    pub const ALL: [ParamGroup; 10] = [
+        ParamGroup::Vertices,
+        ParamGroup::Offsets,
+        ParamGroup::Scales,
+        ParamGroup::Opacity,
+        ParamGroup::Features,
+        ParamGroup::Deformer,
+        ParamGroup::Color,
+        ParamGroup::BodyParams,
+        ParamGroup::Skinning,
+        ParamGroup::Embedding,
+    ];
+}
+
+/// Collects the ids of every float parameter of a module.
+#[derive(Default)]
+struct IdCollector(Vec<ParamId>);
+
+impl ModuleVisitor for IdCollector {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.0.push(param.id);
+    }
+}
+
+/// Ids of every float parameter of `module`.
+pub fn param_ids<M: Module>(module: &M) -> Vec<ParamId> {
+    let mut c = IdCollector::default();
+    module.visit(&mut c);
+    c.0
+}
+
+/// Per-layer regulariser data.
+#[derive(Debug, Clone)]
+struct LayerGeometry {
+    laplacian: LaplacianOperator,
+    hinges: HingePairs,
+}
+
+impl LayerGeometry {
+    fn new(mesh: &Mesh, kind: LaplacianKind, device: &Device) -> Result<Self> {
+        Ok(Self {
+            laplacian: match kind {
+                LaplacianKind::Uniform => LaplacianOperator::uniform(mesh, device)?,
+                LaplacianKind::Cotangent => LaplacianOperator::cotangent(mesh, device)?,
+            },
+            hinges: HingePairs::new(mesh, device),
+        })
+    }
+}
+
+/// Canonical (deformed) and posed vertices of both layers for one frame.
+struct PosedLayers {
+    body_canonical: Tensor<2>,
+    body: Tensor<2>,
+    clothing_canonical: Option<Tensor<2>>,
+    clothing: Option<Tensor<2>>,
+}
+
+/// The double-layer avatar (see the module doc).
+#[derive(Module, Debug)]
+pub struct Avatar {
+    pub body: MeshGaussians,
+    pub clothing: Option<MeshGaussians>,
+    pub skinning: Option<ClothSkinning>,
+    pub deformer: Deformer,
+    pub frames: FrameParams,
+    /// `[T, E]` frame latents, `None` when E = 0.
+    pub embedding: Option<Param<Tensor<2>>>,
+    /// The colour MLP (`None` in SH mode).
+    pub color: Option<ColorNet>,
+    #[module(skip)]
+    body_model: BodyTensors,
+    #[module(skip)]
+    pose_projection: PoseProjection,
+    #[module(skip)]
+    config: AvatarConfig,
+    #[module(skip)]
+    body_geometry: LayerGeometry,
+    #[module(skip)]
+    clothing_geometry: Option<LayerGeometry>,
+    #[module(skip)]
+    body_normals: VertexNormals,
+}
+
+/// Seeds of the initialisation parts.
+const RNG_BODY: u64 = 1;
+const RNG_CLOTHING: u64 = 2;
+const RNG_DEFORM_BODY: u64 = 3;
+const RNG_DEFORM_CLOTHING: u64 = 4;
+const RNG_COLOR: u64 = 5;
+const RNG_LATENT: u64 = 6;
+
+/// Initial spread of the colour-MLP features and the frame latents.
+const FEATURE_INIT_SCALE: f32 = 0.1;
+const LATENT_INIT_SCALE: f32 = 0.1;
+
+impl Avatar {
+    /// Builds the avatar on `device` (use an autodiff device to train). Deterministic for a
+    /// given `config.init_seed`, so `new` + `load_record` restores a checkpoint.
+    pub fn new(init: &AvatarInit, config: &AvatarConfig, device: &Device) -> Result<Self> {
+        let body_model = BodyTensors::new(&init.body, device);
+        let frames = FrameParams::new(&init.poses, &body_model)?;
+        let t = frames.frame_count();
+        let j = body_model.joint_count();
+        if j < 2 {
+            return Err(Error::invalid(
+                "body model",
+                format!("needs a root and at least one joint, has {j}"),
+            ));
+        }
+        let template = init.body.template_mesh();
+        let sh_degree = ShDegree::new(config.sh_degree)?;
+        let feature_dims = match config.color {
+            ColorMode::Mlp => config.feature_dims,
+            ColorMode::Sh => sh_feature_dims(sh_degree),
+        };
+        let gaussian_init = GaussianInit {
+            points_per_face: config.points_per_face,
+            flat_scale: config.flat_scale,
+            scale: config.scale_init / (config.points_per_face as f32).sqrt(),
+            opacity: config.opacity_init,
+            feature_dims,
+            feature_scale: match config.color {
+                ColorMode::Mlp => FEATURE_INIT_SCALE,
+                ColorMode::Sh => 0.0,
+            },
+        };
+        let seed = config.init_seed;
+        let body = MeshGaussians::new(
+            &template,
+            Layer::Body,
+            gaussian_init,
+            &mut part_rng(seed, RNG_BODY),
+            device,
+        )?;
+        let clothing_mesh = init.clothing.as_ref().filter(|_| config.double_layer);
+        let clothing = clothing_mesh
+            .map(|m| {
+                MeshGaussians::new(
+                    m,
+                    Layer::Clothing,
+                    gaussian_init,
+                    &mut part_rng(seed, RNG_CLOTHING),
+                    device,
+                )
+            })
+            .transpose()?;
+        let skinning = clothing_mesh
+            .map(|m| ClothSkinning::new(m, &init.body, device))
+            .transpose()?;
+        let shape = NonRigidShape {
+            frequencies: config.deform_frequencies,
+            latent_dims: config.latent_dims,
+            hidden: config.deform_hidden,
+            layers: config.deform_layers,
+        };
+        let deformer = Deformer {
+            body: NonRigid::new(
+                &template.positions,
+                shape,
+                &mut part_rng(seed, RNG_DEFORM_BODY),
+                device,
+            ),
+            clothing: clothing_mesh.map(|m| {
+                NonRigid::new(
+                    &m.positions,
+                    shape,
+                    &mut part_rng(seed, RNG_DEFORM_CLOTHING),
+                    device,
+                )
+            }),
+        };
+        let training_poses: Vec<Vec<f32>> = init
+            .poses
+            .frames()
+            .iter()
+            .map(|p| p.pose.joints.iter().flatten().copied().collect())
+            .collect();
+        let pose_projection = PoseProjection::fit(&training_poses, config.pose_code_dims, device)?;
+        let color = (config.color == ColorMode::Mlp).then(|| {
+            ColorNet::new(
+                feature_dims,
+                pose_projection.code_dims(),
+                config.latent_dims,
+                config.color_hidden,
+                config.color_layers,
+                &mut part_rng(seed, RNG_COLOR),
+                device,
+            )
+        });
+        let e = config.latent_dims;
+        let embedding = (e > 0).then(|| {
+            Param::from_tensor(Tensor::from_data(
+                TensorData::new(
+                    uniform(&mut part_rng(seed, RNG_LATENT), t * e, LATENT_INIT_SCALE),
+                    [t, e],
+                ),
+                device,
+            ))
+        });
+        let body_geometry = LayerGeometry::new(&template, config.laplacian, device)?;
+        let clothing_geometry = clothing_mesh
+            .map(|m| LayerGeometry::new(m, config.laplacian, device))
+            .transpose()?;
+        Ok(Self {
+            body_normals: VertexNormals::new(&template.faces, device),
+            body,
+            clothing,
+            skinning,
+            deformer,
+            frames,
+            embedding,
+            color,
+            body_model,
+            pose_projection,
+            config: config.clone(),
+            body_geometry,
+            clothing_geometry,
+        })
+    }
+
+    pub fn config(&self) -> &AvatarConfig {
+        &self.config
+    }
+    pub fn frame_count(&self) -> usize {
+        self.frames.frame_count()
+    }
+    pub fn gaussian_count(&self) -> usize {
+        self.body.gaussian_count() + self.clothing.as_ref().map_or(0, |c| c.gaussian_count())
+    }
+    pub fn pose_projection(&self) -> &PoseProjection {
+        &self.pose_projection
+    }
+    pub fn body_tensors(&self) -> &BodyTensors {
+        &self.body_model
+    }
+    pub fn is_double_layer(&self) -> bool {
+        self.clothing.is_some()
+    }
+
+    fn latent(&self, t: usize) -> Option<Tensor<2>> {
+        self.embedding.as_ref().map(|e| e.val().narrow(0, t, 1))
+    }
+
+    /// The mean trained latent, standing in for `h_t` at novel poses.
+    fn mean_latent(&self) -> Option<Tensor<2>> {
+        self.embedding.as_ref().map(|e| e.val().mean_dim(0))
+    }
+
+    /// Deforms and poses both layers (module doc).
+    fn pose_layers(&self, batch: &PoseBatch, latent: Option<Tensor<2>>) -> Result<PosedLayers> {
+        let out = lbs(&self.body_model, batch)?;
+        let v = self.body.vertex_count();
+        let blend = out.v_posed.clone().reshape([v, 3]) - self.body_model.v_template.clone();
+        let body_canonical =
+            self.body.vertices.val() + self.deformer.body.forward(latent.clone())?;
+        let body = out
+            .skin(
+                self.body_model.weights.clone(),
+                (body_canonical.clone() + blend).unsqueeze_dim(0),
+            )
+            .reshape([v, 3]);
+        let (clothing_canonical, clothing) =
+            match (&self.clothing, &self.skinning, &self.deformer.clothing) {
+                (Some(layer), Some(skin), Some(deform)) => {
+                    let vc = layer.vertex_count();
+                    let canonical = layer.vertices.val() + deform.forward(latent)?;
+                    let posed = out
+                        .skin(skin.weights(), canonical.clone().unsqueeze_dim(0))
+                        .reshape([vc, 3]);
+                    (Some(canonical), Some(posed))
+                }
+                _ => (None, None),
+            };
+        Ok(PosedLayers {
+            body_canonical,
+            body,
+            clothing_canonical,
+            clothing,
+        })
+    }
+
+    fn check_frame(&self, t: usize) -> Result<()> {
+        if t >= self.frame_count() {
+            return Err(Error::invalid(
+                "training frame",
+                format!(
+                    "index {t} out of range: the avatar has {} frames",
+                    self.frame_count()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Renders training frame `t` from `camera`; `progress ∈ [0, 1]` drives the annealing of
+    /// the colour MLP's pose and latent inputs.
+    pub fn render(
+        &self,
+        t: usize,
+        camera: &Camera,
+        background: [f32; 3],
+        progress: f32,
+    ) -> Result<AvatarRender> {
+        self.check_frame(t)?;
+        if !(0.0..=1.0).contains(&progress) {
+            return Err(Error::invalid(
+                "training progress",
+                format!("expected a value in [0, 1], got {progress}"),
+            ));
+        }
+        let latent = self.latent(t);
+        let posed = self.pose_layers(&self.frames.batch(t)?, latent.clone())?;
+        let pose_code = self.pose_projection.code_tensor(self.frames.joint_pose(t)?);
+        let anneal = self.config.anneal_weight(progress);
+        self.splat(&posed, pose_code, latent, anneal, camera, background)
+    }
+
+    /// Renders a novel pose (module doc: what replaces `h_t` and the per-frame parameters).
+    pub fn render_pose(
+        &self,
+        pose: &BodyParams,
+        camera: &Camera,
+        background: [f32; 3],
+    ) -> Result<AvatarRender> {
+        let batch = self.frames.novel_batch(pose, &self.body_model)?;
+        let latent = self.mean_latent();
+        let posed = self.pose_layers(&batch, latent.clone())?;
+        let code = self.novel_pose_code(pose)?;
+        self.splat(&posed, code, latent, 1.0, camera, background)
+    }
+
+    /// The clamped PCA code of a novel pose `[1, K]` (`None` when K = 0).
+    pub fn novel_pose_code(&self, pose: &BodyParams) -> Result<Option<Tensor<2>>> {
+        let j = self.body_model.joint_count();
+        if pose.pose.joint_count() != j {
+            return Err(Error::invalid(
+                "pose",
+                format!(
+                    "{} joints given, the body model has {j}",
+                    pose.pose.joint_count()
+                ),
+            ));
+        }
+        let k = self.pose_projection.code_dims();
+        if k == 0 {
+            return Ok(None);
+        }
+        let flat: Vec<f32> = pose.pose.joints.iter().flatten().copied().collect();
+        let code = self
+            .pose_projection
+            .clamp_novel(&self.pose_projection.project(&flat));
+        Ok(Some(Tensor::from_data(
+            TensorData::new(code, [1, k]),
+            &self.body.initial_vertices.device(),
+        )))
+    }
+
+    /// Gaussians of both layers, concatenated body first, with their rgb + label features.
+    fn gaussians(
+        &self,
+        posed: &PosedLayers,
+        pose_code: Option<Tensor<2>>,
+        latent: Option<Tensor<2>>,
+        anneal: f32,
+        camera: &Camera,
+    ) -> Result<Gaussians> {
+        let mut layers: Vec<(&MeshGaussians, LayerGaussians)> =
+            vec![(&self.body, self.body.gaussians(&posed.body)?)];
+        if let (Some(layer), Some(p)) = (&self.clothing, &posed.clothing) {
+            layers.push((layer, layer.gaussians(p)?));
+        }
+        let device = posed.body.device();
+        let cat2 = |f: &dyn Fn(&LayerGaussians) -> Tensor<2>| {
+            Tensor::cat(layers.iter().map(|(_, g)| f(g)).collect(), 0)
+        };
+        let means = cat2(&|g| g.means.clone());
+        let quats = cat2(&|g| g.quats.clone());
+        let scales = cat2(&|g| g.scales.clone());
+        let rotation: Tensor<3> =
+            Tensor::cat(layers.iter().map(|(_, g)| g.rotation.clone()).collect(), 0);
+        let opacities: Tensor<1> =
+            Tensor::cat(layers.iter().map(|(_, g)| g.opacities.clone()).collect(), 0);
+        let features: Tensor<2> =
+            Tensor::cat(layers.iter().map(|(l, _)| l.features.val()).collect(), 0);
+        let labels: Tensor<2> = Tensor::cat(
+            layers
+                .iter()
+                .map(|(l, _)| Tensor::full([l.gaussian_count(), 1], l.layer().label(), &device))
+                .collect(),
+            0,
+        );
+        let n = means.dims()[0];
+        // d = (x − eye)/|x − eye|, canonicalised d' = Rᵀ d.
+        let eye = Tensor::<2>::from_data(
+            TensorData::new(camera.center().to_array().to_vec(), [1, 3]),
+            &device,
+        );
+        let d = means.clone() - eye;
+        let d = d.clone() / d.powi_scalar(2).sum_dim(1).add_scalar(1e-20).sqrt();
+        let dirs = (rotation * d.unsqueeze_dim::<3>(2))
+            .sum_dim(1)
+            .reshape([n, 3]);
+        let rgb = match &self.color {
+            Some(net) => net.forward(features, dirs, pose_code, latent, anneal)?,
+            None => sh_colors(ShDegree::new(self.config.sh_degree)?, features, dirs)?,
+        };
+        Ok(Gaussians {
+            means,
+            quats,
+            scales,
+            opacities,
+            features: Tensor::cat(vec![rgb, labels], 1),
+        })
+    }
+
+    fn splat(
+        &self,
+        posed: &PosedLayers,
+        pose_code: Option<Tensor<2>>,
+        latent: Option<Tensor<2>>,
+        anneal: f32,
+        camera: &Camera,
+        background: [f32; 3],
+    ) -> Result<AvatarRender> {
+        if background.iter().any(|b| !b.is_finite()) {
+            return Err(Error::invalid("background", "colour must be finite"));
+        }
+        let g = self.gaussians(posed, pose_code, latent, anneal, camera)?;
+        let device = g.means.device();
+        let bg = Tensor::from_data(
+            TensorData::new(vec![background[0], background[1], background[2], 0.0], [4]),
+            &device,
+        );
+        let out = splat::render(&g, camera, bg, RenderOptions::default())?;
+        let [h, w, _] = out.features.dims();
+        Ok(AvatarRender {
+            rgb: out.features.clone().narrow(2, 0, 3),
+            alpha: out.alpha,
+            label: out.features.narrow(2, 3, 1).reshape([h, w]),
+            opacities: g.opacities,
+        })
+    }
+
+    /// The Gaussians of training frame `t` as the rasterizer sees them (for export), with the
+    /// given view for the view-dependent colour.
+    pub fn frame_gaussians(&self, t: usize, camera: &Camera, progress: f32) -> Result<Gaussians> {
+        self.check_frame(t)?;
+        let latent = self.latent(t);
+        let posed = self.pose_layers(&self.frames.batch(t)?, latent.clone())?;
+        let code = self.pose_projection.code_tensor(self.frames.joint_pose(t)?);
+        self.gaussians(
+            &posed,
+            code,
+            latent,
+            self.config.anneal_weight(progress),
+            camera,
+        )
+    }
+
+    /// Geometry regularisers at training frame `t` (module [`super::regularizers`]): Laplacian
+    /// and normal consistency of both canonical layers with the frame's non-rigid offsets
+    /// (`p + Δp_t`), collision of the posed layers, distance of the body vertices and the
+    /// frame's body parameters from their initialisation. Each `[1]`.
+    pub fn regularizers(&self, t: usize) -> Result<Regularizers> {
+        self.check_frame(t)?;
+        let posed = self.pose_layers(&self.frames.batch(t)?, self.latent(t))?;
+        let mut laplacian = self
+            .body_geometry
+            .laplacian
+            .loss(posed.body_canonical.clone() - self.body.initial_vertices.clone())?;
+        let mut normal = self
+            .body_geometry
+            .hinges
+            .normal_consistency(&posed.body_canonical, self.body.face_index())?;
+        let device = posed.body.device();
+        let mut collision = Tensor::zeros([1], &device);
+        if let (Some(layer), Some(geo), Some(canon), Some(cloth)) = (
+            &self.clothing,
+            &self.clothing_geometry,
+            &posed.clothing_canonical,
+            &posed.clothing,
+        ) {
+            laplacian = laplacian
+                + geo
+                    .laplacian
+                    .loss(canon.clone() - layer.initial_vertices.clone())?;
+            normal = normal + geo.hinges.normal_consistency(canon, layer.face_index())?;
+            collision = collision_loss(
+                cloth,
+                &posed.body,
+                &self.body_normals,
+                self.config.collision_margin,
+            )?;
+        }
+        let distance = (self.body.vertices.val() - self.body.initial_vertices.clone())
+            .powi_scalar(2)
+            .sum_dim(1)
+            .mean()
+            + self.frames.distance(t)?;
+        Ok(Regularizers {
+            laplacian,
+            normal,
+            collision,
+            distance,
+        })
+    }
+
+    /// The parameter ids of `group`.
+    pub fn group_ids(&self, group: ParamGroup) -> Vec<ParamId> {
+        let layers = || std::iter::once(&self.body).chain(self.clothing.as_ref());
+        match group {
+            ParamGroup::Vertices => layers().map(|l| l.vertices.id).collect(),
+            ParamGroup::Offsets => layers().map(|l| l.offsets.id).collect(),
+            ParamGroup::Scales => layers().map(|l| l.log_scales.id).collect(),
+            ParamGroup::Opacity => layers().map(|l| l.opacity_logits.id).collect(),
+            ParamGroup::Features => layers().map(|l| l.features.id).collect(),
+            ParamGroup::Deformer => param_ids(&self.deformer),
+            ParamGroup::Color => self.color.as_ref().map(param_ids).unwrap_or_default(),
+            ParamGroup::BodyParams => param_ids(&self.frames),
+            ParamGroup::Skinning => self.skinning.iter().map(|s| s.logits.id).collect(),
+            ParamGroup::Embedding => self.embedding.iter().map(|e| e.id).collect(),
+        }
+    }
+
+    /// Gradients of `grads` (from `loss.backward()`) split by parameter group, for per-group
+    /// learning rates: `optim.step(lr_group, avatar, grads_group)` for each entry.
+    pub fn grouped_grads(&self, grads: &mut Gradients) -> Vec<(ParamGroup, GradientsParams)> {
+        ParamGroup::ALL
+            .iter()
+            .map(|&g| {
+                let ids = self.group_ids(g);
+                (g, GradientsParams::from_params(grads, self, &ids))
+            })
+            .collect()
+    }
+
+    /// Posed body and clothing meshes of training frame `t`.
+    pub fn posed_meshes(&self, t: usize) -> Result<PosedMeshes> {
+        self.check_frame(t)?;
+        let posed = self.pose_layers(&self.frames.batch(t)?, self.latent(t))?;
+        self.meshes(posed)
+    }
+
+    /// Posed meshes of a novel pose (as [`Self::render_pose`] poses them).
+    pub fn posed_meshes_for(&self, pose: &BodyParams) -> Result<PosedMeshes> {
+        let batch = self.frames.novel_batch(pose, &self.body_model)?;
+        let posed = self.pose_layers(&batch, self.mean_latent())?;
+        self.meshes(posed)
+    }
+
+    fn meshes(&self, posed: PosedLayers) -> Result<PosedMeshes> {
+        let body = Mesh::new(tensor_points(posed.body)?, self.body.faces().to_vec())?;
+        let clothing = match (&self.clothing, posed.clothing) {
+            (Some(layer), Some(p)) => Some(Mesh::new(tensor_points(p)?, layer.faces().to_vec())?),
+            _ => None,
+        };
+        Ok(PosedMeshes { body, clothing })
+    }
+}

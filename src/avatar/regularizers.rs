@@ -1,0 +1,204 @@
+//! Geometry regularisers of PICA's `L_geo` (§3.3), differentiable on Burn tensors.
+//!
+//! * Laplacian: `mean_i ‖(L u)_i‖²` of the offsets `u = p − p⁰` from the initial canonical
+//!   mesh (so the template's own detail is not smoothed away, only the learned change), with the
+//!   uniform or the row-normalised cotangent Laplacian of the initial mesh.
+//! * Normal consistency: `mean over interior edges (1 − n_a · n_b)` of the two adjacent unit face
+//!   normals (PyTorch3D's `mesh_normal_consistency`, Luan et al. 2021).
+//! * Collision: `mean_i max(ε − (v_i − v_j) · n_j, 0)³` over clothing vertices, `v_j` the nearest
+//!   posed body vertex (found on the host without gradients each call), `n_j` its area-weighted
+//!   unit vertex normal.
+//! * Distance: `mean ‖p_body − p⁰_body‖²` plus the body-parameter drift
+//!   ([`super::FrameParams::distance`]).
+
+use crate::geometry::{
+    CsrMatrix, FaceIndex, Mesh, PointTree, cotangent_laplacian, tensor_points, uniform_laplacian,
+};
+use crate::{Error, Result};
+use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData};
+
+/// The regulariser values of one frame, each `[1]`.
+#[derive(Debug, Clone)]
+pub struct Regularizers {
+    pub laplacian: Tensor<1>,
+    pub normal: Tensor<1>,
+    pub collision: Tensor<1>,
+    pub distance: Tensor<1>,
+}
+
+fn int_tensor(v: &[u32], device: &Device) -> Tensor<1, Int> {
+    let data: Vec<i64> = v.iter().map(|&x| x as i64).collect();
+    Tensor::from_data(TensorData::new(data, [v.len()]), device)
+}
+
+/// A sparse `V × V` operator as COO tensors: `(L x)_i = Σ_k w_k x_{col_k}` over `row_k = i`.
+#[derive(Debug, Clone)]
+pub struct LaplacianOperator {
+    rows: Tensor<1, Int>,
+    cols: Tensor<1, Int>,
+    /// `[nnz, 1]`.
+    weights: Tensor<2>,
+    vertices: usize,
+}
+
+impl LaplacianOperator {
+    fn from_csr(m: &CsrMatrix, normalise: bool, device: &Device) -> Self {
+        let (mut r, mut c, mut w) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..m.rows() {
+            let (cols, vals) = m.row(i);
+            // Off-diagonal magnitude of the row (the uniform operator's rows already sum to 1).
+            let scale: f32 = cols
+                .iter()
+                .zip(vals)
+                .filter(|(j, _)| **j as usize != i)
+                .map(|(_, v)| v.abs())
+                .sum();
+            if scale <= 0.0 {
+                continue;
+            }
+            for (&j, &v) in cols.iter().zip(vals) {
+                r.push(i as u32);
+                c.push(j);
+                w.push(if normalise { v / scale } else { v });
+            }
+        }
+        let nnz = w.len();
+        Self {
+            rows: int_tensor(&r, device),
+            cols: int_tensor(&c, device),
+            weights: Tensor::from_data(TensorData::new(w, [nnz, 1]), device),
+            vertices: m.rows(),
+        }
+    }
+
+    /// `(L x)_i = (1/d_i) Σ_{j∈N(i)} x_j − x_i`.
+    pub fn uniform(mesh: &Mesh, device: &Device) -> Result<Self> {
+        Ok(Self::from_csr(&uniform_laplacian(mesh)?, false, device))
+    }
+
+    /// `(L x)_i = Σ_j w_ij (x_j − x_i) / Σ_j |w_ij|` with the cotangent weights of `mesh`.
+    pub fn cotangent(mesh: &Mesh, device: &Device) -> Result<Self> {
+        Ok(Self::from_csr(&cotangent_laplacian(mesh)?, true, device))
+    }
+
+    /// `L x` for `x [V, 3]`.
+    pub fn apply(&self, x: Tensor<2>) -> Result<Tensor<2>> {
+        if x.dims() != [self.vertices, 3] {
+            return Err(Error::invalid(
+                "Laplacian input",
+                format!("expected [{}, 3], got {:?}", self.vertices, x.dims()),
+            ));
+        }
+        let gathered = x.clone().select(0, self.cols.clone()) * self.weights.clone();
+        Ok(x.zeros_like()
+            .select_assign(0, self.rows.clone(), gathered, IndexingUpdateOp::Add))
+    }
+
+    /// `mean_i ‖(L x)_i‖²`, `[1]`.
+    pub fn loss(&self, x: Tensor<2>) -> Result<Tensor<1>> {
+        Ok(self.apply(x)?.powi_scalar(2).sum_dim(1).mean())
+    }
+}
+
+/// The face pairs of a mesh's interior edges.
+#[derive(Debug, Clone)]
+pub struct HingePairs {
+    a: Tensor<1, Int>,
+    b: Tensor<1, Int>,
+    count: usize,
+}
+
+impl HingePairs {
+    pub fn new(mesh: &Mesh, device: &Device) -> Self {
+        let hinges = mesh.hinges();
+        let a: Vec<u32> = hinges.iter().map(|h| h.faces[0]).collect();
+        let b: Vec<u32> = hinges.iter().map(|h| h.faces[1]).collect();
+        Self {
+            a: int_tensor(&a, device),
+            b: int_tensor(&b, device),
+            count: hinges.len(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// `mean (1 − n_a · n_b)` over interior edges (0 without any), `[1]`.
+    pub fn normal_consistency(
+        &self,
+        positions: &Tensor<2>,
+        index: &FaceIndex,
+    ) -> Result<Tensor<1>> {
+        if self.count == 0 {
+            return Ok(Tensor::zeros([1], &positions.device()));
+        }
+        let n = crate::geometry::face_normals_tensor(positions, index)?;
+        let cos = (n.clone().select(0, self.a.clone()) * n.select(0, self.b.clone())).sum_dim(1);
+        Ok(cos.neg().add_scalar(1.0).mean())
+    }
+}
+
+/// Area-weighted unit vertex normals of a fixed-topology mesh (differentiable).
+#[derive(Debug, Clone)]
+pub struct VertexNormals {
+    index: FaceIndex,
+    corner: [Tensor<1, Int>; 3],
+}
+
+impl VertexNormals {
+    pub fn new(faces: &[[u32; 3]], device: &Device) -> Self {
+        Self {
+            index: FaceIndex::new(faces, device),
+            corner: std::array::from_fn(|k| {
+                int_tensor(&faces.iter().map(|f| f[k]).collect::<Vec<_>>(), device)
+            }),
+        }
+    }
+
+    /// `[V, 3]` unit normals `Σ_{f∋v} (p2 − p1) × (p3 − p1)` normalised.
+    pub fn compute(&self, positions: &Tensor<2>) -> Result<Tensor<2>> {
+        let [p1, p2, p3] = self.index.corners(positions)?;
+        let cross = (p2 - p1.clone()).cross(p3 - p1, 1); // |cross| = 2 · area
+        let mut acc = positions.zeros_like();
+        for corner in &self.corner {
+            acc = acc.select_assign(0, corner.clone(), cross.clone(), IndexingUpdateOp::Add);
+        }
+        let len = acc
+            .clone()
+            .powi_scalar(2)
+            .sum_dim(1)
+            .add_scalar(1e-20)
+            .sqrt();
+        Ok(acc / len)
+    }
+}
+
+/// PICA's collision penalty `mean_i max(ε − (v_i − v_j)·n_j, 0)³` of clothing vertices
+/// `cloth [Vc, 3]` against the posed body `body [Vb, 3]`, `[1]`.
+pub fn collision_loss(
+    cloth: &Tensor<2>,
+    body: &Tensor<2>,
+    body_normals: &VertexNormals,
+    margin: f32,
+) -> Result<Tensor<1>> {
+    let device = cloth.device();
+    let body_host = tensor_points(body.clone())?;
+    let cloth_host = tensor_points(cloth.clone())?;
+    let tree = PointTree::new(&body_host)?;
+    let nearest: Vec<u32> = tree
+        .nearest_batch(&cloth_host)?
+        .into_iter()
+        .map(|n| n.index)
+        .collect();
+    let idx = int_tensor(&nearest, &device);
+    let normals = body_normals.compute(body)?.select(0, idx.clone());
+    let vj = body.clone().select(0, idx);
+    let d = ((cloth.clone() - vj) * normals).sum_dim(1); // [Vc, 1]
+    let pen = d.neg().add_scalar(margin).clamp_min(0.0);
+    Ok(pen.powi_scalar(3).mean())
+}
