@@ -55,14 +55,30 @@ pub struct GaussianInit {
 pub struct LayerGaussians {
     /// `[N, 3]`.
     pub means: Tensor<2>,
-    /// `[N, 3, 3]`, columns `r1 = n, r2, r3`.
-    pub rotation: Tensor<3>,
+    /// `[F, 3, 3]` the face frames, columns `r1 = n, r2, r3` (Gaussian `i` uses face `i / k`).
+    pub face_rotation: Tensor<3>,
+    /// Gaussians per face `k` (the Gaussians are face-major).
+    pub per_face: usize,
     /// `[N, 4]` unit `(w, x, y, z)`.
     pub quats: Tensor<2>,
     /// `[N, 3]` activated, `> 0`.
     pub scales: Tensor<2>,
     /// `[N]` activated.
     pub opacities: Tensor<1>,
+}
+
+impl LayerGaussians {
+    /// The canonicalised unit view directions `d'_i = R_iᵀ (x_i − eye)/|x_i − eye|`, `[N, 3]`.
+    pub fn canonical_view_dirs(&self, eye: Tensor<2>) -> Tensor<2> {
+        let [n, _] = self.means.dims();
+        let f = self.face_rotation.dims()[0];
+        let d = self.means.clone() - eye;
+        let d = d.clone() / d.powi_scalar(2).sum_dim(1).add_scalar(1e-20).sqrt();
+        // d'_m = Σ_i d_i R[i, m], per face over its k Gaussians.
+        (d.reshape([f, self.per_face, 3, 1]) * self.face_rotation.clone().unsqueeze_dim::<4>(1))
+            .sum_dim(2)
+            .reshape([n, 3])
+    }
 }
 
 /// One layer: see the module doc.
@@ -86,12 +102,10 @@ pub struct MeshGaussians {
     faces: Vec<[u32; 3]>,
     #[module(skip)]
     index: FaceIndex,
-    /// Face of each Gaussian `[N]`.
+    /// The barycentrics shared by every face `[1, k, 3]` (Gaussians are face-major).
     #[module(skip)]
-    gaussian_face: Tensor<1, Int>,
-    /// Barycentrics of each Gaussian `[N, 3]`.
-    #[module(skip)]
-    bary: Tensor<2>,
+    layout: Tensor<3>,
+    per_face: usize,
     flat_scale: f32,
 }
 
@@ -129,8 +143,8 @@ impl MeshGaussians {
         let samples = sample_faces(mesh.face_count(), BaryLayout::Spread(init.points_per_face))?;
         let n = samples.len();
         let vertices = points_tensor(&mesh.positions, device);
-        let face_ids: Vec<i64> = samples.face.iter().map(|&f| f as i64).collect();
-        let bary: Vec<f32> = samples.bary.iter().flatten().copied().collect();
+        let k = init.points_per_face;
+        let layout: Vec<f32> = samples.bary[..k].iter().flatten().copied().collect();
         let logit = (init.opacity / (1.0 - init.opacity)).ln();
         Ok(Self {
             vertices: Param::from_tensor(vertices.clone()),
@@ -148,8 +162,8 @@ impl MeshGaussians {
             layer,
             faces: mesh.faces.clone(),
             index: FaceIndex::new(&mesh.faces, device),
-            gaussian_face: Tensor::from_data(TensorData::new(face_ids, [n]), device),
-            bary: Tensor::from_data(TensorData::new(bary, [n, 3]), device),
+            layout: Tensor::from_data(TensorData::new(layout, [1, k, 3]), device),
+            per_face: k,
             flat_scale: init.flat_scale,
         })
     }
@@ -167,7 +181,7 @@ impl MeshGaussians {
         self.initial_vertices.dims()[0]
     }
     pub fn gaussian_count(&self) -> usize {
-        self.bary.dims()[0]
+        self.faces.len() * self.per_face
     }
     pub fn feature_dims(&self) -> usize {
         self.features.val().dims()[1]
@@ -176,13 +190,22 @@ impl MeshGaussians {
     pub fn flat_scale(&self) -> f32 {
         self.flat_scale
     }
-    /// Face of each Gaussian.
-    pub fn gaussian_faces(&self) -> Tensor<1, Int> {
-        self.gaussian_face.clone()
+    /// Gaussians per face `k`.
+    pub fn per_face(&self) -> usize {
+        self.per_face
     }
-    /// Barycentrics `[N, 3]`.
+    /// Face of each Gaussian, `i / k`.
+    pub fn gaussian_faces(&self) -> Tensor<1, Int> {
+        Tensor::arange(0..self.gaussian_count() as i64, &self.layout.device())
+            .div_scalar(self.per_face as i64)
+    }
+    /// Barycentrics of each Gaussian `[N, 3]`.
     pub fn barycentrics(&self) -> Tensor<2> {
-        self.bary.clone()
+        let n = self.gaussian_count();
+        self.layout
+            .clone()
+            .repeat_dim(0, self.faces.len())
+            .reshape([n, 3])
     }
 
     /// The canonical mesh at initialisation.
@@ -203,16 +226,22 @@ impl MeshGaussians {
             ));
         }
         let n = self.gaussian_count();
+        let (f, k) = (self.faces.len(), self.per_face);
+        // Everything per face, then broadcast over the face's k Gaussians: the layout is the
+        // same on every face and the Gaussians are face-major, so no per-Gaussian gathers.
         let frames = face_frames_tensor(posed, &self.index)?;
-        let [p1, p2, p3] = self.index.corners(posed)?;
-        let pick = |t: Tensor<2>| t.select(0, self.gaussian_face.clone());
-        let b = |k: usize| self.bary.clone().narrow(1, k, 1);
-        let normal = pick(frames.normal);
-        let means =
-            pick(p1) * b(0) + pick(p2) * b(1) + pick(p3) * b(2) + normal * self.offsets.val();
-        let rotation = frames.rotation.select(0, self.gaussian_face.clone());
-        let quats = super::quaternion::rotation_to_quaternion(rotation.clone());
-        let in_plane = pick(frames.lengths) * self.log_scales.val().exp();
+        let corners = Tensor::stack::<3>(self.index.corners(posed)?.to_vec(), 1); // [F, 3, 3]
+        let on_face = self.layout.clone().matmul(corners); // [F, k, 3]
+        let means = (on_face
+            + frames.normal.unsqueeze_dim::<3>(1) * self.offsets.val().reshape([f, k, 1]))
+        .reshape([n, 3]);
+        let quats = super::quaternion::rotation_to_quaternion(frames.rotation.clone())
+            .unsqueeze_dim::<3>(1)
+            .repeat_dim(1, k)
+            .reshape([n, 4]);
+        let in_plane = (frames.lengths.unsqueeze_dim::<3>(1)
+            * self.log_scales.val().exp().reshape([f, k, 2]))
+        .reshape([n, 2]);
         let scales = Tensor::cat(
             vec![
                 Tensor::full([n, 1], self.flat_scale, &posed.device()),
@@ -222,7 +251,8 @@ impl MeshGaussians {
         );
         Ok(LayerGaussians {
             means,
-            rotation,
+            face_rotation: frames.rotation,
+            per_face: k,
             quats,
             scales,
             opacities: sigmoid(self.opacity_logits.val()),

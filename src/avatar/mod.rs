@@ -31,7 +31,9 @@ pub use deformer::{Deformer, NonRigid, NonRigidShape, positional_encoding};
 pub use frame_params::FrameParams;
 pub use mesh_gaussians::{GaussianInit, Layer, LayerGaussians, MeshGaussians};
 pub use mlp::{ConditionedMlp, Dense, MlpShape};
-pub use model::{Avatar, AvatarInit, AvatarRender, ParamGroup, PosedMeshes, param_ids};
+pub use model::{
+    Avatar, AvatarInit, AvatarRender, ParamGroup, PosedMeshes, RenderTimings, param_ids,
+};
 pub use pose_code::{PoseProjection, symmetric_eigen};
 pub use regularizers::Regularizers;
 pub use skinning::ClothSkinning;

@@ -35,6 +35,7 @@ use crate::{Error, Result};
 use burn::module::{Module, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Gradients, Tensor, TensorData};
+use std::time::Instant;
 
 /// What an avatar is built from.
 #[derive(Debug, Clone)]
@@ -57,6 +58,20 @@ pub struct AvatarRender {
     pub label: Tensor<2>,
     /// `[N]` activated opacities (for the opacity sparsity loss).
     pub opacities: Tensor<1>,
+}
+
+/// Wall-clock seconds of the stages of one forward render (the CPU backend runs eagerly, so
+/// these are real costs; on a lazy backend they would only time graph building).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RenderTimings {
+    /// Non-rigid MLPs + LBS of both layers.
+    pub deform: f64,
+    /// Means, GaMeS frames, quaternions, scales, opacities.
+    pub gaussians: f64,
+    /// View directions + colour MLP (or SH).
+    pub color: f64,
+    /// The rasterizer forward.
+    pub splat: f64,
 }
 
 /// Posed meshes of one frame.
@@ -396,6 +411,17 @@ impl Avatar {
         background: [f32; 3],
         progress: f32,
     ) -> Result<AvatarRender> {
+        Ok(self.render_timed(t, camera, background, progress)?.0)
+    }
+
+    /// [`Self::render`] with the time each forward stage took.
+    pub fn render_timed(
+        &self,
+        t: usize,
+        camera: &Camera,
+        background: [f32; 3],
+        progress: f32,
+    ) -> Result<(AvatarRender, RenderTimings)> {
         self.check_frame(t)?;
         if !(0.0..=1.0).contains(&progress) {
             return Err(Error::invalid(
@@ -403,11 +429,23 @@ impl Avatar {
                 format!("expected a value in [0, 1], got {progress}"),
             ));
         }
+        let mut timings = RenderTimings::default();
+        let start = Instant::now();
         let latent = self.latent(t);
         let posed = self.pose_layers(&self.frames.batch(t)?, latent.clone())?;
         let pose_code = self.pose_projection.code_tensor(self.frames.joint_pose(t)?);
+        timings.deform = start.elapsed().as_secs_f64();
         let anneal = self.config.anneal_weight(progress);
-        self.splat(&posed, pose_code, latent, anneal, camera, background)
+        let out = self.splat(
+            &posed,
+            pose_code,
+            latent,
+            anneal,
+            camera,
+            background,
+            &mut timings,
+        )?;
+        Ok((out, timings))
     }
 
     /// Renders a novel pose (module doc: what replaces `h_t` and the per-frame parameters).
@@ -421,7 +459,15 @@ impl Avatar {
         let latent = self.mean_latent();
         let posed = self.pose_layers(&batch, latent.clone())?;
         let code = self.novel_pose_code(pose)?;
-        self.splat(&posed, code, latent, 1.0, camera, background)
+        self.splat(
+            &posed,
+            code,
+            latent,
+            1.0,
+            camera,
+            background,
+            &mut RenderTimings::default(),
+        )
     }
 
     /// The clamped PCA code of a novel pose `[1, K]` (`None` when K = 0).
@@ -458,7 +504,9 @@ impl Avatar {
         latent: Option<Tensor<2>>,
         anneal: f32,
         camera: &Camera,
+        timings: &mut RenderTimings,
     ) -> Result<Gaussians> {
+        let start = Instant::now();
         let mut layers: Vec<(&MeshGaussians, LayerGaussians)> =
             vec![(&self.body, self.body.gaussians(&posed.body)?)];
         if let (Some(layer), Some(p)) = (&self.clothing, &posed.clothing) {
@@ -471,8 +519,6 @@ impl Avatar {
         let means = cat2(&|g| g.means.clone());
         let quats = cat2(&|g| g.quats.clone());
         let scales = cat2(&|g| g.scales.clone());
-        let rotation: Tensor<3> =
-            Tensor::cat(layers.iter().map(|(_, g)| g.rotation.clone()).collect(), 0);
         let opacities: Tensor<1> =
             Tensor::cat(layers.iter().map(|(_, g)| g.opacities.clone()).collect(), 0);
         let features: Tensor<2> =
@@ -484,21 +530,24 @@ impl Avatar {
                 .collect(),
             0,
         );
-        let n = means.dims()[0];
-        // d = (x − eye)/|x − eye|, canonicalised d' = Rᵀ d.
+        timings.gaussians = start.elapsed().as_secs_f64();
+        let start = Instant::now();
         let eye = Tensor::<2>::from_data(
             TensorData::new(camera.center().to_array().to_vec(), [1, 3]),
             &device,
         );
-        let d = means.clone() - eye;
-        let d = d.clone() / d.powi_scalar(2).sum_dim(1).add_scalar(1e-20).sqrt();
-        let dirs = (rotation * d.unsqueeze_dim::<3>(2))
-            .sum_dim(1)
-            .reshape([n, 3]);
+        let dirs = Tensor::cat(
+            layers
+                .iter()
+                .map(|(_, g)| g.canonical_view_dirs(eye.clone()))
+                .collect(),
+            0,
+        );
         let rgb = match &self.color {
             Some(net) => net.forward(features, dirs, pose_code, latent, anneal)?,
             None => sh_colors(ShDegree::new(self.config.sh_degree)?, features, dirs)?,
         };
+        timings.color = start.elapsed().as_secs_f64();
         Ok(Gaussians {
             means,
             quats,
@@ -516,17 +565,20 @@ impl Avatar {
         anneal: f32,
         camera: &Camera,
         background: [f32; 3],
+        timings: &mut RenderTimings,
     ) -> Result<AvatarRender> {
         if background.iter().any(|b| !b.is_finite()) {
             return Err(Error::invalid("background", "colour must be finite"));
         }
-        let g = self.gaussians(posed, pose_code, latent, anneal, camera)?;
+        let g = self.gaussians(posed, pose_code, latent, anneal, camera, timings)?;
         let device = g.means.device();
         let bg = Tensor::from_data(
             TensorData::new(vec![background[0], background[1], background[2], 0.0], [4]),
             &device,
         );
+        let start = Instant::now();
         let out = splat::render(&g, camera, bg, RenderOptions::default())?;
+        timings.splat = start.elapsed().as_secs_f64();
         let [h, w, _] = out.features.dims();
         Ok(AvatarRender {
             rgb: out.features.clone().narrow(2, 0, 3),
@@ -549,6 +601,7 @@ impl Avatar {
             latent,
             self.config.anneal_weight(progress),
             camera,
+            &mut RenderTimings::default(),
         )
     }
 
