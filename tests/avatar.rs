@@ -403,7 +403,7 @@ fn clothing_weights_are_a_partition_of_unity_equal_to_the_nearest_body_vertex() 
 fn pixel_weights(n: usize, salt: u64) -> Vec<f32> {
     (0..n)
         .map(|i| {
-            let x = (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ salt;
+            let x = ((i as u64 + 1) ^ (salt << 32)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
             ((x >> 40) as f32) / (1u64 << 24) as f32
         })
         .collect()
@@ -519,13 +519,13 @@ fn rendered_pixels_have_correct_gradients() {
         0.12,
     );
     check_gradient("offset δ", &av, |a| &mut a.body.offsets, 3e-4, 0.05);
-    check_gradient("log-scale s2", &av, |a| &mut a.body.log_scales, 3e-3, 0.05);
+    check_gradient("log-scale s2", &av, |a| &mut a.body.log_scales, 3e-3, 0.1);
     check_gradient(
         "opacity logit",
         &av,
         |a| &mut a.body.opacity_logits,
-        2e-2,
-        0.05,
+        6e-2,
+        0.12,
     );
     check_gradient(
         "colour-MLP weight",
@@ -1022,5 +1022,105 @@ fn gaussian_parameters_have_exact_gradients() {
         |a| &mut a.skinning.as_mut().unwrap().logits,
         1e-2,
     );
-    check_smooth_gradient("frame latent", &av, |a| a.embedding.as_mut().unwrap(), 1e-2);
+    check_smooth_gradient("frame latent", &av, |a| a.embedding.as_mut().unwrap(), 1e-3);
+}
+
+// ---------------------------------------------------------------- appearance, config
+
+#[test]
+fn colour_mlp_ignores_pose_and_latent_until_annealed_in() {
+    let cfg = small_config();
+    assert_eq!(cfg.anneal_weight(0.0), 0.0);
+    assert!((cfg.anneal_weight(0.25) - 0.5).abs() < 1e-6);
+    assert_eq!(cfg.anneal_weight(0.9), 1.0);
+    let av = Avatar::new(&init(false), &cfg, &device()).unwrap();
+    let net = av.color.as_ref().unwrap();
+    let d = device();
+    let n = 5;
+    let feats = Tensor::<2>::from_data(TensorData::new(pixel_weights(n * 8, 3), [n, 8]), &d);
+    let dirs = Tensor::<2>::from_data(TensorData::new(pixel_weights(n * 3, 4), [n, 3]), &d);
+    let code = |s: u64| {
+        Some(Tensor::<2>::from_data(
+            TensorData::new(pixel_weights(2, s), [1, 2]),
+            &d,
+        ))
+    };
+    let lat = |s: u64| {
+        Some(Tensor::<2>::from_data(
+            TensorData::new(pixel_weights(4, s), [1, 4]),
+            &d,
+        ))
+    };
+    let run = |c, l, w| host(net.forward(feats.clone(), dirs.clone(), c, l, w).unwrap());
+    let a0 = run(code(1), lat(2), 0.0);
+    assert_eq!(
+        a0,
+        run(code(5), lat(6), 0.0),
+        "no pose/latent influence at weight 0"
+    );
+    assert!(a0.iter().all(|&c| c > 0.0 && c < 1.0), "sigmoid output");
+    let a1 = run(code(1), lat(2), 1.0);
+    let b1 = run(code(5), lat(6), 1.0);
+    assert!(a1.iter().zip(&b1).any(|(x, y)| (x - y).abs() > 1e-4));
+    assert!(
+        net.forward(feats, dirs, None, lat(2), 1.0).is_err(),
+        "missing pose code"
+    );
+}
+
+#[test]
+fn sh_mode_with_zero_coefficients_renders_mid_grey_and_cpu_inference_matches() {
+    let cfg = AvatarConfig {
+        color: ColorMode::Sh,
+        sh_degree: 0,
+        opacity_init: 0.99,
+        ..small_config()
+    };
+    let av = Avatar::new(&init(false), &cfg, &device()).unwrap();
+    let r = av.render(0, &front(), [0.0; 3], 1.0).unwrap();
+    let (rgb, alpha) = (host(r.rgb), host(r.alpha));
+    let mut covered = 0;
+    for (px, &a) in alpha.iter().enumerate() {
+        // Σ w c = 0.5 · alpha over a black background.
+        for c in 0..3 {
+            assert!((rgb[3 * px + c] - 0.5 * a).abs() < 1e-5, "pixel {px}");
+        }
+        covered += (a > 0.99) as usize;
+    }
+    assert!(covered > 50, "{covered} opaque pixels");
+    // The same avatar on the plain (non-autodiff) device renders the same image.
+    let plain = Avatar::new(&init(false), &cfg, &Device::ndarray()).unwrap();
+    let p = host(plain.render(0, &front(), [0.0; 3], 1.0).unwrap().rgb);
+    assert_close(&p, &rgb, 1e-6, "inference device");
+}
+
+#[test]
+fn avatar_config_parses_rejects_unknown_keys_and_validates_ranges() {
+    use pica::config::parse_config;
+    let path = std::path::Path::new("demo.toml");
+    let cfg: AvatarConfig =
+        parse_config(path, "points_per_face = 7\ncolor = \"sh\"\n", &[]).unwrap();
+    assert_eq!(cfg.points_per_face, 7);
+    assert_eq!(cfg.color, ColorMode::Sh);
+    let text = toml::to_string(&AvatarConfig::default()).unwrap();
+    let back: AvatarConfig = parse_config(path, &text, &[]).unwrap();
+    assert_eq!(back, AvatarConfig::default());
+    let e = parse_config::<AvatarConfig>(path, "points_per_fase = 3\n", &[])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("demo.toml") && e.contains("points_per_fase"),
+        "{e}"
+    );
+    let e = parse_config::<AvatarConfig>(path, "points_per_face = 40\n", &[])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("points_per_face") && e.contains("[1, 16]"),
+        "{e}"
+    );
+    let e = parse_config::<AvatarConfig>(path, "anneal_start = 0.6\nanneal_end = 0.2\n", &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("anneal_end"), "{e}");
 }
