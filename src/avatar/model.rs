@@ -157,6 +157,14 @@ impl LayerGeometry {
     }
 }
 
+/// The colour MLP's conditioning for one render: pose code `[1, K]`, latent `[1, E]` and the
+/// annealing weight.
+struct Conditioning {
+    pose_code: Option<Tensor<2>>,
+    latent: Option<Tensor<2>>,
+    anneal: f32,
+}
+
 /// Canonical (deformed) and posed vertices of both layers for one frame.
 struct PosedLayers {
     body_canonical: Tensor<2>,
@@ -435,16 +443,12 @@ impl Avatar {
         let posed = self.pose_layers(&self.frames.batch(t)?, latent.clone())?;
         let pose_code = self.pose_projection.code_tensor(self.frames.joint_pose(t)?);
         timings.deform = start.elapsed().as_secs_f64();
-        let anneal = self.config.anneal_weight(progress);
-        let out = self.splat(
-            &posed,
+        let cond = Conditioning {
             pose_code,
             latent,
-            anneal,
-            camera,
-            background,
-            &mut timings,
-        )?;
+            anneal: self.config.anneal_weight(progress),
+        };
+        let out = self.splat(&posed, cond, camera, background, &mut timings)?;
         Ok((out, timings))
     }
 
@@ -458,12 +462,14 @@ impl Avatar {
         let batch = self.frames.novel_batch(pose, &self.body_model)?;
         let latent = self.mean_latent();
         let posed = self.pose_layers(&batch, latent.clone())?;
-        let code = self.novel_pose_code(pose)?;
+        let cond = Conditioning {
+            pose_code: self.novel_pose_code(pose)?,
+            latent,
+            anneal: 1.0,
+        };
         self.splat(
             &posed,
-            code,
-            latent,
-            1.0,
+            cond,
             camera,
             background,
             &mut RenderTimings::default(),
@@ -500,9 +506,7 @@ impl Avatar {
     fn gaussians(
         &self,
         posed: &PosedLayers,
-        pose_code: Option<Tensor<2>>,
-        latent: Option<Tensor<2>>,
-        anneal: f32,
+        cond: Conditioning,
         camera: &Camera,
         timings: &mut RenderTimings,
     ) -> Result<Gaussians> {
@@ -544,7 +548,7 @@ impl Avatar {
             0,
         );
         let rgb = match &self.color {
-            Some(net) => net.forward(features, dirs, pose_code, latent, anneal)?,
+            Some(net) => net.forward(features, dirs, cond.pose_code, cond.latent, cond.anneal)?,
             None => sh_colors(ShDegree::new(self.config.sh_degree)?, features, dirs)?,
         };
         timings.color = start.elapsed().as_secs_f64();
@@ -560,9 +564,7 @@ impl Avatar {
     fn splat(
         &self,
         posed: &PosedLayers,
-        pose_code: Option<Tensor<2>>,
-        latent: Option<Tensor<2>>,
-        anneal: f32,
+        cond: Conditioning,
         camera: &Camera,
         background: [f32; 3],
         timings: &mut RenderTimings,
@@ -570,7 +572,7 @@ impl Avatar {
         if background.iter().any(|b| !b.is_finite()) {
             return Err(Error::invalid("background", "colour must be finite"));
         }
-        let g = self.gaussians(posed, pose_code, latent, anneal, camera, timings)?;
+        let g = self.gaussians(posed, cond, camera, timings)?;
         let device = g.means.device();
         let bg = Tensor::from_data(
             TensorData::new(vec![background[0], background[1], background[2], 0.0], [4]),
@@ -594,15 +596,12 @@ impl Avatar {
         self.check_frame(t)?;
         let latent = self.latent(t);
         let posed = self.pose_layers(&self.frames.batch(t)?, latent.clone())?;
-        let code = self.pose_projection.code_tensor(self.frames.joint_pose(t)?);
-        self.gaussians(
-            &posed,
-            code,
+        let cond = Conditioning {
+            pose_code: self.pose_projection.code_tensor(self.frames.joint_pose(t)?),
             latent,
-            self.config.anneal_weight(progress),
-            camera,
-            &mut RenderTimings::default(),
-        )
+            anneal: self.config.anneal_weight(progress),
+        };
+        self.gaussians(&posed, cond, camera, &mut RenderTimings::default())
     }
 
     /// Geometry regularisers at training frame `t` (module [`super::regularizers`]): Laplacian
