@@ -8,7 +8,7 @@
 
 #![allow(deprecated)] // Device::ndarray()
 
-use burn::tensor::Device;
+use burn::tensor::{Device, Tensor};
 use glam::Vec3;
 use ndarray::{Array2, Array3};
 use pica::avatar::{Avatar, AvatarConfig, AvatarInit, RenderTimings};
@@ -117,6 +117,31 @@ fn main() {
     ] {
         println!("  {name:<24}{:9.1} ms  {:5.1} %", ms(v), pct(v));
     }
+    // Baseline in the same process: the colour MLP's three matrix products alone, at its size.
+    let rows = avatar.gaussian_count();
+    let (fin, hid) = (config.feature_dims + 3, config.color_hidden);
+    let x = Tensor::<2>::ones([rows, fin], &device);
+    let w1 = Tensor::<2>::ones([fin, hid], &device).mul_scalar(0.01);
+    let w2 = Tensor::<2>::ones([hid, hid], &device).mul_scalar(0.01);
+    let w3 = Tensor::<2>::ones([hid, 3], &device).mul_scalar(0.01);
+    let m0 = Instant::now();
+    let y = x.matmul(w1).matmul(w2).matmul(w3);
+    let _ = y.into_data();
+    println!(
+        "  {:<24}{:9.1} ms  (baseline: the MLP's 3 matmuls, {rows}×{fin}→{hid}→{hid}→3)",
+        "bare matmuls",
+        1e3 * m0.elapsed().as_secs_f64()
+    );
+    let r0 = Instant::now();
+    let reg = avatar.regularizers(0).expect("regularisers");
+    let total_reg = reg.laplacian + reg.normal + reg.collision.clone() + reg.distance;
+    let _ = total_reg.backward();
+    println!(
+        "  {:<24}{:9.1} ms  (forward + backward, not in the total; collision at init {:.3e})",
+        "regularisers",
+        1e3 * r0.elapsed().as_secs_f64(),
+        reg.collision.into_scalar::<f32>()
+    );
     println!(
         "  {:<24}{:9.1} ms  ({:.2} it/s)",
         "whole iteration",
