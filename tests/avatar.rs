@@ -1124,3 +1124,40 @@ fn avatar_config_parses_rejects_unknown_keys_and_validates_ranges() {
         .to_string();
     assert!(e.contains("anneal_end"), "{e}");
 }
+
+#[test]
+fn checkpoint_files_round_trip_and_reject_mismatched_or_corrupt_records() {
+    let init = init(true);
+    let cfg = small_config();
+    let cam = front();
+    let trained = adam_step(Avatar::new(&init, &cfg, &device()).unwrap(), &cam, 0.05);
+    let dir = std::env::temp_dir().join(format!("pica-avatar-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("avatar.bpk");
+    trained.save_checkpoint(&path).unwrap();
+    let loaded = Avatar::load_checkpoint(&init, &cfg, &device(), &path).unwrap();
+    assert_eq!(
+        host(loaded.render(2, &cam, [0.5; 3], 0.3).unwrap().rgb),
+        host(trained.render(2, &cam, [0.5; 3], 0.3).unwrap().rgb)
+    );
+    // Another layout (2 Gaussians per face) cannot take this record.
+    let other = AvatarConfig {
+        points_per_face: 2,
+        ..small_config()
+    };
+    let e = Avatar::load_checkpoint(&init, &other, &device(), &path)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("avatar.bpk") && e.contains("record"), "{e}");
+    let junk = dir.join("junk.bpk");
+    std::fs::write(&junk, b"not a record").unwrap();
+    let e = Avatar::load_checkpoint(&init, &cfg, &device(), &junk)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("junk.bpk"), "{e}");
+    let e = Avatar::load_checkpoint(&init, &cfg, &device(), &dir.join("missing.bpk"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing.bpk"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

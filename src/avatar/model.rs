@@ -681,6 +681,63 @@ impl Avatar {
             .collect()
     }
 
+    /// The trained parameters as a Burn record in burnpack bytes (constants such as the
+    /// barycentric layout, the body model and the PCA basis are rebuilt by [`Self::new`]).
+    pub fn record_bytes(&self) -> Result<Vec<u8>> {
+        let bytes = self
+            .clone()
+            .into_record()
+            .into_bytes()
+            .map_err(|e| Error::invalid("avatar record", format!("cannot serialise: {e:?}")))?;
+        Ok(bytes.to_vec())
+    }
+
+    /// [`Self::new`] followed by the record in `bytes` (read from `source`, named in errors): the
+    /// avatar exactly as it was saved. A record of a differently shaped avatar (other mesh,
+    /// Gaussians per face, network sizes) is an error, never a partial load.
+    pub fn from_record_bytes(
+        init: &AvatarInit,
+        config: &AvatarConfig,
+        device: &Device,
+        bytes: Vec<u8>,
+        source: &std::path::Path,
+    ) -> Result<Self> {
+        let record =
+            burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+                .map_err(|e| {
+                    Error::format(
+                        source,
+                        "record",
+                        format!("a burnpack avatar record ({e:?})"),
+                    )
+                })?;
+        Self::new(init, config, device)?
+            .try_load_record(record)
+            .map_err(|e| {
+                Error::format(
+                    source,
+                    "record",
+                    format!("parameters matching this avatar and config ({e:?})"),
+                )
+            })
+    }
+
+    /// Writes [`Self::record_bytes`] to `path` atomically.
+    pub fn save_checkpoint(&self, path: &std::path::Path) -> Result<()> {
+        crate::io::write_atomic(path, &self.record_bytes()?)
+    }
+
+    /// Reads a checkpoint written by [`Self::save_checkpoint`].
+    pub fn load_checkpoint(
+        init: &AvatarInit,
+        config: &AvatarConfig,
+        device: &Device,
+        path: &std::path::Path,
+    ) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        Self::from_record_bytes(init, config, device, bytes, path)
+    }
+
     /// Posed body and clothing meshes of training frame `t`.
     pub fn posed_meshes(&self, t: usize) -> Result<PosedMeshes> {
         self.check_frame(t)?;
