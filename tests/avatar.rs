@@ -1161,3 +1161,34 @@ fn checkpoint_files_round_trip_and_reject_mismatched_or_corrupt_records() {
     assert!(e.contains("missing.bpk"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn minimal_networks_without_latents_or_pose_code_still_render_and_train() {
+    let cfg = AvatarConfig {
+        latent_dims: 0,
+        pose_code_dims: 0,
+        deform_layers: 0,
+        color_layers: 0,
+        deform_frequencies: 0,
+        ..small_config()
+    };
+    let av = Avatar::new(&init(true), &cfg, &device()).unwrap();
+    assert!(av.embedding.is_none());
+    assert_eq!(av.pose_projection().code_dims(), 0);
+    assert!(av.group_ids(ParamGroup::Embedding).is_empty());
+    let r = av.render(0, &front(), [0.0; 3], 0.5).unwrap();
+    assert!(host(r.alpha).iter().any(|&a| a > 0.5));
+    let reg = av.regularizers(0).unwrap();
+    let loss = r.rgb.mean() + reg.laplacian + reg.normal + reg.collision + reg.distance;
+    let mut grads = loss.backward();
+    let groups = av.grouped_grads(&mut grads);
+    let color = groups
+        .iter()
+        .find(|(g, _)| *g == ParamGroup::Color)
+        .unwrap();
+    assert!(!color.1.is_empty());
+    let novel = av
+        .render_pose(&training_sequence().frame(1).unwrap(), &front(), [0.0; 3])
+        .unwrap();
+    assert_eq!(novel.rgb.dims(), [32, 32, 3]);
+}

@@ -11,7 +11,29 @@
 //!   pose code.
 //! * [`regularizers`] — Laplacian, normal consistency, collision, distance.
 //! * [`Avatar`] — ties them together: `render`, `render_pose`, `regularizers`,
-//!   `grouped_grads`, `posed_meshes`.
+//!   `grouped_grads`, `posed_meshes`, checkpoints.
+//!
+//! # Choices where the paper is silent
+//! * Scales: `s2, s3 = exp(σ)` of learned log-scales (3DGS), initialised to `scale_init / √k`
+//!   so the k Gaussians of a face tile it; ε = `flat_scale` (1e-4 m) along the normal.
+//!   Opacity `sigmoid(o)`, initialised to 0.9 (a surface is opaque; the sparsity loss pushes
+//!   to 0 or 1). The barycentrics are the fixed spread layout (same on every face).
+//! * Body posing: the trained canonical vertices replace the template inside LBS; joints and
+//!   the shape / pose-corrective offsets come from the body model with the trained β, so the
+//!   skeleton does not drift with the vertices. Clothing has no blend shapes.
+//! * Clothing weights: unrestricted softmax of logits `ln max(w_nearest, 1e-8)`.
+//! * Non-rigid MLPs: input γ(p⁰) of the initial canonical position (NeRF encoding, L = 4) and
+//!   the frame latent `h_t` (shared with the colour MLP); zero-initialised output, so `Δp = 0`
+//!   at the start; 2 hidden layers of 64 by default.
+//! * Colour: the pose code is the PCA code of the non-root joint rotations with unit variance
+//!   per component; annealing multiplies code and latent by a linear ramp of `progress` from
+//!   `anneal_start` (0.1) to `anneal_end` (0.5).
+//! * Novel poses: `h_t` = mean trained latent, pose code clamped to the training range, trained
+//!   β, annealing weight 1.
+//! * Regularisers: Laplacian of the offsets from the initial mesh, on `p + Δp_t`; normal
+//!   consistency on `p + Δp_t`; collision on the posed meshes with area-weighted body vertex
+//!   normals; distance = body-vertex drift + body-parameter drift of frame t. Weights λ are
+//!   the trainer's.
 
 mod color;
 mod config;
