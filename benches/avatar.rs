@@ -117,6 +117,27 @@ fn main() {
     ] {
         println!("  {name:<24}{:9.1} ms  {:5.1} %", ms(v), pct(v));
     }
+    // The rasterizer's own backward: the same Gaussians as detached leaves.
+    let g = avatar.frame_gaussians(0, &camera, 0.8).expect("gaussians");
+    let leaf = |t: Tensor<2>| t.detach().require_grad();
+    let leaves = pica::splat::Gaussians {
+        means: leaf(g.means),
+        quats: leaf(g.quats),
+        scales: leaf(g.scales),
+        opacities: g.opacities.detach().require_grad(),
+        features: leaf(g.features),
+    };
+    let bg = Tensor::<1>::from_data([1.0f32, 1.0, 1.0, 0.0], &device);
+    let out = pica::splat::render(&leaves, &camera, bg, pica::splat::RenderOptions::default())
+        .expect("splat");
+    let s0 = Instant::now();
+    let grads = (out.features.powi_scalar(2).mean()).backward();
+    let _ = leaves.means.grad(&grads).expect("grad").into_data();
+    println!(
+        "  {:<24}{:9.1} ms  (part of the backward above, measured alone)",
+        "  of which splat",
+        1e3 * s0.elapsed().as_secs_f64()
+    );
     // Baseline in the same process: the colour MLP's three matrix products alone, at its size.
     let rows = avatar.gaussian_count();
     let (fin, hid) = (config.feature_dims + 3, config.color_hidden);

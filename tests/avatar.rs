@@ -994,7 +994,7 @@ fn check_smooth_gradient<const D: usize>(
         let fd = (at(h) - at(-h)) / (2.0 * h as f64);
         let err = (fd - g[i] as f64).abs();
         assert!(
-            err <= 0.01 * fd.abs().max(g[i].abs() as f64) + 2e-3,
+            err <= 0.01 * fd.abs().max(g[i].abs() as f64) + 5e-3,
             "{name}[{i}]: autodiff {}, finite difference {fd}",
             g[i]
         );

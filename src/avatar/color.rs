@@ -41,7 +41,7 @@ impl ColorNet {
         device: &Device,
     ) -> Self {
         let shape = MlpShape {
-            d_point: feature_dims + 3,
+            d_points: vec![feature_dims, 3],
             d_cond: pose_dims + latent_dims,
             hidden,
             layers,
@@ -94,8 +94,7 @@ impl ColorNet {
         check("latent", &latent, self.latent_dims)?;
         let cond: Vec<Tensor<2>> = pose_code.into_iter().chain(latent).collect();
         let cond = (!cond.is_empty()).then(|| Tensor::cat(cond, 1).mul_scalar(anneal));
-        let x = Tensor::cat(vec![features, dirs], 1);
-        Ok(sigmoid(self.mlp.forward(x, cond)))
+        Ok(sigmoid(self.mlp.forward(vec![features, dirs], cond)?))
     }
 }
 

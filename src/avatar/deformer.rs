@@ -58,7 +58,7 @@ impl NonRigid {
         );
         let mlp = ConditionedMlp::new(
             MlpShape {
-                d_point: width,
+                d_points: vec![width],
                 d_cond: shape.latent_dims,
                 hidden: shape.hidden,
                 layers: shape.layers,
@@ -89,7 +89,7 @@ impl NonRigid {
             }
             _ => {}
         }
-        Ok(self.mlp.forward(self.encoding.clone(), latent))
+        self.mlp.forward(vec![self.encoding.clone()], latent)
     }
 }
 

@@ -8,6 +8,7 @@
 
 use burn::module::{Module, Param};
 use burn::tensor::activation::relu;
+use crate::{Error, Result};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -71,10 +72,10 @@ impl Dense {
 }
 
 /// Shapes of a [`ConditionedMlp`].
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct MlpShape {
-    /// Per-row input width.
-    pub d_point: usize,
+    /// Widths of the per-row input parts (concatenated, conceptually).
+    pub d_points: Vec<usize>,
     /// Shared conditioning width (0 = none).
     pub d_cond: usize,
     pub hidden: usize,
@@ -85,10 +86,13 @@ pub struct MlpShape {
     pub zero_output: bool,
 }
 
-/// `out(relu(… relu(W_x x + W_c c + b)))`, see the module doc.
+/// `out(relu(… relu(Σ_p x_p W_p + (W_c c + b))))`, see the module doc: the first layer takes
+/// its per-row input in parts (no concatenation copy) and adds the bias and the conditioning
+/// term as one broadcast row.
 #[derive(Module, Debug)]
 pub struct ConditionedMlp {
-    pub first_point: Dense,
+    pub first_inputs: Vec<Dense>,
+    pub first_bias: Param<Tensor<1>>,
     pub first_cond: Option<Dense>,
     pub hidden: Vec<Dense>,
     pub output: Dense,
@@ -96,25 +100,22 @@ pub struct ConditionedMlp {
 
 impl ConditionedMlp {
     pub fn new(shape: MlpShape, rng: &mut StdRng, device: &Device) -> Self {
-        let d_in = shape.d_point + shape.d_cond;
-        // Both halves of the first layer share the fan-in of the concatenated input.
-        let mut first = |d: usize, bias: bool| {
-            let a = 1.0 / (d_in.max(1) as f32).sqrt();
-            Dense {
-                weight: Param::from_tensor(Tensor::from_data(
-                    TensorData::new(uniform(rng, d * shape.hidden, a), [d, shape.hidden]),
-                    device,
-                )),
-                bias: bias.then(|| {
-                    Param::from_tensor(Tensor::from_data(
-                        TensorData::new(uniform(rng, shape.hidden, a), [shape.hidden]),
-                        device,
-                    ))
-                }),
-            }
+        let d_in: usize = shape.d_points.iter().sum::<usize>() + shape.d_cond;
+        // Every part of the first layer shares the fan-in of the concatenated input.
+        let a = 1.0 / (d_in.max(1) as f32).sqrt();
+        let mut first = |d: usize| Dense {
+            weight: Param::from_tensor(Tensor::from_data(
+                TensorData::new(uniform(rng, d * shape.hidden, a), [d, shape.hidden]),
+                device,
+            )),
+            bias: None,
         };
-        let first_point = first(shape.d_point, true);
-        let first_cond = (shape.d_cond > 0).then(|| first(shape.d_cond, false));
+        let first_inputs = shape.d_points.iter().map(|&d| first(d)).collect();
+        let first_cond = (shape.d_cond > 0).then(|| first(shape.d_cond));
+        let first_bias = Param::from_tensor(Tensor::from_data(
+            TensorData::new(uniform(rng, shape.hidden, a), [shape.hidden]),
+            device,
+        ));
         let hidden = (0..shape.layers)
             .map(|_| Dense::new(shape.hidden, shape.hidden, true, false, rng, device))
             .collect();
@@ -127,24 +128,53 @@ impl ConditionedMlp {
             device,
         );
         Self {
-            first_point,
+            first_inputs,
+            first_bias,
             first_cond,
             hidden,
             output,
         }
     }
 
-    /// `x [N, d_point]`, `cond [1, d_cond]` (ignored when the network has no conditioning) →
-    /// `[N, d_out]` (no output activation).
-    pub fn forward(&self, x: Tensor<2>, cond: Option<Tensor<2>>) -> Tensor<2> {
-        let mut h = self.first_point.forward(x);
-        if let (Some(layer), Some(c)) = (&self.first_cond, cond) {
-            h = h + layer.forward(c);
+    /// `parts` (each `[N, d_p]`, in the order of [`MlpShape::d_points`]), `cond [1, d_cond]`
+    /// (ignored when the network has no conditioning) → `[N, d_out]` (no output activation).
+    /// Errors when the parts do not match the network.
+    pub fn forward(&self, parts: Vec<Tensor<2>>, cond: Option<Tensor<2>>) -> Result<Tensor<2>> {
+        if parts.len() != self.first_inputs.len()
+            || parts
+                .iter()
+                .zip(&self.first_inputs)
+                .any(|(x, l)| x.dims()[1] != l.weight.val().dims()[0])
+        {
+            return Err(Error::invalid(
+                "MLP input",
+                format!(
+                    "parts of widths {:?}, got {:?}",
+                    self.first_inputs
+                        .iter()
+                        .map(|l| l.weight.val().dims()[0])
+                        .collect::<Vec<_>>(),
+                    parts.iter().map(|x| x.dims()).collect::<Vec<_>>()
+                ),
+            ));
         }
-        h = relu(h);
+        let mut shift = self.first_bias.val().unsqueeze_dim::<2>(0);
+        if let (Some(layer), Some(c)) = (&self.first_cond, cond) {
+            shift = shift + layer.forward(c);
+        }
+        let mut h: Option<Tensor<2>> = None;
+        for (x, layer) in parts.into_iter().zip(&self.first_inputs) {
+            let y = x.matmul(layer.weight.val());
+            h = Some(match h {
+                Some(acc) => acc + y,
+                None => y,
+            });
+        }
+        let h = h.ok_or_else(|| Error::invalid("MLP input", "no input parts"))? + shift;
+        let mut h = relu(h);
         for layer in &self.hidden {
             h = relu(layer.forward(h));
         }
-        self.output.forward(h)
+        Ok(self.output.forward(h))
     }
 }
