@@ -74,9 +74,9 @@ impl LayerGaussians {
         let f = self.face_rotation.dims()[0];
         let d = self.means.clone() - eye;
         let d = d.clone() / d.powi_scalar(2).sum_dim(1).add_scalar(1e-20).sqrt();
-        // d'_m = Σ_i d_i R[i, m], per face over its k Gaussians.
-        (d.reshape([f, self.per_face, 3, 1]) * self.face_rotation.clone().unsqueeze_dim::<4>(1))
-            .sum_dim(2)
+        // d'_m = Σ_i d_i R[i, m]: row vectors times the face's R, batched over faces.
+        d.reshape([f, self.per_face, 3])
+            .matmul(self.face_rotation.clone())
             .reshape([n, 3])
     }
 }

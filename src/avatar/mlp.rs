@@ -6,9 +6,9 @@
 //! `W_x x + (W_c c + b)` with the conditioning term evaluated once and broadcast: the same
 //! function as an MLP on the concatenated input, without materialising `N` copies of `c`.
 
+use crate::{Error, Result};
 use burn::module::{Module, Param};
 use burn::tensor::activation::relu;
-use crate::{Error, Result};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
