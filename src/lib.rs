@@ -16,5 +16,6 @@ pub mod geometry;
 pub mod io;
 pub mod splat;
 pub mod synth;
+pub mod train;
 
 pub use error::{Error, Result};

@@ -6,6 +6,7 @@ mod cloth;
 mod makehuman;
 mod render;
 mod synth;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -36,6 +37,11 @@ pub enum Command {
     /// Synthetic data with ground truth: procedural motions.
     #[command(subcommand)]
     Synth(synth::SynthCommand),
+    /// Reconstruct a double-layer avatar from a capture (PICA stage 1), with checkpoints/resume.
+    Train(train::TrainArgs),
+    /// Evaluate a trained run on held-out cameras (novel views) and the held-out motion (novel
+    /// poses): PSNR, SSIM, LPIPS, label IoU; writes eval.json, eval.md and an HTML report.
+    Eval(train::EvalArgs),
 }
 
 pub fn init_logging(verbose: u8) {
@@ -60,5 +66,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Cloth(cmd) => cloth::run(cmd),
         Command::Render(args) => render::run(args),
         Command::Synth(cmd) => synth::run(cmd),
+        Command::Train(args) => train::train(args),
+        Command::Eval(args) => train::eval(args),
     }
 }

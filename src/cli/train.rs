@@ -1,0 +1,132 @@
+//! `pica train`, `pica eval`: stage 1 of PICA (avatar reconstruction) and its evaluation.
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use pica::train::config::{Protocol, TrainConfig};
+use pica::train::run::{EvalOptions, evaluate_run, load_run};
+use pica::train::{Trainer, report};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Training config (TOML): configs/demo.toml, configs/test.toml, configs/ablation/*.toml.
+    /// With --resume, defaults to RUN/config.resolved.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Config overrides, e.g. --set train.iterations=500.
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+    /// Capture folder (ActorsHQ layout with smpl_params.npz; body_model.npz and
+    /// garment_template.obj as `pica synth` writes). With --resume, defaults to RUN's.
+    #[arg(long)]
+    pub capture: Option<PathBuf>,
+    /// Run folder (checkpoints, logs, snapshots).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue the newest checkpoint in --out.
+    #[arg(long)]
+    pub resume: bool,
+    /// Evaluate on the held-out cameras when training ends (writes OUT/eval and OUT/report).
+    #[arg(long)]
+    pub eval: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ProtocolArg {
+    /// 3DGS: full frame PSNR, 11×11 Gaussian SSIM, LPIPS-Alex.
+    Gs3d,
+    /// ActorsHQ official: masked PSNR, scikit-image SSIM on uint8 mask crops, LPIPS-Alex.
+    Actorshq,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The run folder of `pica train`.
+    pub run: PathBuf,
+    /// Capture folder (default: the one the run trained on).
+    #[arg(long)]
+    pub capture: Option<PathBuf>,
+    /// Metric protocol (default: the run config's eval.protocol).
+    #[arg(long, value_enum)]
+    pub protocol: Option<ProtocolArg>,
+    /// Evaluate every n-th training frame (default: eval.frame_step).
+    #[arg(long)]
+    pub frame_step: Option<usize>,
+    /// Skip LPIPS.
+    #[arg(long)]
+    pub no_lpips: bool,
+    /// Output folder (default RUN/eval).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+fn resolve_config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
+    let path = match (&args.config, args.resume) {
+        (Some(p), _) => p.clone(),
+        (None, true) => args.out.join("config.resolved.toml"),
+        (None, false) => anyhow::bail!("--config is required for a new run"),
+    };
+    Ok(pica::config::load_config(&path, &args.overrides)?)
+}
+
+fn run_capture(run: &Path) -> anyhow::Result<PathBuf> {
+    let p = run.join("run.json");
+    let bytes = std::fs::read(&p).with_context(|| format!("{}: cannot read", p.display()))?;
+    let info: pica::train::trainer::RunInfo =
+        serde_json::from_slice(&bytes).with_context(|| format!("{}: not a run.json", p.display()))?;
+    Ok(info.capture)
+}
+
+pub fn train(args: TrainArgs) -> anyhow::Result<()> {
+    let config = resolve_config(&args)?;
+    let capture = match (&args.capture, args.resume) {
+        (Some(c), _) => c.clone(),
+        (None, true) => run_capture(&args.out)?,
+        (None, false) => anyhow::bail!("--capture is required for a new run"),
+    };
+    if config.runtime.threads > 0 {
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(config.runtime.threads)
+            .build_global();
+    }
+    let mut trainer = Trainer::new(config, &capture, &args.out, args.resume)?;
+    eprintln!(
+        "training {} Gaussians on {} frames × {} cameras ({} held out) → {}",
+        trainer.avatar.gaussian_count(),
+        trainer.capture.frames().len(),
+        trainer.capture.split().train.len(),
+        trainer.capture.split().test.len(),
+        args.out.display()
+    );
+    trainer.run(true)?;
+    if args.eval {
+        drop(trainer);
+        eval(EvalArgs {
+            run: args.out.clone(),
+            capture: Some(capture),
+            protocol: None,
+            frame_step: None,
+            no_lpips: false,
+            out: None,
+        })?;
+    }
+    Ok(())
+}
+
+pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
+    let loaded = load_run(&args.run, args.capture.as_deref())?;
+    let options = EvalOptions {
+        protocol: args.protocol.map(|p| match p {
+            ProtocolArg::Gs3d => Protocol::Gs3d,
+            ProtocolArg::Actorshq => Protocol::Actorshq,
+        }),
+        frame_step: args.frame_step,
+        out: args.out.clone(),
+        lpips: args.no_lpips.then_some(false),
+    };
+    let result = evaluate_run(&args.run, &loaded, &options)?;
+    print!("{}", pica::train::run::markdown(&result));
+    let html = report::write_report(&args.run, Some(&result), "")?;
+    eprintln!("report: {}", html.display());
+    Ok(())
+}

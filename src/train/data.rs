@@ -1,0 +1,100 @@
+//! What a training run reads: the capture (with its train/test split), the body model, the
+//! per-frame body parameters of the selected frames and the clothing template.
+
+use super::config::{ClothingSource, DataConfig};
+use crate::avatar::AvatarInit;
+use crate::body::{BodyModel, BodySequence};
+use crate::capture::{Capture, CaptureOptions, FrameRange, SplitSpec};
+use crate::geometry::Mesh;
+use crate::{Error, Result};
+use ndarray::Axis;
+use std::path::{Path, PathBuf};
+
+/// File names `pica synth` writes next to the images.
+pub const BODY_MODEL_FILE: &str = "body_model.npz";
+pub const CLOTHING_FILE: &str = "garment_template.obj";
+
+/// Opens `dir` with the config's scale, frames and an even split of `train_views` cameras.
+pub fn open_capture(dir: &Path, data: &DataConfig) -> Result<Capture> {
+    let frames = if data.frames.is_empty() {
+        FrameRange::default()
+    } else {
+        data.frames.parse()?
+    };
+    let options = CaptureOptions {
+        scale: data.scale,
+        frames,
+        split: if data.train_views == 0 {
+            SplitSpec::AllTrain
+        } else {
+            SplitSpec::EvenTrain(data.train_views)
+        },
+        ..CaptureOptions::default()
+    };
+    let capture = Capture::open(dir, &options)?;
+    if capture.body().is_none() {
+        return Err(Error::format(
+            dir.join("smpl_params.npz"),
+            "smpl_params.npz",
+            "per-frame body parameters next to the images (the avatar is driven by them)",
+        ));
+    }
+    Ok(capture)
+}
+
+/// The body model file of a run: the config's, else the capture's `body_model.npz`.
+pub fn body_model_path(capture: &Capture, data: &DataConfig) -> PathBuf {
+    data.body_model
+        .clone()
+        .unwrap_or_else(|| capture.root().join(BODY_MODEL_FILE))
+}
+
+/// Rows `frames` of `seq` (frame numbers), as a new sequence.
+pub fn select_frames(seq: &BodySequence, frames: &[u32]) -> Result<BodySequence> {
+    let idx: Vec<usize> = frames.iter().map(|&f| f as usize).collect();
+    if let Some(&bad) = idx.iter().find(|&&i| i >= seq.frame_count()) {
+        return Err(Error::format(
+            seq.source(),
+            "frames",
+            format!("a row for frame {bad}; the file has {}", seq.frame_count()),
+        ));
+    }
+    BodySequence::new(
+        seq.source(),
+        seq.fps(),
+        seq.betas().to_vec(),
+        seq.global_orient().select(Axis(0), &idx),
+        seq.joint_pose().select(Axis(0), &idx),
+        seq.expression().select(Axis(0), &idx),
+        seq.transl().select(Axis(0), &idx),
+    )
+}
+
+/// Reads an OBJ as a triangle [`Mesh`], naming the file in errors.
+pub fn read_mesh(path: &Path) -> Result<Mesh> {
+    Ok(crate::geometry::obj::read_obj(path)?.mesh)
+}
+
+/// Everything [`crate::avatar::Avatar::new`] needs, read from `capture` and the config.
+pub fn avatar_init(capture: &Capture, data: &DataConfig) -> Result<AvatarInit> {
+    let model_path = body_model_path(capture, data);
+    let body = BodyModel::load_npz(&model_path)?;
+    let seq = capture.body().ok_or_else(|| {
+        Error::format(
+            capture.root().join("smpl_params.npz"),
+            "smpl_params.npz",
+            "per-frame body parameters",
+        )
+    })?;
+    let poses = select_frames(seq, capture.frames())?.for_model(&body)?;
+    let clothing = match &data.clothing {
+        ClothingSource::None => None,
+        ClothingSource::Capture => Some(read_mesh(&capture.root().join(CLOTHING_FILE))?),
+        ClothingSource::File(p) => Some(read_mesh(p)?),
+    };
+    Ok(AvatarInit {
+        body,
+        poses,
+        clothing,
+    })
+}

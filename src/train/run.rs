@@ -1,0 +1,272 @@
+//! A finished (or interrupted) run loaded back for evaluation: `pica eval RUN`.
+//!
+//! Writes `RUN/eval/eval.json`, `RUN/eval/eval.md` and side-by-side images: novel views (test
+//! cameras on training frames), novel poses (the capture's `ground_truth/heldout/` motion, when
+//! present), the clothing-label IoU and the clothing-inside-body fraction of the posed meshes.
+
+use super::checkpoint;
+use super::config::{Protocol, TrainConfig};
+use super::data;
+use super::eval::{self, EvalSummary, ViewScore};
+use super::trainer::{RunInfo, load_avatar, lpips_weights_path};
+use crate::avatar::Avatar;
+use crate::capture::{Capture, CaptureOptions};
+use crate::cloth::solver::closest::BodySurface;
+use crate::metrics::lpips::Lpips;
+use crate::{Error, Result};
+use burn::module::Module;
+use glam::DVec3;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// A run's avatar with what it was trained on.
+pub struct LoadedRun {
+    pub config: TrainConfig,
+    pub capture: Capture,
+    /// The avatar in evaluation mode (no autodiff).
+    pub avatar: Avatar,
+    pub state: checkpoint::TrainState,
+}
+
+/// Loads `run`'s config, capture (`capture` overrides `run.json`) and newest checkpoint.
+pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<LoadedRun> {
+    let config_path = run.join("config.resolved.toml");
+    let config: TrainConfig = crate::config::load_config(&config_path, &[])?;
+    let capture_dir: PathBuf = match capture {
+        Some(c) => c.to_path_buf(),
+        None => {
+            let p = run.join("run.json");
+            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+            let info: RunInfo = serde_json::from_slice(&bytes)
+                .map_err(|e| Error::format(&p, "capture", format!("run.json with a capture path ({e})")))?;
+            info.capture
+        }
+    };
+    let capture = data::open_capture(&capture_dir, &config.data)?;
+    let init = data::avatar_init(&capture, &config.data)?;
+    let device = crate::backend::device(config.runtime.backend)?;
+    let dir = checkpoint::latest(run)?.ok_or_else(|| {
+        Error::invalid(
+            "run folder",
+            format!("{} holds no checkpoint (train it first)", run.display()),
+        )
+    })?;
+    let ckpt = checkpoint::load(&dir)?;
+    let avatar = Avatar::new(&init, &config.avatar, &device)?;
+    let avatar = load_avatar(avatar, &ckpt.avatar, &dir)?.valid();
+    Ok(LoadedRun {
+        config,
+        capture,
+        avatar,
+        state: ckpt.state,
+    })
+}
+
+/// Everything `pica eval` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunEvaluation {
+    pub iterations: usize,
+    pub train_seconds: f64,
+    pub gaussians: usize,
+    pub novel_view: EvalSummary,
+    pub novel_pose: Option<EvalSummary>,
+    /// Mean over evaluated frames of the fraction of clothing vertices inside the body
+    /// (signed distance to the posed body surface < 0).
+    pub cloth_inside_body: Option<f64>,
+}
+
+/// Options of [`evaluate_run`].
+#[derive(Debug, Clone, Default)]
+pub struct EvalOptions {
+    pub protocol: Option<Protocol>,
+    /// Evaluate every n-th training frame (default: the config's `eval.frame_step`).
+    pub frame_step: Option<usize>,
+    /// Output folder (default `RUN/eval`).
+    pub out: Option<PathBuf>,
+    pub lpips: Option<bool>,
+}
+
+/// Evaluates a loaded run and writes `eval.json`, `eval.md` and images into the output folder.
+pub fn evaluate_run(run: &Path, loaded: &LoadedRun, options: &EvalOptions) -> Result<RunEvaluation> {
+    let mut cfg = loaded.config.eval.clone();
+    if let Some(p) = options.protocol {
+        cfg.protocol = p;
+    }
+    if let Some(s) = options.frame_step {
+        cfg.frame_step = s.max(1);
+    }
+    if let Some(l) = options.lpips {
+        cfg.lpips = l;
+    }
+    let out = options.out.clone().unwrap_or_else(|| run.join("eval"));
+    crate::io::create_dir(&out)?;
+    let device = crate::backend::device(loaded.config.runtime.backend)?;
+    let lpips = if cfg.lpips {
+        Some(Lpips::load(&lpips_weights_path(&loaded.config), &device)?)
+    } else {
+        None
+    };
+    let capture = &loaded.capture;
+    let split = capture.split();
+    let cams = if split.test.is_empty() { &split.train } else { &split.test };
+    let frames: Vec<usize> = (0..capture.frames().len()).step_by(cfg.frame_step).collect();
+    let views: Vec<(usize, usize)> = frames
+        .iter()
+        .flat_map(|&f| cams.iter().map(move |&c| (f, c)))
+        .collect();
+    let bar = crate::train::progress::bar(views.len() as u64, "eval   ");
+    let mut summary_views = Vec::new();
+    for chunk in views.chunks(8) {
+        let s = eval::evaluate_views(
+            &loaded.avatar,
+            capture,
+            chunk,
+            &cfg,
+            loaded.config.data.background,
+            lpips.as_ref(),
+            (summary_views.len() < cfg.images).then_some(out.join("novel_view").as_path()),
+        )?;
+        summary_views.extend(s.views);
+        bar.inc(chunk.len() as u64);
+    }
+    bar.finish_and_clear();
+    let novel_view = summarise(cfg.protocol, summary_views);
+    let novel_pose = evaluate_heldout(loaded, &cfg, lpips.as_ref(), &out)?;
+    let cloth_inside_body = inside_fraction(&loaded.avatar, &frames)?;
+    let result = RunEvaluation {
+        iterations: loaded.state.iteration,
+        train_seconds: loaded.state.elapsed_s,
+        gaussians: loaded.avatar.gaussian_count(),
+        novel_view,
+        novel_pose,
+        cloth_inside_body,
+    };
+    let json = serde_json::to_vec_pretty(&result).map_err(|e| Error::invalid("eval.json", e.to_string()))?;
+    crate::io::write_atomic(&out.join("eval.json"), &json)?;
+    crate::io::write_atomic(&out.join("eval.md"), markdown(&result).as_bytes())?;
+    Ok(result)
+}
+
+fn summarise(protocol: Protocol, views: Vec<ViewScore>) -> EvalSummary {
+    let n = views.len().max(1) as f64;
+    let opt = |f: &dyn Fn(&ViewScore) -> Option<f64>| {
+        let v: Vec<f64> = views.iter().filter_map(f).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    let mean = eval::MeanScores {
+        psnr: views.iter().map(|v| v.psnr).sum::<f64>() / n,
+        ssim: views.iter().map(|v| v.ssim).sum::<f64>() / n,
+        lpips: opt(&|v| v.lpips),
+        label_iou: opt(&|v| v.label_iou),
+    };
+    EvalSummary {
+        protocol,
+        views,
+        mean,
+    }
+}
+
+/// Novel poses: the held-out motion in `CAPTURE/ground_truth/heldout/`, rendered with
+/// [`Avatar::render_pose`] from its cameras.
+fn evaluate_heldout(
+    loaded: &LoadedRun,
+    cfg: &super::config::EvalSection,
+    lpips: Option<&Lpips>,
+    out: &Path,
+) -> Result<Option<EvalSummary>> {
+    let dir = loaded.capture.root().join("ground_truth").join("heldout");
+    if !dir.join("calibration.csv").exists() {
+        return Ok(None);
+    }
+    let held = Capture::open(&dir, &CaptureOptions::default())?;
+    let body = crate::body::BodyModel::load_npz(data::body_model_path(&loaded.capture, &loaded.config.data))?;
+    let seq = held
+        .body()
+        .ok_or_else(|| Error::format(dir.join("smpl_params.npz"), "smpl_params.npz", "the held-out motion's body parameters"))?
+        .for_model(&body)?;
+    let images = out.join("novel_pose");
+    let mut views = Vec::new();
+    let frames: Vec<usize> = (0..held.frames().len()).step_by(cfg.frame_step).collect();
+    for (k, &f) in frames.iter().enumerate() {
+        let params = seq.frame(held.frames()[f] as usize)?;
+        for c in 0..held.cameras().len() {
+            let view = held.view(f, c)?;
+            let r = loaded
+                .avatar
+                .render_pose(&params, &view.camera, loaded.config.data.background)?;
+            let (mut s, pred) =
+                eval::score_view(r, &view.image, &view.mask, view.cloth_mask.as_ref(), cfg.protocol, lpips)?;
+            s.frame = view.frame;
+            s.camera = view.camera_name.clone();
+            if k * held.cameras().len() + c < cfg.images {
+                let err = eval::error_image(&pred, &view.image);
+                eval::write_side_by_side(
+                    &images.join(format!("{}_{:06}.png", view.camera_name, view.frame)),
+                    &[&view.image, &pred, &err],
+                )?;
+            }
+            views.push(s);
+        }
+    }
+    Ok(Some(summarise(cfg.protocol, views)))
+}
+
+/// Mean fraction of clothing vertices inside the posed body over `frames`.
+fn inside_fraction(avatar: &Avatar, frames: &[usize]) -> Result<Option<f64>> {
+    let mut sum = 0.0;
+    let mut n = 0usize;
+    for &t in frames {
+        let m = avatar.posed_meshes(t)?;
+        let Some(cloth) = &m.clothing else {
+            return Ok(None);
+        };
+        let body_pos: Vec<DVec3> = m.body.positions.iter().map(|p| p.as_dvec3()).collect();
+        let body_faces: Vec<[usize; 3]> = m
+            .body
+            .faces
+            .iter()
+            .map(|f| f.map(|i| i as usize))
+            .collect();
+        let surface = BodySurface::new(&body_pos, &body_faces)?;
+        let pts: Vec<DVec3> = cloth.positions.iter().map(|p| p.as_dvec3()).collect();
+        sum += crate::cloth::eval::penetration_fraction(&pts, surface, 0.0);
+        n += 1;
+    }
+    Ok((n > 0).then(|| sum / n as f64))
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map(|v| format!("{v:.digits$}")).unwrap_or_else(|| "–".into())
+}
+
+/// The Markdown table of `pica eval`.
+pub fn markdown(r: &RunEvaluation) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "# Evaluation\n\n{} iterations, {:.0} s of training, {} Gaussians.\n\n",
+        r.iterations, r.train_seconds, r.gaussians
+    ));
+    s.push_str("| set | protocol | views | PSNR ↑ | SSIM ↑ | LPIPS ↓ | label IoU ↑ |\n|---|---|---|---|---|---|---|\n");
+    let mut row = |name: &str, e: &EvalSummary| {
+        s.push_str(&format!(
+            "| {name} | {:?} | {} | {:.2} | {:.4} | {} | {} |\n",
+            e.protocol,
+            e.views.len(),
+            e.mean.psnr,
+            e.mean.ssim,
+            fmt_opt(e.mean.lpips, 4),
+            fmt_opt(e.mean.label_iou, 3)
+        ));
+    };
+    row("novel view", &r.novel_view);
+    if let Some(p) = &r.novel_pose {
+        row("novel pose", p);
+    }
+    if let Some(f) = r.cloth_inside_body {
+        s.push_str(&format!(
+            "\nClothing vertices inside the body: {:.2}% (mean over evaluated frames).\n",
+            100.0 * f
+        ));
+    }
+    s
+}
