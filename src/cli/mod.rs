@@ -3,6 +3,7 @@
 mod body;
 mod capture;
 mod cloth;
+mod demo;
 mod makehuman;
 mod render;
 mod synth;
@@ -42,6 +43,11 @@ pub enum Command {
     /// Evaluate a trained run on held-out cameras (novel views) and the held-out motion (novel
     /// poses): PSNR, SSIM, LPIPS, label IoU; writes eval.json, eval.md and an HTML report.
     Eval(train::EvalArgs),
+    /// Train and evaluate every variant of an ablation spec; one table shaped like PICA Table 2.
+    Ablate(train::AblateArgs),
+    /// The whole pipeline with no arguments: synthesise the embedded capture, train, evaluate,
+    /// write an HTML report into a fresh folder.
+    Demo(demo::DemoArgs),
 }
 
 pub fn init_logging(verbose: u8) {
@@ -68,5 +74,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth(cmd) => synth::run(cmd),
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
+        Command::Ablate(args) => train::ablate(args),
+        Command::Demo(args) => demo::run(args),
     }
 }

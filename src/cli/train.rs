@@ -130,3 +130,31 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     eprintln!("report: {}", html.display());
     Ok(())
 }
+
+#[derive(Debug, Args)]
+pub struct AblateArgs {
+    /// Ablation spec: a base config and named variants (configs/ablation.toml).
+    #[arg(long, default_value = "configs/ablation.toml")]
+    pub spec: PathBuf,
+    /// Capture folder every variant trains on.
+    #[arg(long)]
+    pub capture: PathBuf,
+    /// Output folder: one run per variant, ablation.md and ablation.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overrides applied to every variant, e.g. --set train.iterations=1000.
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+}
+
+pub fn ablate(args: AblateArgs) -> anyhow::Result<()> {
+    let rows =
+        pica::train::ablate::run_ablation(&args.spec, &args.capture, &args.out, &args.overrides)?;
+    let md = args.out.join("ablation.md");
+    print!(
+        "{}",
+        std::fs::read_to_string(&md).with_context(|| format!("{}: cannot read", md.display()))?
+    );
+    eprintln!("{} variants → {}", rows.len(), md.display());
+    Ok(())
+}
