@@ -1,0 +1,198 @@
+//! End-to-end stage-1 training on the tiny synthetic capture: the loss falls, PSNR rises,
+//! checkpoints resume exactly, evaluation writes its tables, bad configs and run folders give
+//! clear errors.
+
+use pica::train::config::TrainConfig;
+use pica::train::{Trainer, checkpoint};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pica-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// The tiny synthetic capture, generated once per test binary.
+fn capture() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tmp("capture");
+        std::env::set_current_dir(root()).unwrap();
+        let cfg = pica::synth::capture::SynthConfig::load(
+            Some(&root().join("configs/synth-tiny.toml")),
+            &[],
+        )
+        .unwrap();
+        pica::synth::capture::generate(&cfg, &dir, false).unwrap();
+        dir
+    })
+}
+
+fn config(overrides: &[&str]) -> TrainConfig {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    pica::config::load_config(&root().join("configs/test.toml"), &o).unwrap()
+}
+
+#[test]
+fn training_lowers_the_loss_and_raises_psnr() {
+    let run = tmp("learn");
+    let cfg = config(&["train.iterations=60", "train.eval_every=0", "train.checkpoint_every=0"]);
+    let mut t = Trainer::new(cfg, capture(), &run, false).unwrap();
+    let views = t.periodic_views(3);
+    let before = t.evaluate(&views, None).unwrap();
+    let mut first = Vec::new();
+    let mut last = Vec::new();
+    for i in 0..60 {
+        let s = t.step().unwrap();
+        assert!(s.total.is_finite());
+        if i < 10 {
+            first.push(s.terms[0].1);
+        }
+        if i >= 50 {
+            last.push(s.terms[0].1);
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(
+        mean(&last) < 0.7 * mean(&first),
+        "training mse {:.5} → {:.5}",
+        mean(&first),
+        mean(&last)
+    );
+    let after = t.evaluate(&views, None).unwrap();
+    assert!(
+        after.mean.psnr > before.mean.psnr + 1.0,
+        "held-out PSNR {:.2} → {:.2}",
+        before.mean.psnr,
+        after.mean.psnr
+    );
+    let _ = std::fs::remove_dir_all(&run);
+}
+
+#[test]
+fn resume_continues_exactly() {
+    let straight = tmp("straight");
+    let split = tmp("split");
+    let base = ["train.iterations=8", "train.eval_every=0", "train.snapshot_every=0"];
+    let mut a = Trainer::new(config(&base), capture(), &straight, false).unwrap();
+    let mut losses_a = Vec::new();
+    for _ in 0..8 {
+        losses_a.push(a.step().unwrap().total);
+    }
+    let mut b = Trainer::new(config(&base), capture(), &split, false).unwrap();
+    let mut losses_b = Vec::new();
+    for _ in 0..4 {
+        losses_b.push(b.step().unwrap().total);
+    }
+    b.checkpoint().unwrap();
+    drop(b);
+    // A fresh run into a folder with a checkpoint is refused (never overwrite a checkpoint).
+    let err = Trainer::new(config(&base), capture(), &split, false)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("--resume"), "{err}");
+    let mut c = Trainer::new(config(&base), capture(), &split, true).unwrap();
+    assert_eq!(c.state.iteration, 4);
+    for _ in 0..4 {
+        losses_b.push(c.step().unwrap().total);
+    }
+    for (i, (x, y)) in losses_a.iter().zip(&losses_b).enumerate() {
+        assert!(
+            (x - y).abs() <= 1e-5 * x.abs().max(1e-3),
+            "iteration {i}: {x} vs {y}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&straight);
+    let _ = std::fs::remove_dir_all(&split);
+}
+
+#[test]
+fn run_loop_writes_logs_checkpoints_and_evaluation() {
+    let run = tmp("loop");
+    let cfg = config(&[
+        "train.iterations=6",
+        "train.log_every=2",
+        "train.eval_every=3",
+        "train.snapshot_every=3",
+        "train.checkpoint_every=3",
+        "train.keep_checkpoints=1",
+    ]);
+    let mut t = Trainer::new(cfg, capture(), &run, false).unwrap();
+    t.run(false).unwrap();
+    drop(t);
+    let ckpt = checkpoint::latest(&run).unwrap().unwrap();
+    assert!(ckpt.ends_with("it-0000006"));
+    assert!(!run.join("checkpoints/it-0000003").exists());
+    let log = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 3, "{log}");
+    assert!(run.join("snapshots/it-0000006.png").exists());
+    assert!(run.join("config.resolved.toml").exists());
+    let loaded = pica::train::run::load_run(&run, None).unwrap();
+    let r = pica::train::run::evaluate_run(
+        &run,
+        &loaded,
+        &pica::train::run::EvalOptions {
+            frame_step: Some(4),
+            lpips: Some(true),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(r.novel_view.mean.psnr.is_finite() && r.novel_view.mean.psnr > 5.0);
+    assert!(r.novel_view.mean.lpips.is_some_and(|l| l.is_finite()));
+    assert!(r.novel_pose.is_some(), "the tiny capture has a held-out motion");
+    for f in ["eval/eval.json", "eval/eval.md"] {
+        assert!(run.join(f).exists(), "{f}");
+    }
+    let html = pica::train::report::write_report(&run, Some(&r), "").unwrap();
+    let text = std::fs::read_to_string(html).unwrap();
+    assert!(text.contains("PSNR") && text.contains("loss.png"));
+    let _ = std::fs::remove_dir_all(&run);
+}
+
+#[test]
+fn bad_configs_name_the_key() {
+    let bad = |set: &str| {
+        pica::config::load_config::<TrainConfig>(&root().join("configs/test.toml"), &[set.to_string()])
+            .unwrap_err()
+            .to_string()
+    };
+    let e = bad("train.iterations=0");
+    assert!(e.contains("train.iterations") && e.contains("test.toml"), "{e}");
+    let e = bad("lr.color=-1");
+    assert!(e.contains("lr.color"), "{e}");
+    let e = bad("loss.ssimm=1");
+    assert!(e.contains("ssimm"), "{e}");
+    let e = bad("data.frames=\"5:2\"");
+    assert!(e.contains("data.frames"), "{e}");
+}
+
+#[test]
+fn missing_capture_files_are_named() {
+    let dir = tmp("nobody");
+    // A capture without body parameters cannot drive an avatar.
+    let src = capture();
+    std::fs::create_dir_all(&dir).unwrap();
+    for entry in ["calibration.csv", "rgbs", "masks", "cloth_masks", "body_model.npz", "garment_template.obj"] {
+        let from = src.join(entry);
+        let status = std::process::Command::new("cp")
+            .arg("-r")
+            .arg(&from)
+            .arg(dir.join(entry))
+            .status()
+            .unwrap();
+        assert!(status.success());
+    }
+    let err = Trainer::new(config(&[]), &dir, &dir.join("run"), false)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("smpl_params.npz"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
