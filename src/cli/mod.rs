@@ -35,8 +35,7 @@ pub enum Command {
     Cloth(cloth::ClothCommand),
     /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.
     Render(render::RenderArgs),
-    /// Synthetic data with ground truth: procedural motions.
-    #[command(subcommand)]
+    /// Synthetic captures with ground truth (`pica synth --out DIR`) and procedural motions.
     Synth(synth::SynthCommand),
     /// Reconstruct a double-layer avatar from a capture (PICA stage 1), with checkpoints/resume.
     Train(train::TrainArgs),
