@@ -72,7 +72,7 @@ pub fn select_frames(seq: &BodySequence, frames: &[u32]) -> Result<BodySequence>
 
 /// Reads an OBJ as a triangle [`Mesh`], naming the file in errors.
 pub fn read_mesh(path: &Path) -> Result<Mesh> {
-    Ok(crate::geometry::obj::read_obj(path)?.mesh)
+    Ok(crate::geometry::read_obj(path)?.mesh)
 }
 
 /// Everything [`crate::avatar::Avatar::new`] needs, read from `capture` and the config.

@@ -6,7 +6,7 @@ use super::config::{EvalSection, Protocol};
 use crate::avatar::{Avatar, AvatarRender};
 use crate::capture::Capture;
 use crate::metrics;
-use crate::metrics::lpips::Lpips;
+use crate::metrics::Lpips;
 use crate::{Error, Result};
 use burn::tensor::{Tensor, TensorData};
 use ndarray::{Array2, Array3};
@@ -84,7 +84,7 @@ pub fn tensor_image(t: Tensor<3>) -> Result<Array3<f32>> {
     let [h, w, c] = t.dims();
     let data = t
         .into_data()
-        .into_vec::<f32>()
+        .try_into_vec::<f32>()
         .map_err(|e| Error::invalid("rendered image", format!("{e:?}")))?;
     Array3::from_shape_vec((h, w, c), data).map_err(|e| Error::invalid("rendered image", e.to_string()))
 }
@@ -94,7 +94,7 @@ pub fn tensor_plane(t: Tensor<2>) -> Result<Array2<f32>> {
     let [h, w] = t.dims();
     let data = t
         .into_data()
-        .into_vec::<f32>()
+        .try_into_vec::<f32>()
         .map_err(|e| Error::invalid("rendered plane", format!("{e:?}")))?;
     Array2::from_shape_vec((h, w), data).map_err(|e| Error::invalid("rendered plane", e.to_string()))
 }
@@ -125,36 +125,27 @@ pub fn score_view(
     lpips: Option<&Lpips>,
 ) -> Result<(ViewScore, Array3<f32>)> {
     let device = render.rgb.device();
-    let pred = tensor_image(render.rgb)?;
+    let pred = tensor_image(render.rgb.clone())?;
     let label = tensor_plane(render.label)?;
+    let gt_t = array_tensor(gt, &device);
     let (psnr, ssim, lp) = match protocol {
         Protocol::Gs3d => {
-            let psnr = metrics::psnr::psnr(&pred, gt);
-            let ssim = metrics::ssim::ssim(array_tensor(&pred, &device), array_tensor(gt, &device))?
-                .into_scalar() as f64;
+            let psnr = metrics::psnr(render.rgb.clone(), gt_t.clone())?.into_scalar::<f32>() as f64;
+            let ssim = metrics::ssim(render.rgb.clone(), gt_t.clone())?.into_scalar::<f32>() as f64;
             let lp = match lpips {
-                Some(l) => Some(
-                    l.forward(array_tensor(&pred, &device), array_tensor(gt, &device))?
-                        .into_scalar() as f64,
-                ),
+                Some(l) => Some(l.forward(render.rgb, gt_t)?.into_scalar::<f32>() as f64),
                 None => None,
             };
             (psnr, ssim, lp)
         }
         Protocol::Actorshq => {
-            let psnr = metrics::psnr::masked_psnr(&pred, gt, mask);
-            let ssim = metrics::ssim::ssim_actorshq(&pred, gt, mask);
-            let lp = match lpips {
-                Some(l) => {
-                    let (pc, gc) = metrics::crop_to_mask(&pred, gt, mask);
-                    Some(
-                        l.forward(array_tensor(&pc, &device), array_tensor(&gc, &device))?
-                            .into_scalar() as f64,
-                    )
-                }
-                None => None,
-            };
-            (psnr, ssim, lp)
+            let (h, w) = mask.dim();
+            let mask_t = Tensor::<2>::from_data(
+                TensorData::new(mask.iter().copied().collect::<Vec<_>>(), [h, w]),
+                &device,
+            );
+            let s = metrics::actorshq_scores(render.rgb, gt_t, mask_t, lpips)?;
+            (s.psnr, s.ssim, s.lpips)
         }
     };
     let score = ViewScore {

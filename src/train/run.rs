@@ -11,8 +11,8 @@ use super::eval::{self, EvalSummary, ViewScore};
 use super::trainer::{RunInfo, load_avatar, lpips_weights_path};
 use crate::avatar::Avatar;
 use crate::capture::{Capture, CaptureOptions};
-use crate::cloth::solver::closest::BodySurface;
-use crate::metrics::lpips::Lpips;
+use crate::cloth::energy::contact::BodySurface;
+use crate::metrics::Lpips;
 use crate::{Error, Result};
 use burn::module::Module;
 use glam::DVec3;
@@ -221,13 +221,7 @@ fn inside_fraction(avatar: &Avatar, frames: &[usize]) -> Result<Option<f64>> {
             return Ok(None);
         };
         let body_pos: Vec<DVec3> = m.body.positions.iter().map(|p| p.as_dvec3()).collect();
-        let body_faces: Vec<[usize; 3]> = m
-            .body
-            .faces
-            .iter()
-            .map(|f| f.map(|i| i as usize))
-            .collect();
-        let surface = BodySurface::new(&body_pos, &body_faces)?;
+        let surface = BodySurface::new(&body_pos, &m.body.faces)?;
         let pts: Vec<DVec3> = cloth.positions.iter().map(|p| p.as_dvec3()).collect();
         sum += crate::cloth::eval::penetration_fraction(&pts, surface, 0.0);
         n += 1;

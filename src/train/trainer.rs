@@ -15,7 +15,7 @@ use super::losses;
 use super::sampler::ViewSampler;
 use crate::avatar::{Avatar, AvatarInit};
 use crate::capture::Capture;
-use crate::metrics::lpips::Lpips;
+use crate::metrics::Lpips;
 use crate::{Error, Result};
 use burn::module::Module;
 use burn::optim::{AdamConfig, ModuleOptimizer};
@@ -103,7 +103,7 @@ impl Trainer {
                 let ckpt = checkpoint::load(&dir)?;
                 avatar = load_avatar(avatar, &ckpt.avatar, &dir)?;
                 optim = optim
-                    .from_bytes(ckpt.optimizer.clone().into())
+                    .from_bytes(burn::tensor::Bytes::from_bytes_vec(ckpt.optimizer.clone()))
                     .map_err(|e| Error::format(dir.join("optimizer.bpk"), "optimizer", e.to_string()))?;
                 state = ckpt.state;
                 tracing::info!("resuming {} at iteration {}", dir.display(), state.iteration);
@@ -178,10 +178,10 @@ impl Trainer {
         let target = view.image_tensor(&self.device);
         let mut terms: Vec<(&'static str, f64, Tensor<1>)> = Vec::new();
         let mse = losses::mse(r.rgb.clone(), target.clone());
-        let mse_value = mse.clone().into_scalar() as f64;
+        let mse_value = mse.clone().into_scalar::<f32>() as f64;
         terms.push(("mse", w.mse, mse));
         if w.ssim > 0.0 {
-            let ssim = crate::metrics::ssim::ssim(r.rgb.clone(), target.clone())?;
+            let ssim = crate::metrics::ssim(r.rgb.clone(), target.clone())?;
             terms.push(("ssim", w.ssim, ssim.neg().add_scalar(1.0)));
         }
         if w.lpips > 0.0
@@ -195,7 +195,7 @@ impl Trainer {
             terms.push(("mask", w.mask, losses::mask_l2(r.alpha.clone(), mask)));
         }
         if w.seg > 0.0
-            && self.avatar.has_clothing()
+            && self.avatar.is_double_layer()
             && let Some(cloth) = view.cloth_mask_tensor(&self.device)
         {
             terms.push(("seg", w.seg, losses::seg_bce(r.label.clone(), cloth)));
@@ -220,7 +220,7 @@ impl Trainer {
         for (_, weight, t) in &terms[1..] {
             total = total + t.clone().mul_scalar(*weight);
         }
-        let total_value = total.clone().into_scalar() as f64;
+        let total_value = total.clone().into_scalar::<f32>() as f64;
         if !total_value.is_finite() {
             return Err(Error::invalid(
                 "training loss",
@@ -233,7 +233,7 @@ impl Trainer {
         }
         let term_values: Vec<(&'static str, f64)> = terms
             .iter()
-            .map(|(k, _, t)| (*k, t.clone().into_scalar() as f64))
+            .map(|(k, _, t)| (*k, t.clone().into_scalar::<f32>() as f64))
             .collect();
         let mut grads = total.backward();
         let factor = self.config.lr.schedule.factor(it, iterations);
@@ -383,7 +383,7 @@ impl Trainer {
 
 /// Loads checkpoint bytes into a freshly built `avatar` (same config and capture).
 pub fn load_avatar(avatar: Avatar, bytes: &[u8], dir: &Path) -> Result<Avatar> {
-    let record = burn::store::ModuleRecord::from_bytes(bytes.to_vec().into()).map_err(|e| {
+    let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| {
         Error::format(dir.join("avatar.bpk"), "avatar", format!("a Burn avatar record ({e})"))
     })?;
     avatar.try_load_record(record).map_err(|e| {
@@ -393,4 +393,16 @@ pub fn load_avatar(avatar: Avatar, bytes: &[u8], dir: &Path) -> Result<Avatar> {
             format!("a record of this config's avatar ({e}); was it trained with another config or capture?"),
         )
     })
+}
+
+/// `n` (frame, camera) pairs: cameras evenly spread over `cams`, frames evenly spread over
+/// `0..frames`.
+pub fn spread_views(frames: usize, cams: &[usize], n: usize) -> Vec<(usize, usize)> {
+    let k = n.min(cams.len());
+    (0..k)
+        .map(|i| {
+            let f = if k > 1 { i * frames.saturating_sub(1) / (k - 1) } else { 0 };
+            (f, cams[i * cams.len() / k])
+        })
+        .collect()
 }
