@@ -130,7 +130,8 @@ fn run_loop_writes_logs_checkpoints_and_evaluation() {
     assert!(ckpt.ends_with("it-0000006"));
     assert!(!run.join("checkpoints/it-0000003").exists());
     let log = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
-    assert_eq!(log.lines().count(), 3, "{log}");
+    // Iterations 0, 2, 4 and the last one (5).
+    assert_eq!(log.lines().count(), 4, "{log}");
     assert!(run.join("snapshots/it-0000006.png").exists());
     assert!(run.join("config.resolved.toml").exists());
     let loaded = pica::train::run::load_run(&run, None).unwrap();

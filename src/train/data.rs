@@ -86,7 +86,7 @@ pub fn avatar_init(capture: &Capture, data: &DataConfig) -> Result<AvatarInit> {
             "per-frame body parameters",
         )
     })?;
-    let poses = select_frames(seq, capture.frames())?.for_model(&body)?;
+    let poses = fit_sequence(&select_frames(seq, capture.frames())?, &body)?;
     let clothing = match &data.clothing {
         ClothingSource::None => None,
         ClothingSource::Capture => Some(read_mesh(&capture.root().join(CLOTHING_FILE))?),
@@ -97,4 +97,16 @@ pub fn avatar_init(capture: &Capture, data: &DataConfig) -> Result<AvatarInit> {
         poses,
         clothing,
     })
+}
+
+/// `seq` expressed on `body`'s skeleton: an SMPL-X-layout sequence (as `smpl_params.npz` holds)
+/// on a named non-SMPL-X skeleton (the CC0 MakeHuman body) goes through the joint roles
+/// ([`crate::synth::motion::smpl_params::smplx_to_model`]); anything else through
+/// [`BodySequence::for_model`].
+pub fn fit_sequence(seq: &BodySequence, body: &BodyModel) -> Result<BodySequence> {
+    if seq.layout() == crate::body::JointLayout::SmplX && body.joint_count() != 55 {
+        crate::synth::motion::smpl_params::smplx_to_model(seq, body)
+    } else {
+        seq.for_model(body)
+    }
 }

@@ -180,10 +180,9 @@ fn evaluate_heldout(
     }
     let held = Capture::open(&dir, &CaptureOptions::default())?;
     let body = crate::body::BodyModel::load_npz(data::body_model_path(&loaded.capture, &loaded.config.data))?;
-    let seq = held
-        .body()
-        .ok_or_else(|| Error::format(dir.join("smpl_params.npz"), "smpl_params.npz", "the held-out motion's body parameters"))?
-        .for_model(&body)?;
+    let seq = held.body()
+        .ok_or_else(|| Error::format(dir.join("smpl_params.npz"), "smpl_params.npz", "the held-out motion's body parameters"))?;
+    let seq = data::fit_sequence(seq, &body)?;
     let images = out.join("novel_pose");
     let mut views = Vec::new();
     let frames: Vec<usize> = (0..held.frames().len()).step_by(cfg.frame_step).collect();

@@ -172,9 +172,14 @@ impl Trainer {
         let view = self.capture.view(s.frame, s.camera)?;
         let w = self.config.loss.clone();
         let progress = it as f32 / iterations.max(1) as f32;
-        let r = self
-            .avatar
-            .render(s.frame, &view.camera, self.config.data.background, progress)?;
+        let t_load = start.elapsed().as_secs_f64();
+        let (r, rt) = self.avatar.render_timed(
+            s.frame,
+            &view.camera,
+            self.config.data.background,
+            progress,
+        )?;
+        let t_render = start.elapsed().as_secs_f64();
         let target = view.image_tensor(&self.device);
         let mut terms: Vec<(&'static str, f64, Tensor<1>)> = Vec::new();
         let mse = losses::mse(r.rgb.clone(), target.clone());
@@ -235,7 +240,9 @@ impl Trainer {
             .iter()
             .map(|(k, _, t)| (*k, t.clone().into_scalar::<f32>() as f64))
             .collect();
+        let t_loss = start.elapsed().as_secs_f64();
         let mut grads = total.backward();
+        let t_backward = start.elapsed().as_secs_f64();
         let factor = self.config.lr.schedule.factor(it, iterations);
         let mut avatar = self.avatar.clone();
         for (group, group_grads) in self.avatar.grouped_grads(&mut grads) {
@@ -247,6 +254,18 @@ impl Trainer {
         self.avatar = avatar;
         self.state.iteration += 1;
         let seconds = start.elapsed().as_secs_f64();
+        tracing::debug!(
+            "it {it}: load {t_load:.3}s, render {:.3}s (deform {:.3}, gaussians {:.3}, colour {:.3}, splat {:.3}), \
+             losses {:.3}s, backward {:.3}s, optimiser {:.3}s",
+            t_render - t_load,
+            rt.deform,
+            rt.gaussians,
+            rt.color,
+            rt.splat,
+            t_loss - t_render,
+            t_backward - t_loss,
+            seconds - t_backward
+        );
         self.state.elapsed_s += seconds;
         Ok(StepStats {
             iteration: it,
