@@ -47,6 +47,17 @@ pub fn write_atomic_with(
     Ok(())
 }
 
+/// A shipped-asset path as written in a config (`assets/body/…`): used as given when it exists
+/// (relative to the working directory, or absolute), else looked up in the source tree the
+/// program was built from, so the embedded configs work from any folder.
+pub fn resolve_asset(path: &Path) -> std::path::PathBuf {
+    if path.is_absolute() || path.exists() {
+        return path.to_path_buf();
+    }
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
+    if built.exists() { built } else { path.to_path_buf() }
+}
+
 /// Creates `dir` and its parents.
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))

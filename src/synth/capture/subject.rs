@@ -61,7 +61,7 @@ pub struct Subject {
 impl Subject {
     /// Loads and prepares the subject of `config`.
     pub fn build(config: &SubjectConfig, garment: &GarmentConfig) -> Result<Self> {
-        let model = BodyModel::load_npz(&config.body)?;
+        let model = BodyModel::load_npz(crate::io::resolve_asset(&config.body))?;
         let source_faces = model.faces.len();
         let body = if config.body_faces > 0 && config.body_faces < source_faces {
             decimate_body(&model, config.body_faces)?
@@ -70,7 +70,7 @@ impl Subject {
         };
         let body_look = body_appearance(&body, config)?;
         let obj = match garment.kind {
-            GarmentKind::Obj => read_obj(&garment.path)?,
+            GarmentKind::Obj => read_obj(&crate::io::resolve_asset(&garment.path))?,
             GarmentKind::Flared => flared_skirt(&body, garment)?,
         };
         let garment = textured_garment(obj, &garment.path, garment, config.texture_size)?;
