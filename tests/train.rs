@@ -41,7 +41,11 @@ fn config(overrides: &[&str]) -> TrainConfig {
 #[test]
 fn training_lowers_the_loss_and_raises_psnr() {
     let run = tmp("learn");
-    let cfg = config(&["train.iterations=60", "train.eval_every=0", "train.checkpoint_every=0"]);
+    let cfg = config(&[
+        "train.iterations=60",
+        "train.eval_every=0",
+        "train.checkpoint_every=0",
+    ]);
     let mut t = Trainer::new(cfg, capture(), &run, false).unwrap();
     let views = t.periodic_views(3);
     let before = t.evaluate(&views, None).unwrap();
@@ -78,7 +82,11 @@ fn training_lowers_the_loss_and_raises_psnr() {
 fn resume_continues_exactly() {
     let straight = tmp("straight");
     let split = tmp("split");
-    let base = ["train.iterations=8", "train.eval_every=0", "train.snapshot_every=0"];
+    let base = [
+        "train.iterations=8",
+        "train.eval_every=0",
+        "train.snapshot_every=0",
+    ];
     let mut a = Trainer::new(config(&base), capture(), &straight, false).unwrap();
     let mut losses_a = Vec::new();
     for _ in 0..8 {
@@ -147,7 +155,10 @@ fn run_loop_writes_logs_checkpoints_and_evaluation() {
     .unwrap();
     assert!(r.novel_view.mean.psnr.is_finite() && r.novel_view.mean.psnr > 5.0);
     assert!(r.novel_view.mean.lpips.is_some_and(|l| l.is_finite()));
-    assert!(r.novel_pose.is_some(), "the tiny capture has a held-out motion");
+    assert!(
+        r.novel_pose.is_some(),
+        "the tiny capture has a held-out motion"
+    );
     for f in ["eval/eval.json", "eval/eval.md"] {
         assert!(run.join(f).exists(), "{f}");
     }
@@ -160,12 +171,18 @@ fn run_loop_writes_logs_checkpoints_and_evaluation() {
 #[test]
 fn bad_configs_name_the_key() {
     let bad = |set: &str| {
-        pica::config::load_config::<TrainConfig>(&root().join("configs/test.toml"), &[set.to_string()])
-            .unwrap_err()
-            .to_string()
+        pica::config::load_config::<TrainConfig>(
+            &root().join("configs/test.toml"),
+            &[set.to_string()],
+        )
+        .unwrap_err()
+        .to_string()
     };
     let e = bad("train.iterations=0");
-    assert!(e.contains("train.iterations") && e.contains("test.toml"), "{e}");
+    assert!(
+        e.contains("train.iterations") && e.contains("test.toml"),
+        "{e}"
+    );
     let e = bad("lr.color=-1");
     assert!(e.contains("lr.color"), "{e}");
     let e = bad("loss.ssimm=1");
@@ -180,7 +197,14 @@ fn missing_capture_files_are_named() {
     // A capture without body parameters cannot drive an avatar.
     let src = capture();
     std::fs::create_dir_all(&dir).unwrap();
-    for entry in ["calibration.csv", "rgbs", "masks", "cloth_masks", "body_model.npz", "garment_template.obj"] {
+    for entry in [
+        "calibration.csv",
+        "rgbs",
+        "masks",
+        "cloth_masks",
+        "body_model.npz",
+        "garment_template.obj",
+    ] {
         let from = src.join(entry);
         let status = std::process::Command::new("cp")
             .arg("-r")
@@ -196,4 +220,63 @@ fn missing_capture_files_are_named() {
         .to_string();
     assert!(err.contains("smpl_params.npz"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn cli_demo_quick_then_eval_with_the_actorshq_protocol() {
+    let out = tmp("demo");
+    let pica = env!("CARGO_BIN_EXE_pica");
+    let run = |args: &[&str]| {
+        let o = std::process::Command::new(pica)
+            .args(args)
+            .current_dir(std::env::temp_dir())
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "pica {args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let out_s = out.to_str().unwrap();
+    let table = run(&["demo", "--quick", "--out", out_s]);
+    assert!(
+        table.contains("novel view") && table.contains("novel pose"),
+        "{table}"
+    );
+    for f in [
+        "report.html",
+        "run/report/index.html",
+        "run/eval/eval.json",
+        "capture/synth.json",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    // A second run reuses the capture and the finished training.
+    let ckpt = checkpoint::latest(&out.join("run")).unwrap().unwrap();
+    run(&["demo", "--quick", "--out", out_s]);
+    assert_eq!(checkpoint::latest(&out.join("run")).unwrap().unwrap(), ckpt);
+    let ahq = out.join("eval-ahq");
+    let table = run(&[
+        "eval",
+        out.join("run").to_str().unwrap(),
+        "--protocol",
+        "actorshq",
+        "--no-lpips",
+        "--out",
+        ahq.to_str().unwrap(),
+    ]);
+    assert!(table.contains("Actorshq"), "{table}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(ahq.join("eval.json")).unwrap()).unwrap();
+    let psnr = json["novel_view"]["mean"]["psnr"].as_f64().unwrap();
+    // Masked PSNR only counts the subject, so it is below the full-frame figure.
+    let full: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run/eval/eval.json")).unwrap()).unwrap();
+    assert!(
+        psnr < full["novel_view"]["mean"]["psnr"].as_f64().unwrap(),
+        "{psnr}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
 }

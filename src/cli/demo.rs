@@ -107,10 +107,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     );
     let html = report::write_report(&run, Some(&result), &intro)?;
     let top = out.join("report.html");
-    let redirect = format!(
-        "<!doctype html><meta http-equiv=\"refresh\" content=\"0; url=run/report/index.html\">\
-         <a href=\"run/report/index.html\">report</a>\n"
-    );
+    let redirect = "<!doctype html><meta http-equiv=\"refresh\" content=\"0; url=run/report/index.html\">\
+         <a href=\"run/report/index.html\">report</a>\n";
     pica::io::write_atomic(&top, redirect.as_bytes())?;
     eprintln!("report: {} ({})", top.display(), html.display());
     Ok(())

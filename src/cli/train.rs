@@ -72,8 +72,8 @@ fn resolve_config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
 fn run_capture(run: &Path) -> anyhow::Result<PathBuf> {
     let p = run.join("run.json");
     let bytes = std::fs::read(&p).with_context(|| format!("{}: cannot read", p.display()))?;
-    let info: pica::train::trainer::RunInfo =
-        serde_json::from_slice(&bytes).with_context(|| format!("{}: not a run.json", p.display()))?;
+    let info: pica::train::trainer::RunInfo = serde_json::from_slice(&bytes)
+        .with_context(|| format!("{}: not a run.json", p.display()))?;
     Ok(info.capture)
 }
 

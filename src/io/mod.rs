@@ -55,7 +55,11 @@ pub fn resolve_asset(path: &Path) -> std::path::PathBuf {
         return path.to_path_buf();
     }
     let built = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
-    if built.exists() { built } else { path.to_path_buf() }
+    if built.exists() {
+        built
+    } else {
+        path.to_path_buf()
+    }
 }
 
 /// Creates `dir` and its parents.

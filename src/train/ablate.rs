@@ -40,8 +40,13 @@ impl AblationSpec {
     /// Reads a spec; errors name the file and key.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let spec: AblationSpec = toml::from_str(&text)
-            .map_err(|e| Error::format(path, "ablation spec", format!("base = \"…\" and [[variant]] tables with name and set ({e})")))?;
+        let spec: AblationSpec = toml::from_str(&text).map_err(|e| {
+            Error::format(
+                path,
+                "ablation spec",
+                format!("base = \"…\" and [[variant]] tables with name and set ({e})"),
+            )
+        })?;
         if spec.variant.is_empty() {
             return Err(Error::format(path, "variant", "at least one [[variant]]"));
         }
@@ -50,7 +55,10 @@ impl AblationSpec {
 
     /// The base config path resolved against the spec's folder.
     pub fn base_path(&self, spec_path: &Path) -> PathBuf {
-        spec_path.parent().unwrap_or(Path::new(".")).join(&self.base)
+        spec_path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&self.base)
     }
 }
 
@@ -58,9 +66,18 @@ impl AblationSpec {
 pub fn slug(name: &str) -> String {
     let s: String = name
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
         .collect();
-    s.split('-').filter(|p| !p.is_empty()).collect::<Vec<_>>().join("-")
+    s.split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
 }
 
 /// One finished row.
@@ -129,11 +146,14 @@ pub fn write_tables(out: &Path, rows: &[AblationRow]) -> Result<()> {
             f(e.novel_view.mean.lpips, 4),
             f(e.novel_pose.as_ref().map(|p| p.mean.psnr), 2),
             f(e.novel_view.mean.label_iou, 3),
-            e.cloth_inside_body.map(|c| format!("{:.2}%", 100.0 * c)).unwrap_or_else(|| "–".into()),
+            e.cloth_inside_body
+                .map(|c| format!("{:.2}%", 100.0 * c))
+                .unwrap_or_else(|| "–".into()),
         ));
     }
     crate::io::write_atomic(&out.join("ablation.md"), md.as_bytes())?;
-    let json = serde_json::to_vec_pretty(rows).map_err(|e| Error::invalid("ablation.json", e.to_string()))?;
+    let json = serde_json::to_vec_pretty(rows)
+        .map_err(|e| Error::invalid("ablation.json", e.to_string()))?;
     crate::io::write_atomic(&out.join("ablation.json"), &json)
 }
 
@@ -148,11 +168,22 @@ mod tests {
         let p = std::env::temp_dir().join(format!("pica-abl-{}.toml", std::process::id()));
         std::fs::write(&p, "base = \"demo.toml\"\nvariant = []\n").unwrap();
         let e = AblationSpec::load(&p).unwrap_err().to_string();
-        assert!(e.contains("variant") && e.contains(&p.display().to_string()), "{e}");
-        std::fs::write(&p, "base = \"demo.toml\"\n[[variant]]\nname = \"a\"\nsett = []\n").unwrap();
+        assert!(
+            e.contains("variant") && e.contains(&p.display().to_string()),
+            "{e}"
+        );
+        std::fs::write(
+            &p,
+            "base = \"demo.toml\"\n[[variant]]\nname = \"a\"\nsett = []\n",
+        )
+        .unwrap();
         let e = AblationSpec::load(&p).unwrap_err().to_string();
         assert!(e.contains("sett"), "{e}");
-        std::fs::write(&p, "base = \"d.toml\"\n[[variant]]\nname = \"a\"\nset = [\"x=1\"]\n").unwrap();
+        std::fs::write(
+            &p,
+            "base = \"d.toml\"\n[[variant]]\nname = \"a\"\nset = [\"x=1\"]\n",
+        )
+        .unwrap();
         let s = AblationSpec::load(&p).unwrap();
         assert_eq!(s.base_path(&p), p.parent().unwrap().join("d.toml"));
         let _ = std::fs::remove_file(&p);

@@ -253,7 +253,13 @@ impl Validate for DataConfig {
         if !self.frames.is_empty() {
             self.frames
                 .parse::<crate::capture::FrameRange>()
-                .map_err(|e| check.error("frames", "start:end[:step]", format!("{:?} ({e})", self.frames)))?;
+                .map_err(|e| {
+                    check.error(
+                        "frames",
+                        "start:end[:step]",
+                        format!("{:?} ({e})", self.frames),
+                    )
+                })?;
         }
         for (i, c) in self.background.iter().enumerate() {
             check.range(&format!("background[{i}]"), *c, 0.0, 1.0)?;
@@ -306,7 +312,12 @@ impl Validate for LearningRates {
         ] {
             check.range(k, v, 0.0, 10.0)?;
         }
-        check.range("schedule.final_fraction", self.schedule.final_fraction, 1e-6, 1.0)
+        check.range(
+            "schedule.final_fraction",
+            self.schedule.final_fraction,
+            1e-6,
+            1.0,
+        )
     }
 }
 

@@ -86,7 +86,8 @@ pub fn tensor_image(t: Tensor<3>) -> Result<Array3<f32>> {
         .into_data()
         .try_into_vec::<f32>()
         .map_err(|e| Error::invalid("rendered image", format!("{e:?}")))?;
-    Array3::from_shape_vec((h, w, c), data).map_err(|e| Error::invalid("rendered image", e.to_string()))
+    Array3::from_shape_vec((h, w, c), data)
+        .map_err(|e| Error::invalid("rendered image", e.to_string()))
 }
 
 /// An `[H, W]` tensor as an array.
@@ -96,12 +97,16 @@ pub fn tensor_plane(t: Tensor<2>) -> Result<Array2<f32>> {
         .into_data()
         .try_into_vec::<f32>()
         .map_err(|e| Error::invalid("rendered plane", format!("{e:?}")))?;
-    Array2::from_shape_vec((h, w), data).map_err(|e| Error::invalid("rendered plane", e.to_string()))
+    Array2::from_shape_vec((h, w), data)
+        .map_err(|e| Error::invalid("rendered plane", e.to_string()))
 }
 
 fn array_tensor(a: &Array3<f32>, device: &burn::tensor::Device) -> Tensor<3> {
     let (h, w, c) = a.dim();
-    Tensor::from_data(TensorData::new(a.iter().copied().collect::<Vec<_>>(), [h, w, c]), device)
+    Tensor::from_data(
+        TensorData::new(a.iter().copied().collect::<Vec<_>>(), [h, w, c]),
+        device,
+    )
 }
 
 /// IoU of two thresholded masks (1 when both are empty).
@@ -112,7 +117,11 @@ pub fn mask_iou(a: &Array2<f32>, b: &Array2<f32>) -> f64 {
         inter += (x && y) as usize;
         union += (x || y) as usize;
     }
-    if union == 0 { 1.0 } else { inter as f64 / union as f64 }
+    if union == 0 {
+        1.0
+    } else {
+        inter as f64 / union as f64
+    }
 }
 
 /// Scores one rendered view against its ground truth under `protocol`.
@@ -200,7 +209,10 @@ pub fn evaluate_views(
 pub fn error_image(pred: &Array3<f32>, gt: &Array3<f32>) -> Array3<f32> {
     let (h, w, _) = gt.dim();
     Array3::from_shape_fn((h, w, 3), |(y, x, _)| {
-        let e: f32 = (0..3).map(|k| (pred[[y, x, k]] - gt[[y, x, k]]).abs()).sum::<f32>() / 3.0;
+        let e: f32 = (0..3)
+            .map(|k| (pred[[y, x, k]] - gt[[y, x, k]]).abs())
+            .sum::<f32>()
+            / 3.0;
         (4.0 * e).min(1.0)
     })
 }
@@ -229,7 +241,10 @@ pub fn write_side_by_side(path: &Path, images: &[&Array3<f32>]) -> Result<()> {
     }
     let mut bytes = Vec::new();
     image::DynamicImage::ImageRgb8(img)
-        .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
         .map_err(|e| Error::invalid("PNG encoding", e.to_string()))?;
     crate::io::write_atomic(path, &bytes)
 }

@@ -93,7 +93,12 @@ mod tests {
     fn resume_drops_records_past_the_checkpoint() {
         let path = std::env::temp_dir().join(format!("pica-log-{}.jsonl", std::process::id()));
         let _ = std::fs::remove_file(&path);
-        let rec = |it: u64, l: f64| json!({"iteration": it, "loss": l}).as_object().unwrap().clone();
+        let rec = |it: u64, l: f64| {
+            json!({"iteration": it, "loss": l})
+                .as_object()
+                .unwrap()
+                .clone()
+        };
         {
             let mut log = MetricsLog::open(&path, 0).unwrap();
             for it in 0..10 {

@@ -60,10 +60,12 @@ mod tests {
         let expect: f64 = p
             .iter()
             .zip(&t)
-            .map(|(&p, &t)| -((t as f64) * (p as f64).ln() + (1.0 - t as f64) * (1.0 - p as f64).ln()))
+            .map(|(&p, &t)| {
+                -((t as f64) * (p as f64).ln() + (1.0 - t as f64) * (1.0 - p as f64).ln())
+            })
             .sum::<f64>()
             / 4.0;
-        let got = seg_bce(t2(&p, 2, 2), t2(&t, 2, 2)).into_scalar() as f64;
+        let got = seg_bce(t2(&p, 2, 2), t2(&t, 2, 2)).into_scalar::<f32>() as f64;
         assert!((got - expect).abs() < 1e-6, "{got} vs {expect}");
     }
 
@@ -71,7 +73,8 @@ mod tests {
     fn opacity_sparsity_is_lowest_at_the_bounds() {
         let d = Device::ndarray();
         let at = |o: f32| {
-            opacity_sparsity(Tensor::from_data(TensorData::new(vec![o; 3], [3]), &d)).into_scalar()
+            opacity_sparsity(Tensor::from_data(TensorData::new(vec![o; 3], [3]), &d))
+                .into_scalar::<f32>()
         };
         assert!((at(0.5) - 2.0 * 0.5f32.ln()).abs() < 1e-6);
         assert!(at(0.99) < at(0.9) && at(0.9) < at(0.5));
@@ -83,7 +86,7 @@ mod tests {
     fn mse_and_psnr() {
         let a = t2(&[0.0, 0.5, 1.0, 0.25], 2, 2);
         let b = t2(&[0.1, 0.4, 0.9, 0.35], 2, 2);
-        let m = mse(a, b).into_scalar() as f64;
+        let m = mse(a, b).into_scalar::<f32>() as f64;
         assert!((m - 0.01).abs() < 1e-7);
         assert!((psnr_from_mse(m) - 20.0).abs() < 1e-4);
     }

@@ -47,7 +47,12 @@ pub fn line_plot(series: &[Series], width: u32, height: u32, log_y: bool) -> Rgb
         line(&mut img, (margin, gy), (margin + w, gy), [225, 225, 225]);
     }
     line(&mut img, (margin, margin), (margin, margin + h), [0, 0, 0]);
-    line(&mut img, (margin, margin + h), (margin + w, margin + h), [0, 0, 0]);
+    line(
+        &mut img,
+        (margin, margin + h),
+        (margin + w, margin + h),
+        [0, 0, 0],
+    );
     for s in series {
         for pair in s.points.windows(2) {
             let a = map(pair[0].0, pair[0].1);
@@ -79,7 +84,15 @@ mod tests {
     #[test]
     fn a_rising_line_goes_from_bottom_left_to_top_right() {
         let pts = [(0.0, 0.0), (1.0, 1.0)];
-        let img = line_plot(&[Series { points: &pts, color: [255, 0, 0] }], 100, 60, false);
+        let img = line_plot(
+            &[Series {
+                points: &pts,
+                color: [255, 0, 0],
+            }],
+            100,
+            60,
+            false,
+        );
         assert_eq!(img.get_pixel(8, 52).0, [255, 0, 0]);
         assert_eq!(img.get_pixel(92, 8).0, [255, 0, 0]);
         assert_eq!(img.get_pixel(92, 52).0, [0, 0, 0]); // x axis, not the series

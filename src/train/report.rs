@@ -11,8 +11,11 @@ use std::path::{Path, PathBuf};
 
 fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|e| Error::invalid("PNG encoding", e.to_string()))?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| Error::invalid("PNG encoding", e.to_string()))?;
     crate::io::write_atomic(path, &bytes)
 }
 
@@ -22,7 +25,9 @@ fn copy(from: &Path, to: &Path) -> Result<()> {
 }
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// Markdown table rows (`| a | b |`) to an HTML table; other lines to paragraphs.
@@ -77,7 +82,11 @@ fn pngs(dir: &Path, limit: usize) -> Vec<PathBuf> {
 }
 
 /// Writes `RUN/report/index.html` (+ plots and copied images); returns its path.
-pub fn write_report(run: &Path, evaluation: Option<&RunEvaluation>, extra_html: &str) -> Result<PathBuf> {
+pub fn write_report(
+    run: &Path,
+    evaluation: Option<&RunEvaluation>,
+    extra_html: &str,
+) -> Result<PathBuf> {
     let dir = run.join("report");
     crate::io::create_dir(&dir)?;
     let mut html = String::from(
@@ -99,8 +108,14 @@ pub fn write_report(run: &Path, evaluation: Option<&RunEvaluation>, extra_html: 
         save_png(
             &line_plot(
                 &[
-                    Series { points: &loss, color: [200, 30, 30] },
-                    Series { points: &mse, color: [30, 30, 200] },
+                    Series {
+                        points: &loss,
+                        color: [200, 30, 30],
+                    },
+                    Series {
+                        points: &mse,
+                        color: [30, 30, 200],
+                    },
                 ],
                 640,
                 240,
@@ -109,20 +124,32 @@ pub fn write_report(run: &Path, evaluation: Option<&RunEvaluation>, extra_html: 
             &dir.join("loss.png"),
         )?;
         save_png(
-            &line_plot(&[Series { points: &psnr, color: [20, 140, 20] }], 640, 240, false),
+            &line_plot(
+                &[Series {
+                    points: &psnr,
+                    color: [20, 140, 20],
+                }],
+                640,
+                240,
+                false,
+            ),
             &dir.join("psnr.png"),
         )?;
         let last = recs.last();
-        let _ = write!(
+        let _ = writeln!(
             html,
             "<h2>Training curves</h2><p>Total loss (red) and MSE (blue), log scale; {} logged iterations.</p>\
-             <img src=\"loss.png\"><p>Training-view PSNR (dB), range {:.2}–{:.2}.</p><img src=\"psnr.png\">\n",
+             <img src=\"loss.png\"><p>Training-view PSNR (dB), range {:.2}–{:.2}.</p><img src=\"psnr.png\">",
             recs.len(),
             psnr.iter().map(|p| p.1).fold(f64::MAX, f64::min),
             psnr.iter().map(|p| p.1).fold(f64::MIN, f64::max),
         );
         if let Some(l) = last {
-            let _ = write!(html, "<p>Last record: <code>{}</code></p>\n", esc(&serde_json::to_string(l).unwrap_or_default()));
+            let _ = writeln!(
+                html,
+                "<p>Last record: <code>{}</code></p>",
+                esc(&serde_json::to_string(l).unwrap_or_default())
+            );
         }
     }
     let evals = run.join("eval.jsonl");
@@ -130,25 +157,38 @@ pub fn write_report(run: &Path, evaluation: Option<&RunEvaluation>, extra_html: 
         let recs = read_records(&evals)?;
         let p = series(&recs, "psnr");
         save_png(
-            &line_plot(&[Series { points: &p, color: [120, 20, 160] }], 640, 240, false),
+            &line_plot(
+                &[Series {
+                    points: &p,
+                    color: [120, 20, 160],
+                }],
+                640,
+                240,
+                false,
+            ),
             &dir.join("heldout_psnr.png"),
         )?;
         html.push_str("<h2>Held-out PSNR during training</h2><img src=\"heldout_psnr.png\">\n");
     }
     if let Some(last) = pngs(&run.join("snapshots"), usize::MAX).last() {
         copy(last, &dir.join("snapshot.png"))?;
-        html.push_str("<h2>Last snapshot</h2><p>ground truth | render</p><img src=\"snapshot.png\">\n");
+        html.push_str(
+            "<h2>Last snapshot</h2><p>ground truth | render</p><img src=\"snapshot.png\">\n",
+        );
     }
     for (title, sub) in [("Novel views", "novel_view"), ("Novel poses", "novel_pose")] {
         let imgs = pngs(&run.join("eval").join(sub), 8);
         if imgs.is_empty() {
             continue;
         }
-        let _ = write!(html, "<h2>{title}</h2><p>ground truth | render | error ×4</p>\n");
+        let _ = writeln!(
+            html,
+            "<h2>{title}</h2><p>ground truth | render | error ×4</p>"
+        );
         for (i, p) in imgs.iter().enumerate() {
             let name = format!("{sub}_{i}.png");
             copy(p, &dir.join(&name))?;
-            let _ = write!(html, "<img src=\"{name}\"><br>\n");
+            let _ = writeln!(html, "<img src=\"{name}\"><br>");
         }
     }
     html.push_str("</body></html>\n");

@@ -37,8 +37,9 @@ pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<LoadedRun> {
         None => {
             let p = run.join("run.json");
             let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-            let info: RunInfo = serde_json::from_slice(&bytes)
-                .map_err(|e| Error::format(&p, "capture", format!("run.json with a capture path ({e})")))?;
+            let info: RunInfo = serde_json::from_slice(&bytes).map_err(|e| {
+                Error::format(&p, "capture", format!("run.json with a capture path ({e})"))
+            })?;
             info.capture
         }
     };
@@ -87,7 +88,11 @@ pub struct EvalOptions {
 }
 
 /// Evaluates a loaded run and writes `eval.json`, `eval.md` and images into the output folder.
-pub fn evaluate_run(run: &Path, loaded: &LoadedRun, options: &EvalOptions) -> Result<RunEvaluation> {
+pub fn evaluate_run(
+    run: &Path,
+    loaded: &LoadedRun,
+    options: &EvalOptions,
+) -> Result<RunEvaluation> {
     let mut cfg = loaded.config.eval.clone();
     if let Some(p) = options.protocol {
         cfg.protocol = p;
@@ -108,8 +113,14 @@ pub fn evaluate_run(run: &Path, loaded: &LoadedRun, options: &EvalOptions) -> Re
     };
     let capture = &loaded.capture;
     let split = capture.split();
-    let cams = if split.test.is_empty() { &split.train } else { &split.test };
-    let frames: Vec<usize> = (0..capture.frames().len()).step_by(cfg.frame_step).collect();
+    let cams = if split.test.is_empty() {
+        &split.train
+    } else {
+        &split.test
+    };
+    let frames: Vec<usize> = (0..capture.frames().len())
+        .step_by(cfg.frame_step)
+        .collect();
     let views: Vec<(usize, usize)> = frames
         .iter()
         .flat_map(|&f| cams.iter().map(move |&c| (f, c)))
@@ -141,7 +152,8 @@ pub fn evaluate_run(run: &Path, loaded: &LoadedRun, options: &EvalOptions) -> Re
         novel_pose,
         cloth_inside_body,
     };
-    let json = serde_json::to_vec_pretty(&result).map_err(|e| Error::invalid("eval.json", e.to_string()))?;
+    let json = serde_json::to_vec_pretty(&result)
+        .map_err(|e| Error::invalid("eval.json", e.to_string()))?;
     crate::io::write_atomic(&out.join("eval.json"), &json)?;
     crate::io::write_atomic(&out.join("eval.md"), markdown(&result).as_bytes())?;
     Ok(result)
@@ -179,9 +191,17 @@ fn evaluate_heldout(
         return Ok(None);
     }
     let held = Capture::open(&dir, &CaptureOptions::default())?;
-    let body = crate::body::BodyModel::load_npz(data::body_model_path(&loaded.capture, &loaded.config.data))?;
-    let seq = held.body()
-        .ok_or_else(|| Error::format(dir.join("smpl_params.npz"), "smpl_params.npz", "the held-out motion's body parameters"))?;
+    let body = crate::body::BodyModel::load_npz(data::body_model_path(
+        &loaded.capture,
+        &loaded.config.data,
+    ))?;
+    let seq = held.body().ok_or_else(|| {
+        Error::format(
+            dir.join("smpl_params.npz"),
+            "smpl_params.npz",
+            "the held-out motion's body parameters",
+        )
+    })?;
     let seq = data::fit_sequence(seq, &body)?;
     let images = out.join("novel_pose");
     let mut views = Vec::new();
@@ -190,11 +210,18 @@ fn evaluate_heldout(
         let params = seq.frame(held.frames()[f] as usize)?;
         for c in 0..held.cameras().len() {
             let view = held.view(f, c)?;
-            let r = loaded
-                .avatar
-                .render_pose(&params, &view.camera, loaded.config.data.background)?;
-            let (mut s, pred) =
-                eval::score_view(r, &view.image, &view.mask, view.cloth_mask.as_ref(), cfg.protocol, lpips)?;
+            let r =
+                loaded
+                    .avatar
+                    .render_pose(&params, &view.camera, loaded.config.data.background)?;
+            let (mut s, pred) = eval::score_view(
+                r,
+                &view.image,
+                &view.mask,
+                view.cloth_mask.as_ref(),
+                cfg.protocol,
+                lpips,
+            )?;
             s.frame = view.frame;
             s.camera = view.camera_name.clone();
             if k * held.cameras().len() + c < cfg.images {
@@ -229,7 +256,8 @@ fn inside_fraction(avatar: &Avatar, frames: &[usize]) -> Result<Option<f64>> {
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
-    v.map(|v| format!("{v:.digits$}")).unwrap_or_else(|| "–".into())
+    v.map(|v| format!("{v:.digits$}"))
+        .unwrap_or_else(|| "–".into())
 }
 
 /// The Markdown table of `pica eval`.

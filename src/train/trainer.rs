@@ -74,9 +74,11 @@ pub struct Trainer {
 
 /// The LPIPS weights a config asks for (`loss.lpips_weights`, else the shipped AlexNet file).
 pub fn lpips_weights_path(config: &TrainConfig) -> PathBuf {
-    config.loss.lpips_weights.clone().unwrap_or_else(|| {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/lpips/alex.npz")
-    })
+    config
+        .loss
+        .lpips_weights
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/lpips/alex.npz"))
 }
 
 fn adam() -> ModuleOptimizer {
@@ -104,9 +106,15 @@ impl Trainer {
                 avatar = load_avatar(avatar, &ckpt.avatar, &dir)?;
                 optim = optim
                     .from_bytes(burn::tensor::Bytes::from_bytes_vec(ckpt.optimizer.clone()))
-                    .map_err(|e| Error::format(dir.join("optimizer.bpk"), "optimizer", e.to_string()))?;
+                    .map_err(|e| {
+                        Error::format(dir.join("optimizer.bpk"), "optimizer", e.to_string())
+                    })?;
                 state = ckpt.state;
-                tracing::info!("resuming {} at iteration {}", dir.display(), state.iteration);
+                tracing::info!(
+                    "resuming {} at iteration {}",
+                    dir.display(),
+                    state.iteration
+                );
             }
             (Some(dir), false) => {
                 return Err(Error::invalid(
@@ -206,7 +214,11 @@ impl Trainer {
             terms.push(("seg", w.seg, losses::seg_bce(r.label.clone(), cloth)));
         }
         if w.opacity > 0.0 {
-            terms.push(("opacity", w.opacity, losses::opacity_sparsity(r.opacities.clone())));
+            terms.push((
+                "opacity",
+                w.opacity,
+                losses::opacity_sparsity(r.opacities.clone()),
+            ));
         }
         if w.laplacian + w.normal + w.collision + w.distance > 0.0 {
             let reg = self.avatar.regularizers(s.frame)?;
@@ -232,7 +244,8 @@ impl Trainer {
                 format!(
                     "a finite value at iteration {it} (frame {}, camera {}), got {total_value}; \
                      lower the learning rates",
-                    s.frame, self.capture.cameras()[s.camera].name
+                    s.frame,
+                    self.capture.cameras()[s.camera].name
                 ),
             ));
         }
@@ -303,7 +316,11 @@ impl Trainer {
     /// cameras when nothing is held out), each on a training frame spread over the sequence.
     pub fn periodic_views(&self, n: usize) -> Vec<(usize, usize)> {
         let split = self.capture.split();
-        let cams = if split.test.is_empty() { &split.train } else { &split.test };
+        let cams = if split.test.is_empty() {
+            &split.train
+        } else {
+            &split.test
+        };
         spread_views(self.capture.frames().len(), cams, n)
     }
 
@@ -331,8 +348,12 @@ impl Trainer {
     pub fn run(&mut self, show_progress: bool) -> Result<()> {
         let total = self.config.train.iterations;
         let t = &self.config.train;
-        let (log_every, eval_every, snap_every, ckpt_every) =
-            (t.log_every, t.eval_every, t.snapshot_every, t.checkpoint_every);
+        let (log_every, eval_every, snap_every, ckpt_every) = (
+            t.log_every,
+            t.eval_every,
+            t.snapshot_every,
+            t.checkpoint_every,
+        );
         let mut log = MetricsLog::open(&self.run.join("metrics.jsonl"), self.state.iteration)?;
         let mut eval_log = MetricsLog::open(&self.run.join("eval.jsonl"), self.state.iteration)?;
         let bar = if show_progress {
@@ -357,15 +378,16 @@ impl Trainer {
                 ema_psnr.unwrap_or(0.0),
                 stats.seconds
             ));
-            if stats.iteration % log_every == 0 || done == total {
+            if stats.iteration.is_multiple_of(log_every) || done == total {
                 log.write(&stats.record(self.state.elapsed_s))?;
             }
-            if snap_every > 0 && (done % snap_every == 0 || done == total)
+            if snap_every > 0
+                && (done.is_multiple_of(snap_every) || done == total)
                 && let Some(&(f, c)) = periodic.first()
             {
                 self.snapshot(f, c, done)?;
             }
-            if (eval_every > 0 && done % eval_every == 0) || done == total {
+            if (eval_every > 0 && done.is_multiple_of(eval_every)) || done == total {
                 let summary = self.evaluate(&periodic, None)?;
                 let mut rec = summary.record();
                 rec.insert("iteration".into(), json!(stats.iteration));
@@ -375,7 +397,7 @@ impl Trainer {
                     summary.mean.psnr, summary.mean.ssim
                 ));
             }
-            if (ckpt_every > 0 && done % ckpt_every == 0) || done == total {
+            if (ckpt_every > 0 && done.is_multiple_of(ckpt_every)) || done == total {
                 self.checkpoint()?;
             }
         }
@@ -402,9 +424,15 @@ impl Trainer {
 
 /// Loads checkpoint bytes into a freshly built `avatar` (same config and capture).
 pub fn load_avatar(avatar: Avatar, bytes: &[u8], dir: &Path) -> Result<Avatar> {
-    let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| {
-        Error::format(dir.join("avatar.bpk"), "avatar", format!("a Burn avatar record ({e})"))
-    })?;
+    let record =
+        burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec()))
+            .map_err(|e| {
+                Error::format(
+                    dir.join("avatar.bpk"),
+                    "avatar",
+                    format!("a Burn avatar record ({e})"),
+                )
+            })?;
     avatar.try_load_record(record).map_err(|e| {
         Error::format(
             dir.join("avatar.bpk"),
@@ -420,7 +448,11 @@ pub fn spread_views(frames: usize, cams: &[usize], n: usize) -> Vec<(usize, usiz
     let k = n.min(cams.len());
     (0..k)
         .map(|i| {
-            let f = if k > 1 { i * frames.saturating_sub(1) / (k - 1) } else { 0 };
+            let f = if k > 1 {
+                i * frames.saturating_sub(1) / (k - 1)
+            } else {
+                0
+            };
             (f, cams[i * cams.len() / k])
         })
         .collect()
