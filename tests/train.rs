@@ -280,3 +280,21 @@ fn cli_demo_quick_then_eval_with_the_actorshq_protocol() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn the_time_budget_stops_with_a_checkpoint() {
+    let run = tmp("budget");
+    // A budget of ~0 minutes: the first iteration spends it.
+    let cfg = config(&["train.iterations=50", "train.max_minutes=0.00001"]);
+    let mut t = Trainer::new(cfg.clone(), capture(), &run, false).unwrap();
+    t.run(false).unwrap();
+    assert_eq!(t.state.iteration, 1);
+    drop(t);
+    let ckpt = checkpoint::latest(&run).unwrap().unwrap();
+    assert!(ckpt.ends_with("it-0000001"));
+    // Resuming a spent budget does no more work.
+    let mut t = Trainer::new(cfg, capture(), &run, true).unwrap();
+    t.run(false).unwrap();
+    assert_eq!(t.state.iteration, 1);
+    let _ = std::fs::remove_dir_all(&run);
+}

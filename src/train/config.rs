@@ -79,6 +79,9 @@ pub struct TrainSection {
     pub checkpoint_every: usize,
     /// Checkpoints kept on disk (the newest ones).
     pub keep_checkpoints: usize,
+    /// Stop (with a checkpoint) once training has taken this many minutes in all, resumed
+    /// sessions included; 0 = no limit. The learning-rate schedule still spans `iterations`.
+    pub max_minutes: f64,
 }
 
 impl Default for TrainSection {
@@ -90,6 +93,7 @@ impl Default for TrainSection {
             snapshot_every: 250,
             checkpoint_every: 500,
             keep_checkpoints: 2,
+            max_minutes: 0.0,
         }
     }
 }
@@ -272,7 +276,8 @@ impl Validate for TrainSection {
     fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
         check.range("iterations", self.iterations, 1, 10_000_000)?;
         check.range("log_every", self.log_every, 1, 10_000_000)?;
-        check.range("keep_checkpoints", self.keep_checkpoints, 1, 1000)
+        check.range("keep_checkpoints", self.keep_checkpoints, 1, 1000)?;
+        check.range("max_minutes", self.max_minutes, 0.0, 1e7)
     }
 }
 

@@ -365,6 +365,9 @@ impl Trainer {
         let periodic = self.periodic_views(self.config.eval.periodic_views);
         let mut ema_psnr: Option<f64> = None;
         while self.state.iteration < total {
+            if max_minutes > 0.0 && self.state.elapsed_s >= 60.0 * max_minutes {
+                break; // a resumed run whose budget was already spent
+            }
             let stats = self.step()?;
             let done = self.state.iteration;
             ema_psnr = Some(match ema_psnr {
@@ -397,13 +400,26 @@ impl Trainer {
                     summary.mean.psnr, summary.mean.ssim
                 ));
             }
-            if (ckpt_every > 0 && done.is_multiple_of(ckpt_every)) || done == total {
+            let out_of_time = max_minutes > 0.0 && self.state.elapsed_s >= 60.0 * max_minutes;
+            if (ckpt_every > 0 && done.is_multiple_of(ckpt_every)) || done == total || out_of_time {
                 self.checkpoint()?;
+            }
+            if out_of_time && done < total {
+                bar.println(format!(
+                    "stopping at iteration {done}: the {max_minutes} min budget (train.max_minutes) is spent"
+                ));
+                if eval_every == 0 || !done.is_multiple_of(eval_every) {
+                    let summary = self.evaluate(&periodic, None)?;
+                    let mut rec = summary.record();
+                    rec.insert("iteration".into(), json!(stats.iteration));
+                    eval_log.write(&rec)?;
+                }
+                break;
             }
         }
         bar.finish_with_message(format!(
-            "done: {total} iterations in {:.0} s",
-            self.state.elapsed_s
+            "done: {} of {total} iterations in {:.0} s",
+            self.state.iteration, self.state.elapsed_s
         ));
         Ok(())
     }
