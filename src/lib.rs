@@ -18,5 +18,6 @@ pub mod io;
 pub mod metrics;
 pub mod splat;
 pub mod synth;
+pub mod train;
 
 pub use error::{Error, Result};

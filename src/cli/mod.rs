@@ -3,9 +3,11 @@
 mod body;
 mod capture;
 mod cloth;
+mod demo;
 mod makehuman;
 mod render;
 mod synth;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -35,6 +37,16 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Synthetic captures with ground truth (`pica synth --out DIR`) and procedural motions.
     Synth(synth::SynthCommand),
+    /// Reconstruct a double-layer avatar from a capture (PICA stage 1), with checkpoints/resume.
+    Train(train::TrainArgs),
+    /// Evaluate a trained run on held-out cameras (novel views) and the held-out motion (novel
+    /// poses): PSNR, SSIM, LPIPS, label IoU; writes eval.json, eval.md and an HTML report.
+    Eval(train::EvalArgs),
+    /// Train and evaluate every variant of an ablation spec; one table shaped like PICA Table 2.
+    Ablate(train::AblateArgs),
+    /// The whole pipeline with no arguments: synthesise the embedded capture, train, evaluate,
+    /// write an HTML report into a fresh folder.
+    Demo(demo::DemoArgs),
 }
 
 pub fn init_logging(verbose: u8) {
@@ -59,5 +71,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Cloth(cmd) => cloth::run(cmd),
         Command::Render(args) => render::run(args),
         Command::Synth(cmd) => synth::run(cmd),
+        Command::Train(args) => train::train(args),
+        Command::Eval(args) => train::eval(args),
+        Command::Ablate(args) => train::ablate(args),
+        Command::Demo(args) => demo::run(args),
     }
 }
