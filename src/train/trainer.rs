@@ -348,6 +348,7 @@ impl Trainer {
     pub fn run(&mut self, show_progress: bool) -> Result<()> {
         let total = self.config.train.iterations;
         let t = &self.config.train;
+        let max_minutes = t.max_minutes;
         let (log_every, eval_every, snap_every, ckpt_every) = (
             t.log_every,
             t.eval_every,
