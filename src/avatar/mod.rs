@@ -35,6 +35,7 @@
 //!   normals; distance = body-vertex drift + body-parameter drift of frame t. Weights λ are
 //!   the trainer's.
 
+pub mod clothing_cut;
 mod color;
 mod config;
 mod deformer;

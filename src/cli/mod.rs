@@ -1,5 +1,6 @@
 //! clap subcommands. Each submodule owns one command group and stays thin.
 
+mod avatar;
 mod body;
 mod capture;
 mod cloth;
@@ -24,6 +25,9 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Avatar pieces outside training: `pica avatar cut` (clothing template from cloth masks).
+    #[command(subcommand)]
+    Avatar(avatar::AvatarCommand),
     /// Body models: inspect, pose, import the CC0 MakeHuman body.
     #[command(subcommand)]
     Body(body::BodyCommand),
@@ -66,6 +70,7 @@ pub fn init_logging(verbose: u8) {
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Avatar(cmd) => avatar::run(cmd),
         Command::Body(cmd) => body::run(cmd),
         Command::Capture(cmd) => capture::run(cmd),
         Command::Cloth(cmd) => cloth::run(cmd),

@@ -31,6 +31,8 @@ pub enum ClothingSource {
     None,
     /// This OBJ, in the body's canonical (rest-pose) space.
     File(PathBuf),
+    /// Cut from the full body by voting the capture's cloth masks (`[data.cut]`).
+    Cut,
 }
 
 /// `[data]`: what to read from the capture.
@@ -47,6 +49,8 @@ pub struct DataConfig {
     /// Body model npz; empty = `body_model.npz` in the capture folder.
     pub body_model: Option<PathBuf>,
     pub clothing: ClothingSource,
+    /// `[data.cut]`: the mask-voting cut used when `clothing = "cut"`.
+    pub cut: crate::avatar::clothing_cut::CutOptions,
     /// Background colour composited behind the avatar (the captures' background is removed: 0).
     pub background: [f32; 3],
 }
@@ -59,6 +63,7 @@ impl Default for DataConfig {
             frames: String::new(),
             body_model: None,
             clothing: ClothingSource::Capture,
+            cut: Default::default(),
             background: [0.0; 3],
         }
     }
@@ -258,6 +263,7 @@ impl Validate for DataConfig {
         for (i, c) in self.background.iter().enumerate() {
             check.range(&format!("background[{i}]"), *c, 0.0, 1.0)?;
         }
+        check.nested("cut", &self.cut)?;
         Ok(())
     }
 }

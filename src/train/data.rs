@@ -3,6 +3,7 @@
 
 use super::config::{ClothingSource, DataConfig};
 use crate::avatar::AvatarInit;
+use crate::avatar::clothing_cut::cut_clothing;
 use crate::body::{BodyModel, BodySequence};
 use crate::capture::{Capture, CaptureOptions, FrameRange, SplitSpec};
 use crate::geometry::Mesh;
@@ -91,6 +92,7 @@ pub fn avatar_init(capture: &Capture, data: &DataConfig) -> Result<AvatarInit> {
         ClothingSource::None => None,
         ClothingSource::Capture => Some(read_mesh(&capture.root().join(CLOTHING_FILE))?),
         ClothingSource::File(p) => Some(read_mesh(p)?),
+        ClothingSource::Cut => Some(cut_clothing(&body, &poses, capture, &data.cut)?.mesh),
     };
     Ok(AvatarInit {
         body,
