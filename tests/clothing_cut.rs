@@ -577,7 +577,8 @@ fn cli_writes_the_obj_and_prints_the_votes() {
         .arg(capture_dir())
         .arg("--out")
         .arg(&obj)
-        .args(["--set", "data.cut.threshold=0.6"])
+        .args(["--set", "data.cut.threshold=0.6", "--votes"])
+        .arg(out.join("votes.csv"))
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout);
@@ -594,6 +595,22 @@ fn cli_writes_the_obj_and_prints_the_votes() {
     let written = read_obj(&obj).unwrap().mesh;
     assert_eq!(written.faces, direct.mesh.faces);
     assert_eq!(written.vertex_count(), direct.mesh.vertex_count());
+    let csv = std::fs::read_to_string(out.join("votes.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), direct.votes.len());
+    for (v, row) in rows.iter().enumerate() {
+        assert_eq!(row[1].parse::<u32>().unwrap(), direct.votes[v].seen);
+        assert_eq!(row[2].parse::<u32>().unwrap(), direct.votes[v].cloth);
+        let index: i64 = row[4].parse().unwrap();
+        assert_eq!(
+            index >= 0,
+            direct.body_vertex.binary_search(&(v as u32)).is_ok()
+        );
+    }
     // A bad override names the key.
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
         .args(["avatar", "cut", "--capture"])

@@ -27,6 +27,10 @@ pub struct CutArgs {
     /// default: the built-in defaults.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Also write per-body-vertex votes as CSV: `body_vertex,seen,cloth,fraction,clothing_vertex`
+    /// (`clothing_vertex` = the vertex's index in the OBJ, −1 when not cut).
+    #[arg(long)]
+    pub votes: Option<PathBuf>,
     /// Config overrides `key.path=value`, e.g. `data.cut.threshold=0.6`.
     #[arg(long = "set")]
     pub set: Vec<String>,
@@ -54,6 +58,10 @@ fn cut(args: CutArgs) -> anyhow::Result<()> {
     let progress = indicatif::ProgressBar::new(0).with_message("voting views");
     let cut = cut_clothing_with_progress(&body, &poses, &capture, &config.data.cut, &progress)?;
     pica::geometry::write_mesh_obj(&args.out, &cut.mesh)?;
+    if let Some(path) = &args.votes {
+        pica::io::write_atomic(path, votes_csv(&cut).as_bytes())?;
+        println!("wrote {}", path.display());
+    }
     print_stats(&cut, body.vertex_count(), &args.out);
     Ok(())
 }
@@ -80,4 +88,23 @@ fn print_stats(cut: &ClothingCut, body_vertices: usize, out: &Path) {
         cut.mesh.vertex_count(),
         cut.mesh.face_count()
     );
+}
+
+/// The `--votes` CSV (one row per body vertex).
+fn votes_csv(cut: &ClothingCut) -> String {
+    let mut index = vec![-1i64; cut.votes.len()];
+    for (i, &v) in cut.body_vertex.iter().enumerate() {
+        index[v as usize] = i as i64;
+    }
+    let mut csv = String::from("body_vertex,seen,cloth,fraction,clothing_vertex\n");
+    for (v, votes) in cut.votes.iter().enumerate() {
+        csv += &format!(
+            "{v},{},{},{:.4},{}\n",
+            votes.seen,
+            votes.cloth,
+            votes.fraction(),
+            index[v]
+        );
+    }
+    csv
 }
