@@ -18,6 +18,12 @@
 //!    to body vertices), at the shaped rest body (`v_template + shape blend` with the sequence's
 //!    β, the avatar's canonical space), pushed out along the full body's area-weighted vertex
 //!    normals by `margin` metres so the layer starts outside the body.
+//!
+//! Only the capture's training cameras vote, so held-out views stay unseen. The z-buffer holds
+//! the body alone: a body part hidden in the image by loose cloth (the shins under a flared hem,
+//! seen from above) is "visible" and reads cloth there. On the tiny synthetic capture this
+//! extends the cut up to 14 cm below the skirt's hem (`tests/clothing_cut.rs`); a cut from the
+//! body is as tight as the body, so loose garments are better given as a template OBJ.
 
 use crate::body::lbs::{BodyTensors, PoseBatch, lbs, tensor_points};
 use crate::body::{BodyModel, BodyParams, BodySequence};
