@@ -10,7 +10,7 @@ use glam::{DVec3, Vec2, Vec3};
 use pica::body::BodyModel;
 use pica::capture::{Calibration, Capture, CaptureOptions};
 use pica::io::npz::NpzArchive;
-use pica::synth::capture::config::SynthConfig;
+use pica::synth::capture::config::{GarmentKind, SynthConfig};
 use pica::synth::capture::subject::decimate_body;
 use pica::synth::capture::{SynthReport, generate};
 use pica::synth::motion::smpl_params::smplx_to_model;
@@ -683,4 +683,213 @@ fn flared_skirt_clears_the_rest_body_and_faces_outward() {
             .iter()
             .all(|c| (0.0..=1.0).contains(&c.x) && (0.0..=1.0).contains(&c.y))
     );
+}
+
+/// The tiny capture wearing the procedural sleeveless top, generated once for the file.
+fn tiny_top() -> &'static (PathBuf, SynthReport) {
+    static DIR: OnceLock<(PathBuf, SynthReport)> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = scratch("tiny-top");
+        let report = generate(&tiny_config(&["garment.kind=\"top\""]), &dir, false)
+            .expect("tiny capture with a top generates");
+        (dir, report)
+    })
+}
+
+/// Arm vertices judged by joint names alone (cmu_mb: `*Arm`, `*ForeArm`, `*Hand*`, `*Finger*`,
+/// `*Thumb`): weighted ≥ ½ to such joints. Independent of the library's skeleton roles.
+fn arm_vertices_by_name(model: &BodyModel) -> Vec<bool> {
+    let arm: Vec<bool> = model
+        .joint_names
+        .iter()
+        .map(|n| ["Arm", "Hand", "Finger", "Thumb"].iter().any(|k| n.contains(k)))
+        .collect();
+    assert!(arm.iter().filter(|&&a| a).count() >= 6, "{:?}", model.joint_names);
+    (0..model.vertex_count())
+        .map(|v| {
+            (0..model.joint_count())
+                .filter(|&j| arm[j])
+                .map(|j| model.weights[[v, j]])
+                .sum::<f32>()
+                >= 0.5
+        })
+        .collect()
+}
+
+/// The tube's radius about `axis` at angle `t` on the ring nearest to height `y` (linear
+/// between the ring's two vertices around `t`), for a `(rows + 1) × segments` ring grid.
+fn tube_radius(m: &pica::geometry::Mesh, segs: usize, axis: Vec2, y: f32, t: f32) -> f32 {
+    let rows = m.vertex_count() / segs - 1;
+    let (top, hem) = (m.positions[0].y, m.positions[rows * segs].y);
+    let k = (((top - y) / (top - hem)) * rows as f32).round().clamp(0.0, rows as f32) as usize;
+    let s = t.rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU * segs as f32;
+    let (a, w) = (s.floor() as usize % segs, s.fract());
+    let r = |i: usize| {
+        let p = m.positions[k * segs + i % segs];
+        (Vec2::new(p.x, p.z) - axis).length()
+    };
+    (1.0 - w) * r(a) + w * r(a + 1)
+}
+
+#[test]
+fn sleeveless_top_clears_the_rest_body_covers_the_torso_and_faces_outward() {
+    let model = BodyModel::load_npz("assets/body/makehuman-test.npz").unwrap();
+    let cfg = tiny_config(&["garment.kind=\"top\""]).garment;
+    let top = pica::synth::capture::top::sleeveless_top(&model, &cfg).unwrap();
+    let m = &top.mesh;
+    let segs = cfg.segments;
+    assert_eq!(m.vertex_count(), (cfg.rows + 1) * segs);
+    assert_eq!(m.face_count(), 2 * cfg.rows * segs);
+    let body = model.template_mesh();
+    for p in &m.positions {
+        assert!(
+            !inside(p.as_dvec3(), &body.positions, &body.faces),
+            "top vertex {p} inside the body"
+        );
+    }
+    // Every ring is horizontal around one vertical axis (the first ring's centre).
+    let axis = (0..segs).fold(Vec2::ZERO, |a, i| {
+        a + Vec2::new(m.positions[i].x, m.positions[i].z)
+    }) / segs as f32;
+    for (f, n) in m.face_normals().iter().enumerate() {
+        let [a, b, c] = m.triangle(f);
+        let r = (a + b + c) / 3.0;
+        assert!(
+            n.dot(Vec3::new(r.x - axis.x, 0.0, r.z - axis.y)) > 0.0,
+            "face {f} faces inward"
+        );
+    }
+    // Heights: the top edge lies below the armpits (the lowest body vertex where an arm vertex
+    // meets a torso vertex), the hem below the hip joints (cmu_mb `LeftUpLeg`/`RightUpLeg`).
+    let arm = arm_vertices_by_name(&model);
+    let armpit = body
+        .faces
+        .iter()
+        .filter(|f| f.iter().any(|&v| arm[v as usize]) && !f.iter().all(|&v| arm[v as usize]))
+        .flat_map(|f| f.iter().map(|&v| body.positions[v as usize].y))
+        .fold(f32::INFINITY, f32::min);
+    let joints = model.rest_joints();
+    let joint_y = |name: &str| {
+        let j = model.joint_names.iter().position(|n| n == name).unwrap();
+        joints[[j, 1]]
+    };
+    let hips = 0.5 * (joint_y("LeftUpLeg") + joint_y("RightUpLeg"));
+    let (y_top, y_hem) = m
+        .positions
+        .iter()
+        .fold((f32::NEG_INFINITY, f32::INFINITY), |(a, b), p| {
+            (a.max(p.y), b.min(p.y))
+        });
+    assert!(
+        (y_top - (armpit - cfg.top_below_armpits as f32)).abs() < 1e-4,
+        "top edge {y_top}, armpit level {armpit}"
+    );
+    assert!(
+        (y_hem - (hips - cfg.hem_below_hips as f32)).abs() < 1e-4,
+        "hem {y_hem}, hips {hips}"
+    );
+    // Every torso body vertex in the band lies inside the tube (by at least the clearance,
+    // less the ring spacing's slack), and no arm vertex there reaches into it.
+    let mut torso_in_band = 0;
+    for (v, p) in body.positions.iter().enumerate() {
+        if p.y > y_top || p.y < y_hem {
+            continue;
+        }
+        let d = Vec2::new(p.x, p.z) - axis;
+        let r = tube_radius(m, segs, axis, p.y, d.y.atan2(d.x));
+        if arm[v] {
+            assert!(d.length() > r, "arm vertex {v} at {p} inside the top (r = {r})");
+        } else {
+            torso_in_band += 1;
+            assert!(d.length() < r, "torso vertex {v} at {p} outside the top (r = {r})");
+        }
+    }
+    assert!(torso_in_band > 100, "{torso_in_band} torso vertices in the band");
+    let uv = top.uvs.unwrap();
+    assert!(
+        uv.coords
+            .iter()
+            .all(|c| (0.0..=1.0).contains(&c.x) && (0.0..=1.0).contains(&c.y))
+    );
+}
+
+#[test]
+fn simulated_top_stays_outside_the_body_and_its_masks_lie_inside_the_foreground() {
+    let (dir, report) = tiny_top();
+    assert_eq!(report.config.garment.kind, GarmentKind::Top);
+    let template = pica::geometry::read_obj(&dir.join("garment_template.obj")).unwrap();
+    assert_eq!(template.groups, ["sleeveless-top"]);
+    assert!(report.pinned_vertices >= report.config.garment.segments);
+    for file in [
+        "ground_truth/cloth.npz",
+        "ground_truth/heldout/ground_truth/cloth.npz",
+    ] {
+        let worst = deepest_free_cloth_vertex(&dir.join(file));
+        assert!(
+            worst <= PENETRATION_TOLERANCE,
+            "{file}: a top vertex {:.1} mm inside the body",
+            worst * 1e3
+        );
+    }
+    for s in [&report.train, &report.heldout] {
+        assert!(
+            s.penetration.max_cloth_depth <= PENETRATION_TOLERANCE,
+            "{:?}",
+            s.penetration
+        );
+    }
+    for root in [dir.clone(), dir.join("ground_truth/heldout")] {
+        let (cloth, body) = check_images(&root);
+        assert!(
+            cloth > 500 && body > 500,
+            "{}: {cloth} cloth, {body} body pixels",
+            root.display()
+        );
+    }
+}
+
+/// Depth (m) of the deepest free (unpinned) cloth vertex inside the body over all frames of a
+/// ground-truth `cloth.npz`, by the ray-parity inside test; 0 when none is inside.
+fn deepest_free_cloth_vertex(path: &Path) -> f64 {
+    let mut npz = NpzArchive::open(path).unwrap();
+    let body = frames(&mut npz, "body_positions");
+    let body_faces = faces(&mut npz, "body_faces");
+    let cloth = frames(&mut npz, "cloth_positions");
+    let pinned: Vec<i64> = npz.i64("pinned").unwrap().iter().copied().collect();
+    assert!(!pinned.is_empty());
+    let mut worst = 0.0f64;
+    for t in 0..cloth.len() {
+        for (v, p) in cloth[t].iter().enumerate() {
+            if !pinned.contains(&(v as i64)) && inside(p.as_dvec3(), &body[t], &body_faces) {
+                worst = worst.max(distance_to_mesh(p.as_dvec3(), &body[t], &body_faces));
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn bad_top_settings_give_errors_naming_the_key() {
+    for (set, key) in [
+        ("garment.top_below_armpits=-0.01", "garment.top_below_armpits"),
+        ("garment.top_below_armpits=0.9", "garment.top_below_armpits"),
+        ("garment.hem_below_hips=-0.1", "garment.hem_below_hips"),
+        ("garment.hem_below_hips=0.7", "garment.hem_below_hips"),
+        ("garment.clearance=-0.001", "garment.clearance"),
+    ] {
+        let e = config_error(&["garment.kind=\"top\"", set]);
+        assert!(e.contains(key) && e.contains(TINY), "--set {set}: {e}");
+    }
+    // In range but crossed: a top edge below the hem is refused with both heights.
+    let model = BodyModel::load_npz("assets/body/makehuman-test.npz").unwrap();
+    let cfg = tiny_config(&[
+        "garment.kind=\"top\"",
+        "garment.top_below_armpits=0.5",
+        "garment.hem_below_hips=0.0",
+    ])
+    .garment;
+    let e = pica::synth::capture::top::sleeveless_top(&model, &cfg)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sleeveless top") && e.contains("hem"), "{e}");
 }

@@ -65,6 +65,8 @@ pub enum GarmentKind {
     Obj,
     /// The procedural flared skirt fitted to the body ([`super::flared`]).
     Flared,
+    /// The procedural sleeveless top fitted to the torso ([`super::top`]).
+    Top,
 }
 
 /// `[garment]`: the garment and its texture.
@@ -78,11 +80,16 @@ pub struct GarmentConfig {
     pub waist_above_hips: f64,
     /// `kind = "flared"`: hem height as a fraction of the hip-to-knee drop below the hips.
     pub hem: f64,
-    /// `kind = "flared"`: extra hem radius over the straight hang, metres.
+    /// `kind = "top"`: top edge height below the armpit level (where the arms leave the
+    /// torso), metres; positive keeps the arms clear of the top edge.
+    pub top_below_armpits: f64,
+    /// `kind = "top"`: hem height below the hip joints, metres.
+    pub hem_below_hips: f64,
+    /// `kind = "flared"` or `"top"`: extra hem radius over the straight hang, metres.
     pub flare: f64,
-    /// `kind = "flared"`: gap between the skirt and the rest body, metres.
+    /// `kind = "flared"` or `"top"`: gap between the garment and the rest body, metres.
     pub clearance: f64,
-    /// `kind = "flared"`: vertices around and rings down (`rows + 1` rings).
+    /// `kind = "flared"` or `"top"`: vertices around and rings down (`rows + 1` rings).
     pub segments: usize,
     pub rows: usize,
     /// Base and accent colours of the texture (stripes, checker band, logo), linear RGB.
@@ -97,6 +104,8 @@ impl Default for GarmentConfig {
             path: PathBuf::from("assets/garments/skirt.obj"),
             waist_above_hips: 0.08,
             hem: 0.8,
+            top_below_armpits: 0.04,
+            hem_below_hips: 0.06,
             flare: 0.08,
             clearance: 0.008,
             segments: 48,
@@ -114,6 +123,8 @@ impl Validate for GarmentConfig {
         }
         check.range("waist_above_hips", self.waist_above_hips, -0.5, 1.0)?;
         check.range("hem", self.hem, 0.05, 2.0)?;
+        check.range("top_below_armpits", self.top_below_armpits, 0.0, 0.5)?;
+        check.range("hem_below_hips", self.hem_below_hips, 0.0, 0.6)?;
         check.range("flare", self.flare, 0.0, 1.0)?;
         check.range("clearance", self.clearance, 0.0, 0.1)?;
         check.range("segments", self.segments, 6, 1024)?;

@@ -3,7 +3,7 @@
 //! cameras into the ActorsHQ layout, with the ground truth real captures never have.
 //!
 //! Pipeline ([`generate`]): [`subject`] (body, decimation, textures, garment: the procedural
-//! [`flared`] skirt by default, or an OBJ such as the CC0 helper skirt) → procedural
+//! [`flared`] skirt by default, the sleeveless [`top`], or an OBJ such as the CC0 helper skirt) → procedural
 //! motions ([`crate::synth::motion::generate`], both from the rest pose) → LBS-posed body and
 //! the implicit cloth solver on it ([`simulate`]) → camera rings fitted to the subject ([`rig`])
 //! → rasterized RGB / masks / cloth masks ([`render`]) → files ([`output`], [`ground_truth`]).
@@ -28,6 +28,8 @@ pub mod render;
 pub mod rig;
 pub mod simulate;
 pub mod subject;
+pub mod top;
+pub mod tube;
 
 pub use config::SynthConfig;
 pub use output::{SynthReport, generate};

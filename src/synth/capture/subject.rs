@@ -17,6 +17,7 @@
 
 use super::config::{GarmentConfig, GarmentKind, SubjectConfig};
 use super::flared::flared_skirt;
+use super::top::sleeveless_top;
 use crate::body::BodyModel;
 use crate::body::makehuman::surface::{convex_vertex_combination, interpolate_row};
 use crate::geometry::decimate::decimate;
@@ -72,6 +73,7 @@ impl Subject {
         let obj = match garment.kind {
             GarmentKind::Obj => read_obj(&crate::io::resolve_asset(&garment.path))?,
             GarmentKind::Flared => flared_skirt(&body, garment)?,
+            GarmentKind::Top => sleeveless_top(&body, garment)?,
         };
         let garment = textured_garment(obj, &garment.path, garment, config.texture_size)?;
         Ok(Self {
