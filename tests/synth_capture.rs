@@ -271,23 +271,7 @@ fn ground_truth_cloth_stays_outside_the_body() {
         "ground_truth/cloth.npz",
         "ground_truth/heldout/ground_truth/cloth.npz",
     ] {
-        let mut npz = NpzArchive::open(dir.join(file)).unwrap();
-        let body = frames(&mut npz, "body_positions");
-        let body_faces = faces(&mut npz, "body_faces");
-        let cloth = frames(&mut npz, "cloth_positions");
-        let pinned: Vec<i64> = npz.i64("pinned").unwrap().iter().copied().collect();
-        assert!(!pinned.is_empty());
-        let mut worst = 0.0f64;
-        for t in 0..cloth.len() {
-            for (v, p) in cloth[t].iter().enumerate() {
-                if pinned.contains(&(v as i64)) {
-                    continue;
-                }
-                if inside(p.as_dvec3(), &body[t], &body_faces) {
-                    worst = worst.max(distance_to_mesh(p.as_dvec3(), &body[t], &body_faces));
-                }
-            }
-        }
+        let worst = deepest_free_cloth_vertex(&dir.join(file));
         assert!(
             worst <= PENETRATION_TOLERANCE,
             "{file}: a cloth vertex {:.1} mm inside the body",
@@ -702,9 +686,17 @@ fn arm_vertices_by_name(model: &BodyModel) -> Vec<bool> {
     let arm: Vec<bool> = model
         .joint_names
         .iter()
-        .map(|n| ["Arm", "Hand", "Finger", "Thumb"].iter().any(|k| n.contains(k)))
+        .map(|n| {
+            ["Arm", "Hand", "Finger", "Thumb"]
+                .iter()
+                .any(|k| n.contains(k))
+        })
         .collect();
-    assert!(arm.iter().filter(|&&a| a).count() >= 6, "{:?}", model.joint_names);
+    assert!(
+        arm.iter().filter(|&&a| a).count() >= 6,
+        "{:?}",
+        model.joint_names
+    );
     (0..model.vertex_count())
         .map(|v| {
             (0..model.joint_count())
@@ -721,7 +713,9 @@ fn arm_vertices_by_name(model: &BodyModel) -> Vec<bool> {
 fn tube_radius(m: &pica::geometry::Mesh, segs: usize, axis: Vec2, y: f32, t: f32) -> f32 {
     let rows = m.vertex_count() / segs - 1;
     let (top, hem) = (m.positions[0].y, m.positions[rows * segs].y);
-    let k = (((top - y) / (top - hem)) * rows as f32).round().clamp(0.0, rows as f32) as usize;
+    let k = (((top - y) / (top - hem)) * rows as f32)
+        .round()
+        .clamp(0.0, rows as f32) as usize;
     let s = t.rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU * segs as f32;
     let (a, w) = (s.floor() as usize % segs, s.fract());
     let r = |i: usize| {
@@ -798,13 +792,22 @@ fn sleeveless_top_clears_the_rest_body_covers_the_torso_and_faces_outward() {
         let d = Vec2::new(p.x, p.z) - axis;
         let r = tube_radius(m, segs, axis, p.y, d.y.atan2(d.x));
         if arm[v] {
-            assert!(d.length() > r, "arm vertex {v} at {p} inside the top (r = {r})");
+            assert!(
+                d.length() > r,
+                "arm vertex {v} at {p} inside the top (r = {r})"
+            );
         } else {
             torso_in_band += 1;
-            assert!(d.length() < r, "torso vertex {v} at {p} outside the top (r = {r})");
+            assert!(
+                d.length() < r,
+                "torso vertex {v} at {p} outside the top (r = {r})"
+            );
         }
     }
-    assert!(torso_in_band > 100, "{torso_in_band} torso vertices in the band");
+    assert!(
+        torso_in_band > 100,
+        "{torso_in_band} torso vertices in the band"
+    );
     let uv = top.uvs.unwrap();
     assert!(
         uv.coords
@@ -871,7 +874,10 @@ fn deepest_free_cloth_vertex(path: &Path) -> f64 {
 #[test]
 fn bad_top_settings_give_errors_naming_the_key() {
     for (set, key) in [
-        ("garment.top_below_armpits=-0.01", "garment.top_below_armpits"),
+        (
+            "garment.top_below_armpits=-0.01",
+            "garment.top_below_armpits",
+        ),
         ("garment.top_below_armpits=0.9", "garment.top_below_armpits"),
         ("garment.hem_below_hips=-0.1", "garment.hem_below_hips"),
         ("garment.hem_below_hips=0.7", "garment.hem_below_hips"),
