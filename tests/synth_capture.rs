@@ -727,8 +727,21 @@ fn tube_radius(m: &pica::geometry::Mesh, segs: usize, axis: Vec2, y: f32, t: f32
 
 #[test]
 fn sleeveless_top_clears_the_rest_body_covers_the_torso_and_faces_outward() {
-    let model = BodyModel::load_npz("assets/body/makehuman-test.npz").unwrap();
-    let cfg = tiny_config(&["garment.kind=\"top\""]).garment;
+    let test_body = BodyModel::load_npz("assets/body/makehuman-test.npz").unwrap();
+    check_top_on(&test_body, &tiny_config(&["garment.kind=\"top\""]).garment);
+    let demo = SynthConfig::load(None, &["garment.kind=\"top\"".into()]).unwrap();
+    let demo_body = decimate_body(
+        &BodyModel::load_npz(&demo.subject.body).unwrap(),
+        demo.subject.body_faces,
+    )
+    .unwrap();
+    check_top_on(&demo_body, &demo.garment);
+}
+
+/// The sleeveless top of `cfg` on `model`: clears the rest body, faces outward, spans the
+/// torso band from below the armpits to below the hips, encloses the torso and not the arms.
+fn check_top_on(model: &BodyModel, cfg: &pica::synth::capture::config::GarmentConfig) {
+    let top = pica::synth::capture::top::sleeveless_top(model, cfg).unwrap();
     let top = pica::synth::capture::top::sleeveless_top(&model, &cfg).unwrap();
     let m = &top.mesh;
     let segs = cfg.segments;
@@ -755,7 +768,7 @@ fn sleeveless_top_clears_the_rest_body_covers_the_torso_and_faces_outward() {
     }
     // Heights: the top edge lies below the armpits (the lowest body vertex where an arm vertex
     // meets a torso vertex), the hem below the hip joints (cmu_mb `LeftUpLeg`/`RightUpLeg`).
-    let arm = arm_vertices_by_name(&model);
+    let arm = arm_vertices_by_name(model);
     let armpit = body
         .faces
         .iter()
