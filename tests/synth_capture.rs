@@ -847,13 +847,7 @@ fn simulated_top_stays_outside_the_body_and_its_masks_lie_inside_the_foreground(
             worst * 1e3
         );
     }
-    for s in [&report.train, &report.heldout] {
-        assert!(
-            s.penetration.max_cloth_depth <= PENETRATION_TOLERANCE,
-            "{:?}",
-            s.penetration
-        );
-    }
+    check_top_penetration_figures(report);
     for root in [dir.clone(), dir.join("ground_truth/heldout")] {
         let (cloth, body) = check_images(&root);
         assert!(
@@ -894,6 +888,8 @@ fn bad_top_settings_give_errors_naming_the_key() {
         ("garment.top_below_armpits=0.9", "garment.top_below_armpits"),
         ("garment.hem_below_hips=-0.1", "garment.hem_below_hips"),
         ("garment.hem_below_hips=0.7", "garment.hem_below_hips"),
+        ("garment.top_flare=-0.01", "garment.top_flare"),
+        ("garment.top_flare=0.5", "garment.top_flare"),
         ("garment.clearance=-0.001", "garment.clearance"),
     ] {
         let e = config_error(&["garment.kind=\"top\"", set]);
@@ -911,4 +907,47 @@ fn bad_top_settings_give_errors_naming_the_key() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("sleeveless top") && e.contains("hem"), "{e}");
+}
+
+/// The generator's own penetration figures of a capture wearing the top are within the
+/// file's tolerance: no free vertex deeper than it, at most 2 % of body vertices through it.
+fn check_top_penetration_figures(report: &SynthReport) {
+    for s in [&report.train, &report.heldout] {
+        assert!(
+            s.penetration.max_cloth_depth <= PENETRATION_TOLERANCE
+                && s.penetration.mean_body_vertex_fraction <= 0.02,
+            "{}: {:?}",
+            s.motion,
+            s.penetration
+        );
+    }
+}
+
+#[test]
+fn simulated_top_stays_outside_the_decimated_demo_body_through_the_arm_swing() {
+    // The demo body (5k faces, A-pose hands beside the hips) and the demo's finer top, on
+    // 30 training frames (the training motion's arm swing): the regression case for a hem
+    // that reaches the hands.
+    let dir = scratch("demo-top");
+    let report = generate(
+        &tiny_config(&[
+            "garment.kind=\"top\"",
+            "subject.body=\"assets/body/makehuman-demo.npz\"",
+            "subject.body_faces=5000",
+            "garment.segments=48",
+            "garment.rows=14",
+            "motion.train_frames=30",
+        ]),
+        &dir,
+        false,
+    )
+    .unwrap();
+    check_top_penetration_figures(&report);
+    let worst = deepest_free_cloth_vertex(&dir.join("ground_truth/cloth.npz"));
+    assert!(
+        worst <= PENETRATION_TOLERANCE,
+        "a top vertex {:.1} mm inside the demo body",
+        worst * 1e3
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -85,7 +85,10 @@ pub struct GarmentConfig {
     pub top_below_armpits: f64,
     /// `kind = "top"`: hem height below the hip joints, metres.
     pub hem_below_hips: f64,
-    /// `kind = "flared"` or `"top"`: extra hem radius over the straight hang, metres.
+    /// `kind = "top"`: extra hem radius over the straight hang, metres (0: the top hangs
+    /// straight; a flared top's hem reaches the hands of an A-pose body).
+    pub top_flare: f64,
+    /// `kind = "flared"`: extra hem radius over the straight hang, metres.
     pub flare: f64,
     /// `kind = "flared"` or `"top"`: gap between the garment and the rest body, metres.
     pub clearance: f64,
@@ -106,6 +109,7 @@ impl Default for GarmentConfig {
             hem: 0.8,
             top_below_armpits: 0.04,
             hem_below_hips: 0.06,
+            top_flare: 0.0,
             flare: 0.08,
             clearance: 0.008,
             segments: 48,
@@ -125,6 +129,7 @@ impl Validate for GarmentConfig {
         check.range("hem", self.hem, 0.05, 2.0)?;
         check.range("top_below_armpits", self.top_below_armpits, 0.0, 0.5)?;
         check.range("hem_below_hips", self.hem_below_hips, 0.0, 0.6)?;
+        check.range("top_flare", self.top_flare, 0.0, 0.3)?;
         check.range("flare", self.flare, 0.0, 1.0)?;
         check.range("clearance", self.clearance, 0.0, 0.1)?;
         check.range("segments", self.segments, 6, 1024)?;

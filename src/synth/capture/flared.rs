@@ -1,8 +1,8 @@
 //! A procedural flared skirt fitted to the body's rest shape: a loose alternative to the tight
 //! CC0 helper skirt (which cannot follow a walking stride without large stretch).
 //!
-//! The skirt is a fitted tube ([`super::tube`]) of `rows + 1` rings × `segments` vertices, open at the waist and the hem,
-//! around the vertical axis through the centre `(x̄, z̄)` of the pelvis-and-leg body vertices
+//! The skirt is a fitted tube ([`super::tube`]) of `rows + 1` rings × `segments` vertices,
+//! open at the waist and the hem, around the vertical axis through the centre `(x̄, z̄)` of the pelvis-and-leg body vertices
 //! near the waist. Ring `k` sits at `y_k = y_top − (k/rows)(y_top − y_hem)` with
 //! `y_top = y_hips + waist_above_hips` and `y_hem = y_hips − hem · (y_hips − y_knees)` (joint
 //! heights of the rest skeleton). Its radius at angle `θ` is

@@ -8,8 +8,10 @@
 //! fingers), which makes it independent of the rest pose's arm angle. The tube is fitted to
 //! the body surface without the arm vertices (faces of non-arm vertices: torso, hips and upper
 //! legs), so its radius is the torso's widest reach above each ring plus `clearance` (and
-//! `flare · k/rows`): it clears the rest torso, hangs straight from the chest to the hem, and
-//! is pinned along its top edge by `[cloth] pin_top`.
+//! `top_flare · k/rows`, 0 by default): it clears the rest torso, hangs straight from the
+//! chest to the hem, and is pinned along its top edge by `[cloth] pin_top`.
+//!
+//! Use: `pica synth --config configs/synth-demo.toml --set garment.kind=\"top\" --out DIR`.
 
 use super::config::GarmentConfig;
 use super::tube::{TubeShape, fitted_tube, surface_samples};
@@ -91,7 +93,7 @@ pub fn sleeveless_top(body: &BodyModel, config: &GarmentConfig) -> Result<ObjMes
         top: h.top,
         hem: h.hem,
         clearance: config.clearance as f32,
-        flare: config.flare as f32,
+        flare: config.top_flare as f32,
         segments: config.segments,
         rows: config.rows,
     };
