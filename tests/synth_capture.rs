@@ -742,7 +742,6 @@ fn sleeveless_top_clears_the_rest_body_covers_the_torso_and_faces_outward() {
 /// torso band from below the armpits to below the hips, encloses the torso and not the arms.
 fn check_top_on(model: &BodyModel, cfg: &pica::synth::capture::config::GarmentConfig) {
     let top = pica::synth::capture::top::sleeveless_top(model, cfg).unwrap();
-    let top = pica::synth::capture::top::sleeveless_top(&model, &cfg).unwrap();
     let m = &top.mesh;
     let segs = cfg.segments;
     assert_eq!(m.vertex_count(), (cfg.rows + 1) * segs);
