@@ -59,7 +59,8 @@ impl EvalSummary {
         m
     }
 
-    fn from_views(protocol: Protocol, views: Vec<ViewScore>) -> Self {
+    /// The summary of `views`: their scores and means (optional means over the views that have them).
+    pub fn from_views(protocol: Protocol, views: Vec<ViewScore>) -> Self {
         let n = views.len().max(1) as f64;
         let opt_mean = |f: &dyn Fn(&ViewScore) -> Option<f64>| {
             let v: Vec<f64> = views.iter().filter_map(f).collect();

@@ -7,8 +7,8 @@
 use super::checkpoint;
 use super::config::{Protocol, TrainConfig};
 use super::data;
-use super::eval::{self, EvalSummary, ViewScore};
-use super::trainer::{RunInfo, load_avatar, lpips_weights_path};
+use super::eval::{self, EvalSummary};
+use super::trainer::{RunInfo, lpips_weights_path};
 use crate::avatar::Avatar;
 use crate::capture::{Capture, CaptureOptions};
 use crate::cloth::energy::contact::BodySurface;
@@ -53,8 +53,14 @@ pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<LoadedRun> {
         )
     })?;
     let ckpt = checkpoint::load(&dir)?;
-    let avatar = Avatar::new(&init, &config.avatar, &device)?;
-    let avatar = load_avatar(avatar, &ckpt.avatar, &dir)?.valid();
+    let avatar = Avatar::from_record_bytes(
+        &init,
+        &config.avatar,
+        &device,
+        ckpt.avatar,
+        &dir.join("avatar.bpk"),
+    )?
+    .valid();
     Ok(LoadedRun {
         config,
         capture,
@@ -141,7 +147,7 @@ pub fn evaluate_run(
         bar.inc(chunk.len() as u64);
     }
     bar.finish_and_clear();
-    let novel_view = summarise(cfg.protocol, summary_views);
+    let novel_view = EvalSummary::from_views(cfg.protocol, summary_views);
     let novel_pose = evaluate_heldout(loaded, &cfg, lpips.as_ref(), &out)?;
     let cloth_inside_body = inside_fraction(&loaded.avatar, &frames)?;
     let result = RunEvaluation {
@@ -157,25 +163,6 @@ pub fn evaluate_run(
     crate::io::write_atomic(&out.join("eval.json"), &json)?;
     crate::io::write_atomic(&out.join("eval.md"), markdown(&result).as_bytes())?;
     Ok(result)
-}
-
-fn summarise(protocol: Protocol, views: Vec<ViewScore>) -> EvalSummary {
-    let n = views.len().max(1) as f64;
-    let opt = |f: &dyn Fn(&ViewScore) -> Option<f64>| {
-        let v: Vec<f64> = views.iter().filter_map(f).collect();
-        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-    };
-    let mean = eval::MeanScores {
-        psnr: views.iter().map(|v| v.psnr).sum::<f64>() / n,
-        ssim: views.iter().map(|v| v.ssim).sum::<f64>() / n,
-        lpips: opt(&|v| v.lpips),
-        label_iou: opt(&|v| v.label_iou),
-    };
-    EvalSummary {
-        protocol,
-        views,
-        mean,
-    }
 }
 
 /// Novel poses: the held-out motion in `CAPTURE/ground_truth/heldout/`, rendered with
@@ -234,7 +221,7 @@ fn evaluate_heldout(
             views.push(s);
         }
     }
-    Ok(Some(summarise(cfg.protocol, views)))
+    Ok(Some(EvalSummary::from_views(cfg.protocol, views)))
 }
 
 /// Mean fraction of clothing vertices inside the posed body over `frames`.

@@ -93,7 +93,7 @@ impl Trainer {
         let device = crate::backend::device(config.runtime.backend)?.autodiff();
         let capture = data::open_capture(capture_dir, &config.data)?;
         let init = data::avatar_init(&capture, &config.data)?;
-        let mut avatar = Avatar::new(&init, &config.avatar, &device)?;
+        let mut restored = None;
         let mut optim = adam();
         let mut state = TrainState {
             iteration: 0,
@@ -103,7 +103,13 @@ impl Trainer {
         match (checkpoint::latest(run)?, resume) {
             (Some(dir), true) => {
                 let ckpt = checkpoint::load(&dir)?;
-                avatar = load_avatar(avatar, &ckpt.avatar, &dir)?;
+                restored = Some(Avatar::from_record_bytes(
+                    &init,
+                    &config.avatar,
+                    &device,
+                    ckpt.avatar.clone(),
+                    &dir.join("avatar.bpk"),
+                )?);
                 optim = optim
                     .from_bytes(burn::tensor::Bytes::from_bytes_vec(ckpt.optimizer.clone()))
                     .map_err(|e| {
@@ -128,6 +134,10 @@ impl Trainer {
             }
             (None, _) => {}
         }
+        let avatar = match restored {
+            Some(a) => a,
+            None => Avatar::new(&init, &config.avatar, &device)?,
+        };
         crate::io::create_dir(run)?;
         crate::config::save_resolved(&config, run)?;
         let info = RunInfo {
@@ -291,12 +301,7 @@ impl Trainer {
 
     /// Writes a checkpoint of the current state.
     pub fn checkpoint(&self) -> Result<PathBuf> {
-        let avatar = self
-            .avatar
-            .clone()
-            .into_record()
-            .into_bytes()
-            .map_err(|e| Error::invalid("avatar record", e.to_string()))?;
+        let avatar = self.avatar.record_bytes()?;
         let optimizer = self
             .optim
             .into_bytes()
@@ -305,7 +310,7 @@ impl Trainer {
             &self.run,
             &Checkpoint {
                 state: self.state.clone(),
-                avatar: avatar.to_vec(),
+                avatar,
                 optimizer: optimizer.to_vec(),
             },
             self.config.train.keep_checkpoints,
@@ -437,26 +442,6 @@ impl Trainer {
             .join(format!("it-{iteration:07}.png"));
         eval::write_side_by_side(&path, &[&view.image, &pred])
     }
-}
-
-/// Loads checkpoint bytes into a freshly built `avatar` (same config and capture).
-pub fn load_avatar(avatar: Avatar, bytes: &[u8], dir: &Path) -> Result<Avatar> {
-    let record =
-        burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec()))
-            .map_err(|e| {
-                Error::format(
-                    dir.join("avatar.bpk"),
-                    "avatar",
-                    format!("a Burn avatar record ({e})"),
-                )
-            })?;
-    avatar.try_load_record(record).map_err(|e| {
-        Error::format(
-            dir.join("avatar.bpk"),
-            "avatar",
-            format!("a record of this config's avatar ({e}); was it trained with another config or capture?"),
-        )
-    })
 }
 
 /// `n` (frame, camera) pairs: cameras evenly spread over `cams`, frames evenly spread over
