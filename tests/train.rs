@@ -162,6 +162,17 @@ fn run_loop_writes_logs_checkpoints_and_evaluation() {
     for f in ["eval/eval.json", "eval/eval.md"] {
         assert!(run.join(f).exists(), "{f}");
     }
+    // The side-by-side PNGs carry a fourth panel, the label comparison (the capture has cloth
+    // masks): ground truth | render | error | label.
+    let png = std::fs::read_dir(run.join("eval/novel_view"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let (w, h) = image::image_dimensions(&png).unwrap();
+    let cam = &loaded.capture.cameras()[0].camera;
+    assert_eq!((w, h), (4 * cam.width, cam.height), "{}", png.display());
     let html = pica::train::report::write_report(&run, Some(&r), "").unwrap();
     let text = std::fs::read_to_string(html).unwrap();
     assert!(text.contains("PSNR") && text.contains("loss.png"));
@@ -297,4 +308,42 @@ fn the_time_budget_stops_with_a_checkpoint() {
     t.run(false).unwrap();
     assert_eq!(t.state.iteration, 1);
     let _ = std::fs::remove_dir_all(&run);
+}
+
+#[test]
+fn held_out_of_scores_the_cameras_every_nested_split_holds_out() {
+    use pica::train::run::novel_view_cameras;
+    let open = |views: usize| {
+        let mut cfg = config(&[]);
+        cfg.data.train_views = views;
+        pica::train::data::open_capture(capture(), &cfg.data).unwrap()
+    };
+    let (two, four) = (open(2), open(4));
+    // The even splits are nested: the 2-view training set is inside the 4-view one.
+    assert!(two.split().train.iter().all(|c| four.split().train.contains(c)));
+    // Both runs score the 4-view split's test cameras when held_out_of = 4.
+    let shared = novel_view_cameras(&two, 4).unwrap();
+    assert_eq!(shared, four.split().test);
+    assert_eq!(novel_view_cameras(&four, 4).unwrap(), four.split().test);
+    assert_eq!(novel_view_cameras(&two, 0).unwrap(), two.split().test);
+    assert!(shared.len() < two.split().test.len());
+    // A split of every camera leaves nothing to score: the error names the key.
+    let n = two.cameras().len();
+    let e = novel_view_cameras(&two, n).unwrap_err().to_string();
+    assert!(e.contains("eval.held_out_of"), "{e}");
+}
+
+#[test]
+fn label_comparison_marks_false_positives_and_negatives() {
+    use ndarray::Array2;
+    use pica::train::eval::{label_comparison_image, mask_iou};
+    let label = Array2::from_shape_vec((1, 4), vec![0.9f32, 0.9, 0.1, 0.1]).unwrap();
+    let cloth = Array2::from_shape_vec((1, 4), vec![1.0f32, 0.0, 1.0, 0.0]).unwrap();
+    let img = label_comparison_image(&label, &cloth);
+    let px = |x: usize| [0, 1, 2].map(|k| img[[0, x, k]]);
+    assert_eq!(px(0), [1.0, 1.0, 1.0], "both");
+    assert_eq!(px(1), [1.0, 0.0, 0.0], "label only");
+    assert_eq!(px(2), [0.0, 0.3, 1.0], "mask only");
+    assert_eq!(px(3), [0.0, 0.0, 0.0], "neither");
+    assert!((mask_iou(&label, &cloth) - 1.0 / 3.0).abs() < 1e-12);
 }

@@ -55,6 +55,13 @@ pub struct EvalArgs {
     /// Skip LPIPS.
     #[arg(long)]
     pub no_lpips: bool,
+    /// Side-by-side PNGs to write per set (default: eval.images).
+    #[arg(long)]
+    pub images: Option<usize>,
+    /// Score only the held-out cameras that an N-camera even split also holds out, so runs with
+    /// different training-view counts share test cameras (default: eval.held_out_of).
+    #[arg(long)]
+    pub held_out_of: Option<usize>,
     /// Output folder (default RUN/eval).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -107,6 +114,8 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             protocol: None,
             frame_step: None,
             no_lpips: false,
+            images: None,
+            held_out_of: None,
             out: None,
         })?;
     }
@@ -121,6 +130,8 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
             ProtocolArg::Actorshq => Protocol::Actorshq,
         }),
         frame_step: args.frame_step,
+        images: args.images,
+        held_out_of: args.held_out_of,
         out: args.out.clone(),
         lpips: args.no_lpips.then_some(false),
     };

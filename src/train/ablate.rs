@@ -4,6 +4,7 @@
 //! Spec file (`configs/ablation.toml`):
 //! ```toml
 //! base = "demo.toml"                      # relative to the spec file
+//! set = ["eval.held_out_of = 40"]          # optional: overrides for every variant
 //! [[variant]]
 //! name = "Single-layer representation"
 //! set = ['data.clothing = "none"']
@@ -33,6 +34,9 @@ pub struct Variant {
 pub struct AblationSpec {
     /// The base training config, relative to the spec file.
     pub base: PathBuf,
+    /// Overrides shared by every variant (applied before the variant's own).
+    #[serde(default)]
+    pub set: Vec<String>,
     pub variant: Vec<Variant>,
 }
 
@@ -101,7 +105,8 @@ pub fn run_ablation(
     // Validate every variant's config before spending time on the first one.
     let mut configs = Vec::new();
     for v in &spec.variant {
-        let mut sets = v.set.clone();
+        let mut sets = spec.set.clone();
+        sets.extend_from_slice(&v.set);
         sets.extend_from_slice(overrides);
         let cfg: TrainConfig = crate::config::load_config(&base, &sets)
             .map_err(|e| Error::invalid(format!("ablation variant {:?}", v.name), e.to_string()))?;

@@ -223,8 +223,13 @@ pub struct EvalSection {
     pub periodic_views: usize,
     /// Compute LPIPS in evaluations (slower).
     pub lpips: bool,
-    /// Side-by-side PNGs written by `pica eval` (ground truth | render | error).
+    /// Side-by-side PNGs written by `pica eval` (ground truth | render | error | label).
     pub images: usize,
+    /// Novel-view cameras: 0 = every held-out camera of the run's split; `n > 0` = only those
+    /// that an `n`-camera even split ([`crate::capture::split::farthest_point_views`]) would also
+    /// hold out. The even splits are nested (12 ⊂ 25 ⊂ 40), so runs with different
+    /// `data.train_views` are scored on the same cameras when they share `n ≥` their view count.
+    pub held_out_of: usize,
 }
 
 impl Default for EvalSection {
@@ -235,6 +240,7 @@ impl Default for EvalSection {
             periodic_views: 4,
             lpips: true,
             images: 8,
+            held_out_of: 0,
         }
     }
 }
@@ -335,6 +341,7 @@ impl Validate for LearningRates {
 impl Validate for EvalSection {
     fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
         check.range("frame_step", self.frame_step, 1, 100_000)?;
-        check.range("periodic_views", self.periodic_views, 0, 10_000)
+        check.range("periodic_views", self.periodic_views, 0, 10_000)?;
+        check.range("held_out_of", self.held_out_of, 0, 10_000)
     }
 }

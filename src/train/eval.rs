@@ -133,7 +133,7 @@ pub fn score_view(
     cloth_mask: Option<&Array2<f32>>,
     protocol: Protocol,
     lpips: Option<&Lpips>,
-) -> Result<(ViewScore, Array3<f32>)> {
+) -> Result<(ViewScore, Array3<f32>, Array2<f32>)> {
     let device = render.rgb.device();
     let pred = tensor_image(render.rgb.clone())?;
     let label = tensor_plane(render.label)?;
@@ -166,7 +166,7 @@ pub fn score_view(
         lpips: lp,
         label_iou: cloth_mask.map(|c| mask_iou(&label, c)),
     };
-    Ok((score, pred))
+    Ok((score, pred, label))
 }
 
 /// Renders and scores `views` (frame position, camera position) of `capture` at training frames.
@@ -184,7 +184,7 @@ pub fn evaluate_views(
     for (i, &(f, c)) in views.iter().enumerate() {
         let view = capture.view(f, c)?;
         let r = avatar.render(f, &view.camera, background, 1.0)?;
-        let (mut s, pred) = score_view(
+        let (mut s, pred, label) = score_view(
             r,
             &view.image,
             &view.mask,
@@ -197,13 +197,48 @@ pub fn evaluate_views(
         if let Some(dir) = images
             && i < config.images
         {
-            let err = error_image(&pred, &view.image);
             let path = dir.join(format!("{}_{:06}.png", view.camera_name, view.frame));
-            write_side_by_side(&path, &[&view.image, &pred, &err])?;
+            write_view_panels(&path, &view.image, &pred, &label, view.cloth_mask.as_ref())?;
         }
         scores.push(s);
     }
     Ok(EvalSummary::from_views(config.protocol, scores))
+}
+
+/// Writes `ground truth | render | error` and, when the view has a cloth mask, a fourth panel
+/// comparing the thresholded clothing label with it ([`label_comparison_image`]).
+pub fn write_view_panels(
+    path: &Path,
+    gt: &Array3<f32>,
+    pred: &Array3<f32>,
+    label: &Array2<f32>,
+    cloth_mask: Option<&Array2<f32>>,
+) -> Result<()> {
+    let err = error_image(pred, gt);
+    match cloth_mask {
+        Some(c) => {
+            let cmp = label_comparison_image(label, c);
+            write_side_by_side(path, &[gt, pred, &err, &cmp])
+        }
+        None => write_side_by_side(path, &[gt, pred, &err]),
+    }
+}
+
+/// The clothing label (> ½) against the cloth mask (> ½), pixel by pixel: both white, label only
+/// (false positive) red, mask only (false negative) blue, neither black — the pixels behind
+/// [`mask_iou`].
+pub fn label_comparison_image(label: &Array2<f32>, cloth_mask: &Array2<f32>) -> Array3<f32> {
+    let (h, w) = cloth_mask.dim();
+    Array3::from_shape_fn((h, w, 3), |(y, x, k)| {
+        let (p, g) = (label[[y, x]] > 0.5, cloth_mask[[y, x]] > 0.5);
+        let rgb = match (p, g) {
+            (true, true) => [1.0, 1.0, 1.0],
+            (true, false) => [1.0, 0.0, 0.0],
+            (false, true) => [0.0, 0.3, 1.0],
+            (false, false) => [0.0, 0.0, 0.0],
+        };
+        rgb[k]
+    })
 }
 
 /// `|pred − gt|` averaged over channels, ×4, as a grey image.

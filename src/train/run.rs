@@ -88,6 +88,10 @@ pub struct EvalOptions {
     pub protocol: Option<Protocol>,
     /// Evaluate every n-th training frame (default: the config's `eval.frame_step`).
     pub frame_step: Option<usize>,
+    /// Side-by-side PNGs per set (default: the config's `eval.images`).
+    pub images: Option<usize>,
+    /// See [`super::config::EvalSection::held_out_of`] (default: the config's).
+    pub held_out_of: Option<usize>,
     /// Output folder (default `RUN/eval`).
     pub out: Option<PathBuf>,
     pub lpips: Option<bool>,
@@ -109,6 +113,12 @@ pub fn evaluate_run(
     if let Some(l) = options.lpips {
         cfg.lpips = l;
     }
+    if let Some(n) = options.images {
+        cfg.images = n;
+    }
+    if let Some(n) = options.held_out_of {
+        cfg.held_out_of = n;
+    }
     let out = options.out.clone().unwrap_or_else(|| run.join("eval"));
     crate::io::create_dir(&out)?;
     let device = crate::backend::device(loaded.config.runtime.backend)?;
@@ -118,12 +128,8 @@ pub fn evaluate_run(
         None
     };
     let capture = &loaded.capture;
-    let split = capture.split();
-    let cams = if split.test.is_empty() {
-        &split.train
-    } else {
-        &split.test
-    };
+    let cams = novel_view_cameras(capture, cfg.held_out_of)?;
+    let cams = &cams;
     let frames: Vec<usize> = (0..capture.frames().len())
         .step_by(cfg.frame_step)
         .collect();
@@ -201,7 +207,7 @@ fn evaluate_heldout(
                 loaded
                     .avatar
                     .render_pose(&params, &view.camera, loaded.config.data.background)?;
-            let (mut s, pred) = eval::score_view(
+            let (mut s, pred, label) = eval::score_view(
                 r,
                 &view.image,
                 &view.mask,
@@ -212,16 +218,53 @@ fn evaluate_heldout(
             s.frame = view.frame;
             s.camera = view.camera_name.clone();
             if k * held.cameras().len() + c < cfg.images {
-                let err = eval::error_image(&pred, &view.image);
-                eval::write_side_by_side(
+                eval::write_view_panels(
                     &images.join(format!("{}_{:06}.png", view.camera_name, view.frame)),
-                    &[&view.image, &pred, &err],
+                    &view.image,
+                    &pred,
+                    &label,
+                    view.cloth_mask.as_ref(),
                 )?;
             }
             views.push(s);
         }
     }
     Ok(Some(EvalSummary::from_views(cfg.protocol, views)))
+}
+
+/// The camera positions scored for novel views: the run's test cameras (its training cameras when
+/// nothing is held out), cut to those an `held_out_of`-camera even split also holds out.
+pub fn novel_view_cameras(capture: &Capture, held_out_of: usize) -> Result<Vec<usize>> {
+    let split = capture.split();
+    let cams = if split.test.is_empty() {
+        split.train.clone()
+    } else {
+        split.test.clone()
+    };
+    if held_out_of == 0 {
+        return Ok(cams);
+    }
+    let n = capture.cameras().len();
+    if held_out_of >= n {
+        return Err(Error::invalid(
+            "eval.held_out_of",
+            format!("0 or fewer than the capture's {n} cameras, got {held_out_of}"),
+        ));
+    }
+    let centers: Vec<DVec3> = capture
+        .cameras()
+        .iter()
+        .map(|c| capture.calibration().rows()[c.calibration_index].center)
+        .collect();
+    let trained = crate::capture::split::farthest_point_views(&centers, held_out_of);
+    let kept: Vec<usize> = cams.into_iter().filter(|c| !trained.contains(c)).collect();
+    if kept.is_empty() {
+        return Err(Error::invalid(
+            "eval.held_out_of",
+            format!("a split that leaves some of the run's test cameras; {held_out_of} leaves none"),
+        ));
+    }
+    Ok(kept)
 }
 
 /// Mean fraction of clothing vertices inside the posed body over `frames`.
