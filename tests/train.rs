@@ -162,6 +162,12 @@ fn run_loop_writes_logs_checkpoints_and_evaluation() {
     for f in ["eval/eval.json", "eval/eval.md"] {
         assert!(run.join(f).exists(), "{f}");
     }
+    // eval.json reads back as the evaluation (pica ablate reuses a finished variant's scores).
+    let back: pica::train::run::RunEvaluation =
+        serde_json::from_slice(&std::fs::read(run.join("eval/eval.json")).unwrap()).unwrap();
+    assert_eq!(back.novel_view.mean.psnr, r.novel_view.mean.psnr);
+    assert_eq!(back.novel_view.views.len(), r.novel_view.views.len());
+    assert_eq!(back.iterations, r.iterations);
     // The side-by-side PNGs carry a fourth panel, the label comparison (the capture has cloth
     // masks): ground truth | render | error | label.
     let png = std::fs::read_dir(run.join("eval/novel_view"))
@@ -320,7 +326,12 @@ fn held_out_of_scores_the_cameras_every_nested_split_holds_out() {
     };
     let (two, four) = (open(2), open(4));
     // The even splits are nested: the 2-view training set is inside the 4-view one.
-    assert!(two.split().train.iter().all(|c| four.split().train.contains(c)));
+    assert!(
+        two.split()
+            .train
+            .iter()
+            .all(|c| four.split().train.contains(c))
+    );
     // Both runs score the 4-view split's test cameras when held_out_of = 4.
     let shared = novel_view_cameras(&two, 4).unwrap();
     assert_eq!(shared, four.split().test);
@@ -346,4 +357,38 @@ fn label_comparison_marks_false_positives_and_negatives() {
     assert_eq!(px(2), [0.0, 0.3, 1.0], "mask only");
     assert_eq!(px(3), [0.0, 0.0, 0.0], "neither");
     assert!((mask_iou(&label, &cloth) - 1.0 / 3.0).abs() < 1e-12);
+}
+
+#[test]
+fn a_single_layer_run_scores_no_label_iou() {
+    let run = tmp("single");
+    let cfg = config(&[
+        "data.clothing=\"none\"",
+        "train.iterations=2",
+        "train.eval_every=0",
+        "train.snapshot_every=0",
+        "train.checkpoint_every=2",
+    ]);
+    let mut t = Trainer::new(cfg, capture(), &run, false).unwrap();
+    t.run(false).unwrap();
+    drop(t);
+    let loaded = pica::train::run::load_run(&run, None).unwrap();
+    assert!(!loaded.avatar.is_double_layer());
+    let r = pica::train::run::evaluate_run(
+        &run,
+        &loaded,
+        &pica::train::run::EvalOptions {
+            frame_step: Some(4),
+            lpips: Some(false),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(r.novel_view.mean.psnr.is_finite());
+    assert_eq!(
+        r.novel_view.mean.label_iou, None,
+        "no label channel to score"
+    );
+    assert!(r.novel_pose.is_some_and(|p| p.mean.label_iou.is_none()));
+    let _ = std::fs::remove_dir_all(&run);
 }

@@ -122,8 +122,17 @@ pub fn run_ablation(
             let mut trainer = Trainer::new(cfg, capture, &run, resume)?;
             trainer.run(true)?;
         }
-        let loaded = load_run(&run, Some(capture))?;
-        let evaluation = evaluate_run(&run, &loaded, &EvalOptions::default())?;
+        // A finished variant's scores are read back; a missing or unreadable eval.json is redone.
+        let previous = std::fs::read(&eval_json)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<RunEvaluation>(&b).ok());
+        let evaluation = match previous {
+            Some(e) => e,
+            None => {
+                let loaded = load_run(&run, Some(capture))?;
+                evaluate_run(&run, &loaded, &EvalOptions::default())?
+            }
+        };
         rows.push(AblationRow {
             name: v.name.clone(),
             run,

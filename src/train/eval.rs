@@ -10,12 +10,12 @@ use crate::metrics::Lpips;
 use crate::{Error, Result};
 use burn::tensor::{Tensor, TensorData};
 use ndarray::{Array2, Array3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
 use std::path::Path;
 
 /// Scores of one rendered view.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ViewScore {
     pub frame: u32,
     pub camera: String,
@@ -27,7 +27,7 @@ pub struct ViewScore {
 }
 
 /// Means over the scored views.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct MeanScores {
     pub psnr: f64,
     pub ssim: f64,
@@ -36,7 +36,7 @@ pub struct MeanScores {
 }
 
 /// An evaluation: the protocol, every view's scores and their means.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvalSummary {
     pub protocol: Protocol,
     pub views: Vec<ViewScore>,
@@ -184,11 +184,16 @@ pub fn evaluate_views(
     for (i, &(f, c)) in views.iter().enumerate() {
         let view = capture.view(f, c)?;
         let r = avatar.render(f, &view.camera, background, 1.0)?;
+        // A single-layer avatar renders no clothing label: it has no IoU to score.
+        let cloth_mask = view
+            .cloth_mask
+            .as_ref()
+            .filter(|_| avatar.is_double_layer());
         let (mut s, pred, label) = score_view(
             r,
             &view.image,
             &view.mask,
-            view.cloth_mask.as_ref(),
+            cloth_mask,
             config.protocol,
             lpips,
         )?;
@@ -198,7 +203,7 @@ pub fn evaluate_views(
             && i < config.images
         {
             let path = dir.join(format!("{}_{:06}.png", view.camera_name, view.frame));
-            write_view_panels(&path, &view.image, &pred, &label, view.cloth_mask.as_ref())?;
+            write_view_panels(&path, &view.image, &pred, &label, cloth_mask)?;
         }
         scores.push(s);
     }

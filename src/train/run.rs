@@ -16,7 +16,7 @@ use crate::metrics::Lpips;
 use crate::{Error, Result};
 use burn::module::Module;
 use glam::DVec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// A run's avatar with what it was trained on.
@@ -70,7 +70,7 @@ pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<LoadedRun> {
 }
 
 /// Everything `pica eval` reports.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunEvaluation {
     pub iterations: usize,
     pub train_seconds: f64,
@@ -207,14 +207,12 @@ fn evaluate_heldout(
                 loaded
                     .avatar
                     .render_pose(&params, &view.camera, loaded.config.data.background)?;
-            let (mut s, pred, label) = eval::score_view(
-                r,
-                &view.image,
-                &view.mask,
-                view.cloth_mask.as_ref(),
-                cfg.protocol,
-                lpips,
-            )?;
+            let cloth_mask = view
+                .cloth_mask
+                .as_ref()
+                .filter(|_| loaded.avatar.is_double_layer());
+            let (mut s, pred, label) =
+                eval::score_view(r, &view.image, &view.mask, cloth_mask, cfg.protocol, lpips)?;
             s.frame = view.frame;
             s.camera = view.camera_name.clone();
             if k * held.cameras().len() + c < cfg.images {
@@ -223,7 +221,7 @@ fn evaluate_heldout(
                     &view.image,
                     &pred,
                     &label,
-                    view.cloth_mask.as_ref(),
+                    cloth_mask,
                 )?;
             }
             views.push(s);
@@ -261,7 +259,9 @@ pub fn novel_view_cameras(capture: &Capture, held_out_of: usize) -> Result<Vec<u
     if kept.is_empty() {
         return Err(Error::invalid(
             "eval.held_out_of",
-            format!("a split that leaves some of the run's test cameras; {held_out_of} leaves none"),
+            format!(
+                "a split that leaves some of the run's test cameras; {held_out_of} leaves none"
+            ),
         ));
     }
     Ok(kept)
