@@ -40,6 +40,23 @@
 //!
 //! Stages for 20k at 256×192 in that run (wall / CPU ms), old → new: rasterize forward
 //! 38.3 / 37.1 → 33.6 / 32.9, rasterize backward 54.5 / 52.9 → 46.2 / 47.1.
+//!
+//! Release profile (`cargo bench --bench splat`), 2026-12-13 session 3, idle machine, 9 reps, ms
+//! wall / CPU:
+//!
+//! | N | image | isect/px | CPU-path fwd | CPU-path fwd+bwd | op fwd | op fwd+bwd (L1 loss) |
+//! |---|---|---|---|---|---|---|
+//! | 2k | 256×192 | 0.11 | 2.1 / 4.4 | 6.0 / 11.1 | 3.3 / 4.4 | 6.5 / 11.1 |
+//! | 20k | 256×192 | 1.11 | 18.6 / 35.6 | 37.0 / 70.0 | 19.1 / 31.1 | 42.6 / 68.9 |
+//! | 200k | 256×192 | 11.1 | 82.2 / 134 | 195 / 313 | 126 / 172 | 205 / 312 |
+//! | 2k | 512×512 | 0.05 | 11.2 / 17.8 | 22.3 / 42.2 | 11.8 / 17.8 | 27.5 / 43.3 |
+//! | 20k | 512×512 | 0.50 | 63.1 / 114 | 170 / 322 | 65.5 / 116 | 171 / 320 |
+//! | 200k | 512×512 | 4.97 | 213 / 383 | 541 / 993 | 247 / 394 | 640 / 1071 |
+//!
+//! Stages for 20k at 256×192 (wall / CPU ms): project 0.8 / 2.2, tile bins + sort 1.7 / 1.1,
+//! pack 0.8 / 1.1, rasterize forward 15.1 / 28.9, rasterize backward 18.7 / 37.8. Repeats of
+//! the 20k 256×192 row minutes later on the same idle machine: CPU-path fwd+bwd 35.5, 48.3,
+//! 52.2, 53.4 ms (CPU 67–94 ms): the machine's speed drifts by about a third.
 #![allow(deprecated)] // Device::ndarray
 
 use burn::tensor::{Device, Tensor, TensorData};
