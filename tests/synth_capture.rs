@@ -267,17 +267,7 @@ const PENETRATION_TOLERANCE: f64 = 3e-3;
 #[test]
 fn ground_truth_cloth_stays_outside_the_body() {
     let (dir, _) = tiny();
-    for file in [
-        "ground_truth/cloth.npz",
-        "ground_truth/heldout/ground_truth/cloth.npz",
-    ] {
-        let worst = deepest_free_cloth_vertex(&dir.join(file));
-        assert!(
-            worst <= PENETRATION_TOLERANCE,
-            "{file}: a cloth vertex {:.1} mm inside the body",
-            worst * 1e3
-        );
-    }
+    assert_ground_truth_outside_the_body(dir, "cloth");
     // The generator's own figures agree and are within the same tolerance.
     let (_, report) = tiny();
     for s in [&report.train, &report.heldout] {
@@ -835,17 +825,7 @@ fn simulated_top_stays_outside_the_body_and_its_masks_lie_inside_the_foreground(
     let template = pica::geometry::read_obj(&dir.join("garment_template.obj")).unwrap();
     assert_eq!(template.groups, ["sleeveless-top"]);
     assert!(report.pinned_vertices >= report.config.garment.segments);
-    for file in [
-        "ground_truth/cloth.npz",
-        "ground_truth/heldout/ground_truth/cloth.npz",
-    ] {
-        let worst = deepest_free_cloth_vertex(&dir.join(file));
-        assert!(
-            worst <= PENETRATION_TOLERANCE,
-            "{file}: a top vertex {:.1} mm inside the body",
-            worst * 1e3
-        );
-    }
+    assert_ground_truth_outside_the_body(dir, "top");
     check_top_penetration_figures(report);
     for root in [dir.clone(), dir.join("ground_truth/heldout")] {
         let (cloth, body) = check_images(&root);
@@ -853,6 +833,22 @@ fn simulated_top_stays_outside_the_body_and_its_masks_lie_inside_the_foreground(
             cloth > 500 && body > 500,
             "{}: {cloth} cloth, {body} body pixels",
             root.display()
+        );
+    }
+}
+
+/// Both ground-truth cloth sequences of a capture (training and held-out motion) keep every free
+/// vertex within [`PENETRATION_TOLERANCE`] of the body surface.
+fn assert_ground_truth_outside_the_body(dir: &Path, what: &str) {
+    for file in [
+        "ground_truth/cloth.npz",
+        "ground_truth/heldout/ground_truth/cloth.npz",
+    ] {
+        let worst = deepest_free_cloth_vertex(&dir.join(file));
+        assert!(
+            worst <= PENETRATION_TOLERANCE,
+            "{file}: a {what} vertex {:.1} mm inside the body",
+            worst * 1e3
         );
     }
 }

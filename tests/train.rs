@@ -33,6 +33,35 @@ fn capture() -> &'static Path {
     })
 }
 
+/// Trains a fresh run with `overrides` to its end, loads it back and evaluates it every 4th
+/// frame (LPIPS as asked).
+fn train_load_evaluate(
+    name: &str,
+    overrides: &[&str],
+    lpips: bool,
+) -> (
+    PathBuf,
+    pica::train::run::LoadedRun,
+    pica::train::run::RunEvaluation,
+) {
+    let run = tmp(name);
+    let mut t = Trainer::new(config(overrides), capture(), &run, false).unwrap();
+    t.run(false).unwrap();
+    drop(t);
+    let loaded = pica::train::run::load_run(&run, None).unwrap();
+    let r = pica::train::run::evaluate_run(
+        &run,
+        &loaded,
+        &pica::train::run::EvalOptions {
+            frame_step: Some(4),
+            lpips: Some(lpips),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    (run, loaded, r)
+}
+
 fn config(overrides: &[&str]) -> TrainConfig {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     pica::config::load_config(&root().join("configs/test.toml"), &o).unwrap()
@@ -122,18 +151,18 @@ fn resume_continues_exactly() {
 
 #[test]
 fn run_loop_writes_logs_checkpoints_and_evaluation() {
-    let run = tmp("loop");
-    let cfg = config(&[
-        "train.iterations=6",
-        "train.log_every=2",
-        "train.eval_every=3",
-        "train.snapshot_every=3",
-        "train.checkpoint_every=3",
-        "train.keep_checkpoints=1",
-    ]);
-    let mut t = Trainer::new(cfg, capture(), &run, false).unwrap();
-    t.run(false).unwrap();
-    drop(t);
+    let (run, loaded, r) = train_load_evaluate(
+        "loop",
+        &[
+            "train.iterations=6",
+            "train.log_every=2",
+            "train.eval_every=3",
+            "train.snapshot_every=3",
+            "train.checkpoint_every=3",
+            "train.keep_checkpoints=1",
+        ],
+        true,
+    );
     let ckpt = checkpoint::latest(&run).unwrap().unwrap();
     assert!(ckpt.ends_with("it-0000006"));
     assert!(!run.join("checkpoints/it-0000003").exists());
@@ -142,17 +171,6 @@ fn run_loop_writes_logs_checkpoints_and_evaluation() {
     assert_eq!(log.lines().count(), 4, "{log}");
     assert!(run.join("snapshots/it-0000006.png").exists());
     assert!(run.join("config.resolved.toml").exists());
-    let loaded = pica::train::run::load_run(&run, None).unwrap();
-    let r = pica::train::run::evaluate_run(
-        &run,
-        &loaded,
-        &pica::train::run::EvalOptions {
-            frame_step: Some(4),
-            lpips: Some(true),
-            ..Default::default()
-        },
-    )
-    .unwrap();
     assert!(r.novel_view.mean.psnr.is_finite() && r.novel_view.mean.psnr > 5.0);
     assert!(r.novel_view.mean.lpips.is_some_and(|l| l.is_finite()));
     assert!(
@@ -361,29 +379,18 @@ fn label_comparison_marks_false_positives_and_negatives() {
 
 #[test]
 fn a_single_layer_run_scores_no_label_iou() {
-    let run = tmp("single");
-    let cfg = config(&[
-        "data.clothing=\"none\"",
-        "train.iterations=2",
-        "train.eval_every=0",
-        "train.snapshot_every=0",
-        "train.checkpoint_every=2",
-    ]);
-    let mut t = Trainer::new(cfg, capture(), &run, false).unwrap();
-    t.run(false).unwrap();
-    drop(t);
-    let loaded = pica::train::run::load_run(&run, None).unwrap();
+    let (run, loaded, r) = train_load_evaluate(
+        "single",
+        &[
+            "data.clothing=\"none\"",
+            "train.iterations=2",
+            "train.eval_every=0",
+            "train.snapshot_every=0",
+            "train.checkpoint_every=2",
+        ],
+        false,
+    );
     assert!(!loaded.avatar.is_double_layer());
-    let r = pica::train::run::evaluate_run(
-        &run,
-        &loaded,
-        &pica::train::run::EvalOptions {
-            frame_step: Some(4),
-            lpips: Some(false),
-            ..Default::default()
-        },
-    )
-    .unwrap();
     assert!(r.novel_view.mean.psnr.is_finite());
     assert_eq!(
         r.novel_view.mean.label_iou, None,

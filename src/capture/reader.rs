@@ -484,6 +484,12 @@ impl Capture {
         self.body.as_ref()
     }
 
+    /// World-space centres of the selected cameras, by camera position (what the even split
+    /// samples).
+    pub fn camera_centers(&self) -> Vec<DVec3> {
+        camera_centers(&self.calibration, &self.cameras)
+    }
+
     /// Number of views: frames × cameras.
     pub fn view_count(&self) -> usize {
         self.frames.len() * self.cameras.len()
@@ -608,6 +614,14 @@ fn select_frames(
 }
 
 /// Builds the split of the selected cameras.
+/// World-space centres of `cameras` (positions as in the slice), from their calibration rows.
+fn camera_centers(calibration: &Calibration, cameras: &[CaptureCamera]) -> Vec<DVec3> {
+    cameras
+        .iter()
+        .map(|c| calibration.rows()[c.calibration_index].center)
+        .collect()
+}
+
 fn make_split(
     calibration: &Calibration,
     calib_path: &Path,
@@ -660,11 +674,10 @@ fn make_split(
                     format!("between 1 and the {n} selected cameras, got {count}"),
                 ));
             }
-            let centers: Vec<DVec3> = cameras
-                .iter()
-                .map(|c| calibration.rows()[c.calibration_index].center)
-                .collect();
-            from_train(farthest_point_views(&centers, *count))
+            from_train(farthest_point_views(
+                &camera_centers(calibration, cameras),
+                *count,
+            ))
         }
         SplitSpec::TrainCameras(ids) => {
             from_train(to_positions(resolve_all(ids)?, "training cameras")?)

@@ -4,7 +4,7 @@
 
 use super::config::{EvalSection, Protocol};
 use crate::avatar::{Avatar, AvatarRender};
-use crate::capture::Capture;
+use crate::capture::{Capture, View};
 use crate::metrics;
 use crate::metrics::Lpips;
 use crate::{Error, Result};
@@ -125,6 +125,14 @@ pub fn mask_iou(a: &Array2<f32>, b: &Array2<f32>) -> f64 {
     }
 }
 
+/// The cloth mask a view's label is scored against: the view's, when the avatar renders a
+/// clothing label (a single-layer avatar has none, so it gets no IoU).
+pub fn scored_cloth_mask<'a>(avatar: &Avatar, view: &'a View) -> Option<&'a Array2<f32>> {
+    view.cloth_mask
+        .as_ref()
+        .filter(|_| avatar.is_double_layer())
+}
+
 /// Scores one rendered view against its ground truth under `protocol`.
 pub fn score_view(
     render: AvatarRender,
@@ -184,11 +192,7 @@ pub fn evaluate_views(
     for (i, &(f, c)) in views.iter().enumerate() {
         let view = capture.view(f, c)?;
         let r = avatar.render(f, &view.camera, background, 1.0)?;
-        // A single-layer avatar renders no clothing label: it has no IoU to score.
-        let cloth_mask = view
-            .cloth_mask
-            .as_ref()
-            .filter(|_| avatar.is_double_layer());
+        let cloth_mask = scored_cloth_mask(avatar, &view);
         let (mut s, pred, label) = score_view(
             r,
             &view.image,

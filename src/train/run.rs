@@ -129,7 +129,6 @@ pub fn evaluate_run(
     };
     let capture = &loaded.capture;
     let cams = novel_view_cameras(capture, cfg.held_out_of)?;
-    let cams = &cams;
     let frames: Vec<usize> = (0..capture.frames().len())
         .step_by(cfg.frame_step)
         .collect();
@@ -207,10 +206,7 @@ fn evaluate_heldout(
                 loaded
                     .avatar
                     .render_pose(&params, &view.camera, loaded.config.data.background)?;
-            let cloth_mask = view
-                .cloth_mask
-                .as_ref()
-                .filter(|_| loaded.avatar.is_double_layer());
+            let cloth_mask = eval::scored_cloth_mask(&loaded.avatar, &view);
             let (mut s, pred, label) =
                 eval::score_view(r, &view.image, &view.mask, cloth_mask, cfg.protocol, lpips)?;
             s.frame = view.frame;
@@ -249,12 +245,8 @@ pub fn novel_view_cameras(capture: &Capture, held_out_of: usize) -> Result<Vec<u
             format!("0 or fewer than the capture's {n} cameras, got {held_out_of}"),
         ));
     }
-    let centers: Vec<DVec3> = capture
-        .cameras()
-        .iter()
-        .map(|c| capture.calibration().rows()[c.calibration_index].center)
-        .collect();
-    let trained = crate::capture::split::farthest_point_views(&centers, held_out_of);
+    let trained =
+        crate::capture::split::farthest_point_views(&capture.camera_centers(), held_out_of);
     let kept: Vec<usize> = cams.into_iter().filter(|c| !trained.contains(c)).collect();
     if kept.is_empty() {
         return Err(Error::invalid(

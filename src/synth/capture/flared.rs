@@ -46,14 +46,7 @@ pub fn flared_skirt(body: &BodyModel, config: &GarmentConfig) -> Result<ObjMesh>
     let is_lower: Vec<bool> = (0..body.vertex_count())
         .map(|v| lower.iter().map(|&j| body.weights[[v, j]]).sum::<f32>() >= 0.5)
         .collect();
-    let shape = TubeShape {
-        top,
-        hem,
-        clearance: config.clearance as f32,
-        flare: config.flare as f32,
-        segments: config.segments,
-        rows: config.rows,
-    };
+    let shape = TubeShape::for_garment(config, top, hem, config.flare);
     fitted_tube(
         surface_samples(body, &is_lower),
         &shape,

@@ -89,14 +89,7 @@ pub fn sleeveless_top(body: &BodyModel, config: &GarmentConfig) -> Result<ObjMes
     let arm = arm_vertices(body)?;
     let h = top_heights(body, config, &arm)?;
     let torso: Vec<bool> = arm.iter().map(|&a| !a).collect();
-    let shape = TubeShape {
-        top: h.top,
-        hem: h.hem,
-        clearance: config.clearance as f32,
-        flare: config.top_flare as f32,
-        segments: config.segments,
-        rows: config.rows,
-    };
+    let shape = TubeShape::for_garment(config, h.top, h.hem, config.top_flare);
     fitted_tube(
         surface_samples(body, &torso),
         &shape,

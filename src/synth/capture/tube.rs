@@ -10,6 +10,7 @@
 //! part. Quads are split along alternating diagonals; faces are wound with outward normals;
 //! UVs are `(a/segments, k/rows)` with a seam column at `u = 1`.
 
+use super::config::GarmentConfig;
 use crate::body::BodyModel;
 use crate::geometry::{Mesh, ObjMesh, ObjUvs};
 use crate::{Error, Result};
@@ -54,6 +55,21 @@ pub struct TubeShape {
     pub flare: f32,
     pub segments: usize,
     pub rows: usize,
+}
+
+impl TubeShape {
+    /// The tube between heights `top` and `hem` with `flare`, taking the clearance and the
+    /// grid from the `[garment]` config.
+    pub fn for_garment(config: &GarmentConfig, top: f32, hem: f32, flare: f64) -> Self {
+        Self {
+            top,
+            hem,
+            clearance: config.clearance as f32,
+            flare: flare as f32,
+            segments: config.segments,
+            rows: config.rows,
+        }
+    }
 }
 
 /// Builds the tube of `shape` around the body samples `pts` (module docs). `what` names the
