@@ -198,10 +198,10 @@ fn check_images(root: &Path) -> (usize, usize) {
     (cloth_px, body_px)
 }
 
-#[test]
-fn masks_agree_with_rgb_and_cloth_masks_lie_inside_the_foreground() {
-    let (dir, _) = tiny();
-    for root in [dir.clone(), dir.join("ground_truth/heldout")] {
+/// [`check_images`] on the training and the held-out capture of `dir`; both show more than 500
+/// garment and 500 skin pixels.
+fn assert_images_show_garment_and_skin(dir: &Path) {
+    for root in [dir.to_path_buf(), dir.join("ground_truth/heldout")] {
         let (cloth, body) = check_images(&root);
         // Both the garment and the skin are seen.
         assert!(
@@ -210,6 +210,12 @@ fn masks_agree_with_rgb_and_cloth_masks_lie_inside_the_foreground() {
             root.display()
         );
     }
+}
+
+#[test]
+fn masks_agree_with_rgb_and_cloth_masks_lie_inside_the_foreground() {
+    let (dir, _) = tiny();
+    assert_images_show_garment_and_skin(dir);
 }
 
 #[test]
@@ -827,14 +833,7 @@ fn simulated_top_stays_outside_the_body_and_its_masks_lie_inside_the_foreground(
     assert!(report.pinned_vertices >= report.config.garment.segments);
     assert_ground_truth_outside_the_body(dir, "top");
     check_top_penetration_figures(report);
-    for root in [dir.clone(), dir.join("ground_truth/heldout")] {
-        let (cloth, body) = check_images(&root);
-        assert!(
-            cloth > 500 && body > 500,
-            "{}: {cloth} cloth, {body} body pixels",
-            root.display()
-        );
-    }
+    assert_images_show_garment_and_skin(dir);
 }
 
 /// Both ground-truth cloth sequences of a capture (training and held-out motion) keep every free
