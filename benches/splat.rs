@@ -62,7 +62,9 @@
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::Vec3;
 use pica::capture::Camera;
-use pica::splat::cpu::{self, CameraParams, RasterMode, Scene, TileGrid, bins, project, raster};
+use pica::splat::cpu::{
+    self, CameraParams, CpuSimd, RasterMode, Scene, TileGrid, bins, project, raster,
+};
 use pica::splat::{Gaussians, RenderOptions, render};
 use std::time::{Duration, Instant};
 
@@ -263,9 +265,38 @@ fn stages(reps: usize) {
     let projected = project::project_forward(&s, &p, RasterMode::Classic);
     let b = bins::bin_tiles(&projected, grid);
     let packed = raster::pack(&projected, &b, 3, values);
-    let out = raster::rasterize_forward(&packed, &b, grid, w, h, &d.background);
+    let out = raster::rasterize_forward(&packed, &b, grid, w, h, &d.background, CpuSimd::Auto);
     let v = vec![0.1f32; out.rendered.len()];
     println!("stages, {n} Gaussians at {w}x{h} (wall / CPU ms):");
+    let fwd = |simd| {
+        time(reps, || {
+            drop(raster::rasterize_forward(
+                &packed,
+                &b,
+                grid,
+                w,
+                h,
+                &d.background,
+                simd,
+            ))
+        })
+    };
+    let bwd = |simd| {
+        time(reps, || {
+            drop(raster::rasterize_backward(
+                &packed,
+                &b,
+                grid,
+                w,
+                h,
+                &d.background,
+                &out.final_t,
+                &out.pixel_ends,
+                &v,
+                simd,
+            ))
+        })
+    };
     let rows = [
         (
             "project",
@@ -281,37 +312,12 @@ fn stages(reps: usize) {
             "pack records",
             time(reps, || drop(raster::pack(&projected, &b, 3, values))),
         ),
-        (
-            "rasterize fwd",
-            time(reps, || {
-                drop(raster::rasterize_forward(
-                    &packed,
-                    &b,
-                    grid,
-                    w,
-                    h,
-                    &d.background,
-                ))
-            }),
-        ),
-        (
-            "rasterize bwd",
-            time(reps, || {
-                drop(raster::rasterize_backward(
-                    &packed,
-                    &b,
-                    grid,
-                    w,
-                    h,
-                    &d.background,
-                    &out.final_t,
-                    &out.pixel_ends,
-                    &v,
-                ))
-            }),
-        ),
+        ("rasterize fwd", fwd(CpuSimd::Auto)),
+        ("rasterize fwd, scalar", fwd(CpuSimd::Off)),
+        ("rasterize bwd", bwd(CpuSimd::Auto)),
+        ("rasterize bwd, scalar", bwd(CpuSimd::Off)),
     ];
     for (name, t) in rows {
-        println!("  {name:>16}: {}", fmt(t));
+        println!("  {name:>22}: {}", fmt(t));
     }
 }

@@ -6,7 +6,7 @@
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::{Mat3, Vec3};
 use pica::capture::Camera;
-use pica::splat::cpu::{self, CameraParams, Scene};
+use pica::splat::cpu::{self, CameraParams, CpuSimd, Scene};
 use pica::splat::{Gaussians, RasterMode, RenderOptions, render};
 
 // ---------------------------------------------------------------- helpers
@@ -185,7 +185,11 @@ fn check_fd(seed: u64, mode: RasterMode, depth: bool, off_screen: bool) {
             data.opacities[k] = 0.9;
         }
     }
-    let opts = RenderOptions { mode, depth };
+    let opts = RenderOptions {
+        mode,
+        depth,
+        ..Default::default()
+    };
     let fwd = cpu::forward(&data.scene(), &cam, opts);
     let v = weights(seed + 7, fwd.rendered.len());
     let grads = cpu::backward(&data.scene(), &cam, opts, fwd.view(), &v);
@@ -332,10 +336,12 @@ fn autodiff_op_matches_f64_backward() {
         RenderOptions {
             mode: RasterMode::Classic,
             depth: true,
+            ..Default::default()
         },
         RenderOptions {
             mode: RasterMode::Antialiased,
             depth: false,
+            ..Default::default()
         },
     ] {
         let cam = CameraParams::<f64>::from_camera(&camera);
@@ -463,6 +469,7 @@ fn load_fixture(name: &str) -> Fixture {
                 RasterMode::Classic
             },
             depth,
+            ..Default::default()
         },
         render,
         alpha,
@@ -473,12 +480,24 @@ fn load_fixture(name: &str) -> Fixture {
     }
 }
 
+/// Checks the op against fixture `name`, with the CPU rasterizer's SIMD lane groups (where this
+/// CPU has them) and with the scalar path.
 fn check_fixture(name: &str) {
     let fx = load_fixture(name);
-    let got = op_grads(&fx.data, &fx.camera, fx.opts, &fx.v_render, &fx.v_alpha);
+    for simd in [CpuSimd::Auto, CpuSimd::Off] {
+        check_fixture_with(
+            &format!("{name} ({simd:?})"),
+            &fx,
+            RenderOptions { simd, ..fx.opts },
+        );
+    }
+}
+
+fn check_fixture_with(name: &str, fx: &Fixture, opts: RenderOptions) {
+    let got = op_grads(&fx.data, &fx.camera, opts, &fx.v_render, &fx.v_alpha);
     let (h, w) = (fx.camera.height as usize, fx.camera.width as usize);
     let c = fx.data.channels;
-    let ch = c + usize::from(fx.opts.depth);
+    let ch = c + usize::from(opts.depth);
     let features_ref: Vec<f64> = (0..h * w)
         .flat_map(|p| (0..c).map(move |k| p * ch + k))
         .map(|i| fx.render[i])
@@ -621,6 +640,7 @@ fn single_gaussian_matches_closed_form() {
     let opts = RenderOptions {
         mode: RasterMode::Classic,
         depth: true,
+        ..Default::default()
     };
     let (img, _) = run_f32(&data, &camera, opts);
     let sxx = (30.0 * s / d).powi(2) + 0.3;
@@ -697,6 +717,7 @@ fn expected_depth_and_depth_order() {
             RenderOptions {
                 mode: RasterMode::Classic,
                 depth: true,
+                ..Default::default()
             },
         )
         .unwrap();
@@ -800,10 +821,12 @@ fn appending_culled_gaussians_is_bit_identical() {
         RenderOptions {
             mode: RasterMode::Classic,
             depth: true,
+            ..Default::default()
         },
         RenderOptions {
             mode: RasterMode::Antialiased,
             depth: false,
+            ..Default::default()
         },
     ] {
         let (img_a, ga) = run_f32(&base, &camera, opts);
@@ -866,6 +889,7 @@ fn permuting_gaussians_is_bit_identical() {
     let opts = RenderOptions {
         mode: RasterMode::Classic,
         depth: true,
+        ..Default::default()
     };
     let (img_a, ga) = run_f32(&d, &camera, opts);
     let (img_b, gb) = run_f32(&p, &camera, opts);
@@ -888,6 +912,7 @@ fn deterministic_across_runs_and_thread_counts() {
     let opts = RenderOptions {
         mode: RasterMode::Antialiased,
         depth: true,
+        ..Default::default()
     };
     let run = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
@@ -910,6 +935,64 @@ fn deterministic_across_runs_and_thread_counts() {
             (&g1.mean2d_norm, &g.mean2d_norm),
         ] {
             assert_eq!(bits(a), bits(b), "{threads} threads: gradients");
+        }
+    }
+}
+
+/// The SIMD lane groups (8-wide AVX2 where this CPU has it) and the scalar path give the same
+/// image and gradients up to float rounding — they differ only in `exp` (≤ 3e-7 relative) and
+/// in the summation order of each record's per-pixel gradient terms. Odd image sizes put
+/// partial tiles and partial lane groups at the right and bottom edges; the dense scene makes
+/// pixels saturate (the T ≤ 1e-4 stop).
+#[test]
+fn simd_lane_groups_match_the_scalar_path() {
+    for (seed, n, w, h, spread, mode) in [
+        (61, 300, 61, 37, 1.0, RasterMode::Classic),
+        (62, 600, 45, 50, 0.6, RasterMode::Antialiased),
+    ] {
+        let camera = test_camera(w, h);
+        let mut d = SceneData::random(seed, n, 3, spread);
+        for o in &mut d.opacities {
+            *o = o.max(0.5);
+        }
+        let opts = |simd| RenderOptions {
+            mode,
+            depth: true,
+            simd,
+        };
+        let (img_s, gs) = run_f32(&d, &camera, opts(CpuSimd::Off));
+        let (img_v, gv) = run_f32(&d, &camera, opts(CpuSimd::Auto));
+        let alpha = &img_s[img_s.len() - (w * h) as usize..];
+        let dense = alpha.iter().filter(|&&a| a > 0.999).count();
+        eprintln!(
+            "seed {seed}: {dense} pixels with alpha > 0.999, max {}",
+            alpha.iter().fold(0f32, |m, &a| m.max(a))
+        );
+        assert!(
+            dense > 0,
+            "seed {seed}: no pixel deep enough for the T ≤ 1e-4 stop"
+        );
+        let err = img_s
+            .iter()
+            .zip(&img_v)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max);
+        assert!(err <= 1e-5, "seed {seed}: image differs by {err:e}");
+        let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+        for (what, a, b) in [
+            ("means", &gs.means, &gv.means),
+            ("quats", &gs.quats, &gv.quats),
+            ("scales", &gs.scales, &gv.scales),
+            ("opacities", &gs.opacities, &gv.opacities),
+            ("features", &gs.features, &gv.features),
+            ("background", &gs.background, &gv.background),
+        ] {
+            let (a, b) = (f64s(a), f64s(b));
+            let rel = max_rel_err(&a, &b, max_abs(&a).max(1e-12));
+            assert!(
+                rel <= 1e-4,
+                "seed {seed}: {what} gradients differ by {rel:e} of their scale"
+            );
         }
     }
 }

@@ -298,6 +298,7 @@ fn wgpu_matches_cpu_antialiased_depth_c4() {
     let opts = RenderOptions {
         mode: RasterMode::Antialiased,
         depth: true,
+        ..Default::default()
     };
     check_parity(&data, &test_camera(40, 33), opts);
 }

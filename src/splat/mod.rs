@@ -35,7 +35,7 @@ pub mod cube;
 pub mod op;
 pub mod sh;
 
-pub use cpu::{RasterMode, RenderOptions};
+pub use cpu::{CpuSimd, RasterMode, RenderOptions};
 pub use op::SplatBackend;
 
 use crate::capture::Camera;

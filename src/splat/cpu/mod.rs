@@ -4,6 +4,7 @@
 //! [`raster`] backward → per-Gaussian reduction → [`project`] backward.
 
 pub mod bins;
+pub mod lanes;
 pub mod project;
 pub mod raster;
 pub mod real;
@@ -11,6 +12,7 @@ pub mod real;
 use crate::capture::Camera;
 use crate::splat::constants::{isect, proj};
 pub use bins::{TileBins, TileGrid};
+pub use lanes::CpuSimd;
 pub use project::RecordGrad;
 pub use raster::OutputLayout;
 pub use real::Real;
@@ -130,6 +132,9 @@ pub struct RenderOptions {
     pub mode: RasterMode,
     /// Also composite camera depth as an extra channel (no background) → expected depth.
     pub depth: bool,
+    /// SIMD lane groups in the CPU rasterizer (ignored by the wgpu kernels).
+    #[serde(default)]
+    pub simd: CpuSimd,
 }
 
 impl RenderOptions {
@@ -203,6 +208,7 @@ pub fn forward<F: Real>(
         cam.width,
         cam.height,
         scene.background,
+        opts.simd,
     );
     Forward {
         projected,
@@ -249,6 +255,7 @@ pub fn backward<F: Real>(
         fwd.final_t,
         fwd.pixel_ends,
         v_rendered,
+        opts.simd,
     );
 
     // Reduce per-intersection records per Gaussian, in intersection order (deterministic).

@@ -20,6 +20,7 @@
 //! deterministic for any thread count.
 
 use super::bins::{TileBins, TileGrid};
+use super::lanes::{CpuSimd, Group, TileKernel, has_avx2};
 use super::real::Real;
 use crate::splat::constants::{
     ALPHA_THRESHOLD, MAX_ALPHA, REACH_MARGIN, TILE_SIZE, TRANSMITTANCE_THRESHOLD, isect, proj,
@@ -94,17 +95,18 @@ fn tile_pixels(t: usize, grid: TileGrid, width: u32, height: u32) -> (u32, u32, 
     )
 }
 
-/// `σ = ½(a·dx² + c·dy²) + b·dx·dy` of one record at offset `(dx, dy)`, given the row-invariant
+/// `σ = ½(a·dx² + c·dy²) + b·dx·dy` of one record at offsets `(dx, dy)`, given the row-invariant
 /// `c_dy2 = c·dy·dy` (hoisted out of the row; the rounding is that of the full expression).
 #[inline(always)]
-fn sigma_at<F: Real>(a: F, b: F, c_dy2: F, dx: F, dy: F) -> F {
-    F::c(0.5) * (a * dx * dx + c_dy2) + b * dx * dy
+fn sigma_at<G: Group>(half: G, a: G, b: G, c_dy2: G, dx: G, dy: G) -> G {
+    half * (a * dx * dx + c_dy2) + b * dx * dy
 }
 
 /// Per-tile pixel-centre coordinates and tile geometry, shared by forward and backward.
 struct TileFrame<F> {
-    /// Pixel centres `x + ½` (image coordinates) of the tile's columns and rows.
-    px: Vec<F>,
+    /// Pixel centres `x + ½` (image coordinates) of the tile's columns (all `TILE_SIZE` of them,
+    /// also past the image's right edge, so lane groups can read whole groups) and rows.
+    px: [F; TILE_SIZE as usize],
     py: Vec<F>,
     x0: u32,
     y0: u32,
@@ -116,7 +118,7 @@ impl<F: Real> TileFrame<F> {
     fn new(t: usize, grid: TileGrid, width: u32, height: u32) -> Self {
         let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
         Self {
-            px: (x0..x1).map(|x| F::c(x as f64 + 0.5)).collect(),
+            px: std::array::from_fn(|i| F::c(x0 as f64 + i as f64 + 0.5)),
             py: (y0..y1).map(|y| F::c(y as f64 + 0.5)).collect(),
             x0,
             y0,
@@ -264,6 +266,133 @@ pub struct RasterOut<F> {
     pub pixel_ends: Vec<u32>,
 }
 
+/// Pixels of one tile buffer (row stride `TILE_SIZE`, also for edge tiles).
+const TILE_PIXELS: usize = (TILE_SIZE * TILE_SIZE) as usize;
+
+/// First column of the lane group holding column `c0`, and the columns it steps by.
+#[inline(always)]
+fn group_start<G: Group>(c0: u32) -> usize {
+    c0 as usize / G::WIDTH * G::WIDTH
+}
+
+/// One tile's forward result in tile-local buffers.
+struct TileForward<F> {
+    /// Planar `[channels][TILE_PIXELS]`, without background.
+    colour: Vec<F>,
+    final_t: Vec<F>,
+    ends: Vec<u32>,
+}
+
+/// Forward pass of one tile over its records (depth order).
+///
+/// Record-major: each record updates the pixels of its ellipse `σ ≤ σmax`, a row's span at a
+/// time in aligned lane groups with per-lane masks, so every pixel still sees its Gaussians
+/// front to back with the per-pixel arithmetic of the module docs.
+struct ForwardTile<'a, F> {
+    geom: &'a [F],
+    vals: &'a [F],
+    ch: usize,
+    frame: &'a TileFrame<F>,
+}
+
+impl<F: Real> TileKernel<F> for ForwardTile<'_, F> {
+    type Output = TileForward<F>;
+
+    #[inline(always)]
+    fn run<G: Group<F = F>>(self) -> TileForward<F> {
+        let Self {
+            geom,
+            vals,
+            ch,
+            frame,
+        } = self;
+        let (zero, one) = (F::zero(), F::one());
+        let max_alpha = G::splat(F::c(MAX_ALPHA));
+        let alpha_min = G::splat(F::c(ALPHA_THRESHOLD));
+        let t_min = G::splat(F::c(TRANSMITTANCE_THRESHOLD));
+        let (g_zero, g_one, g_half) = (G::splat(zero), G::splat(one), G::splat(F::c(0.5)));
+        let mut colour = vec![zero; TILE_PIXELS * ch];
+        let mut final_t = vec![one; TILE_PIXELS];
+        let mut ends = vec![0u32; TILE_PIXELS];
+        // Nonzero for pixels inside the image and not yet finished.
+        let mut live = vec![0u32; TILE_PIXELS];
+        for y in 0..frame.th {
+            for x in 0..frame.tw {
+                live[(y * TILE_SIZE + x) as usize] = 1;
+            }
+        }
+        let mut active = frame.tw * frame.th;
+        let count = geom.len() / isect::GEOM_LANES;
+        for k in 0..count {
+            if active == 0 {
+                break;
+            }
+            let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
+            let v_k = &vals[k * ch..(k + 1) * ch];
+            let opac = G::splat(g[isect::OPACITY]);
+            let (mx, my) = (G::splat(g[isect::MEAN_X]), g[isect::MEAN_Y]);
+            let (ca, cb, cc) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
+            let smax = G::splat(g[isect::SIGMA_MAX]);
+            let (r0, r1) = frame.rows(g);
+            let ellipse = Ellipse::new(g, frame);
+            let k_end = G::splat_u(k as u32 + 1);
+            for y in r0..r1 {
+                let dy = my - frame.py[y as usize];
+                let (c0, c1) = frame.columns(&ellipse, dy);
+                if c0 >= c1 {
+                    continue;
+                }
+                // Row-invariant parts of σ (see `sigma_at`).
+                let (a, b, cdd) = (G::splat(ca), G::splat(cb), G::splat(cc * dy * dy));
+                let dy_g = G::splat(dy);
+                let row = (y * TILE_SIZE) as usize;
+                let mut s = group_start::<G>(c0);
+                while s < c1 as usize {
+                    let base = row + s;
+                    let lv = G::load_u(&live[base..]);
+                    let span = G::and(G::span(s, c0, c1), G::nonzero_u(lv));
+                    if G::none(span) {
+                        s += G::WIDTH;
+                        continue;
+                    }
+                    let dx = mx - G::load(&frame.px[s..]);
+                    let sigma = sigma_at(g_half, a, b, cdd, dx, dy_g);
+                    let alpha = (opac * (-sigma).exp()).min(max_alpha);
+                    // σ > σmax: α < ALPHA_THRESHOLD for sure (`isect::SIGMA_MAX`).
+                    let inside = G::and_not(
+                        G::and_not(G::and_not(span, sigma.gt(smax)), sigma.lt(g_zero)),
+                        alpha.lt(alpha_min),
+                    );
+                    let t_cur = G::load(&final_t[base..]);
+                    let next_t = t_cur * (g_one - alpha);
+                    let fin = G::and(inside, next_t.le(t_min));
+                    let add = G::and_not(inside, fin);
+                    let vis = alpha * t_cur;
+                    // T ← T(1 − α) where the record adds (`next_t`, same rounding).
+                    t_cur
+                        .mul_where(add, g_one - alpha)
+                        .store(&mut final_t[base..]);
+                    let e = G::load_u(&ends[base..]);
+                    G::store_u(G::raise_u_where(e, add, k_end), &mut ends[base..]);
+                    G::store_u(G::clear_u_where(lv, fin), &mut live[base..]);
+                    active -= G::count(fin);
+                    for (j, &v) in v_k.iter().enumerate() {
+                        let at = j * TILE_PIXELS + base;
+                        let c = G::load(&colour[at..]);
+                        c.add_where(add, G::splat(v) * vis).store(&mut colour[at..]);
+                    }
+                    s += G::WIDTH;
+                }
+            }
+        }
+        TileForward {
+            colour,
+            final_t,
+            ends,
+        }
+    }
+}
+
 /// Forward rasterization of all tiles.
 pub fn rasterize_forward<F: Real>(
     packed: &Packed<F>,
@@ -272,100 +401,25 @@ pub fn rasterize_forward<F: Real>(
     width: u32,
     height: u32,
     background: &[F],
+    simd: CpuSimd,
 ) -> RasterOut<F> {
     let ch = packed.channels;
     let (w, h) = (width as usize, height as usize);
-    let max_alpha = F::c(MAX_ALPHA);
-    let alpha_min = F::c(ALPHA_THRESHOLD);
-    let t_min = F::c(TRANSMITTANCE_THRESHOLD);
-    let tp = (TILE_SIZE * TILE_SIZE) as usize;
+    let wide = simd == CpuSimd::Auto && has_avx2();
 
-    // Each tile renders into its own small buffer; the buffers are then placed in the image.
-    let tiles: Vec<(Vec<F>, Vec<F>, Vec<u32>)> = (0..grid.count())
+    // Each tile renders into its own small buffers; they are then placed in the image.
+    let tiles: Vec<TileForward<F>> = (0..grid.count())
         .into_par_iter()
         .map(|t| {
             let range = bins.range(t);
-            let geom = &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES];
-            let vals = &packed.values[range.start * ch..range.end * ch];
-            let count = range.len();
-            let mut colour = vec![F::zero(); tp * ch];
-            let mut final_t = vec![F::one(); tp];
-            let mut ends = vec![0u32; tp];
-            // Pixels that are inside the image but not yet finished.
             let frame = TileFrame::<F>::new(t, grid, width, height);
-            let mut done = vec![true; tp];
-            for y in 0..frame.th {
-                for x in 0..frame.tw {
-                    done[(y * TILE_SIZE + x) as usize] = false;
-                }
-            }
-            let mut active = (frame.tw * frame.th) as usize;
-            // Record-major: each record (in depth order) updates the pixels of its ellipse, so
-            // every pixel still sees its Gaussians front to back.
-            for k in 0..count {
-                if active == 0 {
-                    break;
-                }
-                let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
-                let v_k = &vals[k * ch..(k + 1) * ch];
-                let opac = g[isect::OPACITY];
-                let (mx, my) = (g[isect::MEAN_X], g[isect::MEAN_Y]);
-                let (ca, cb, cc) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
-                let smax = g[isect::SIGMA_MAX];
-                let (r0, r1) = frame.rows(g);
-                let ellipse = Ellipse::new(g, &frame);
-                let k_end = k as u32 + 1;
-                for y in r0..r1 {
-                    let dy = my - frame.py[y as usize];
-                    let (c0, c1) = frame.columns(&ellipse, dy);
-                    if c0 >= c1 {
-                        continue;
-                    }
-                    // Row-invariant part of σ (see `sigma_at`).
-                    let cdd = cc * dy * dy;
-                    let row = (y * TILE_SIZE) as usize;
-                    let (c0, c1) = (c0 as usize, c1 as usize);
-                    let done_row = &mut done[row + c0..row + c1];
-                    let t_row = &mut final_t[row + c0..row + c1];
-                    let ends_row = &mut ends[row + c0..row + c1];
-                    let px_row = &frame.px[c0..c1];
-                    let colour_row = &mut colour[(row + c0) * ch..(row + c1) * ch];
-                    for (i, (((d, tr), e), &px)) in done_row
-                        .iter_mut()
-                        .zip(t_row.iter_mut())
-                        .zip(ends_row.iter_mut())
-                        .zip(px_row)
-                        .enumerate()
-                    {
-                        if *d {
-                            continue;
-                        }
-                        let dx = mx - px;
-                        let sigma = sigma_at(ca, cb, cdd, dx, dy);
-                        if sigma > smax {
-                            continue; // α < ALPHA_THRESHOLD for sure (`isect::SIGMA_MAX`)
-                        }
-                        let alpha = (opac * (-sigma).exp()).min(max_alpha);
-                        if sigma < F::zero() || alpha < alpha_min {
-                            continue;
-                        }
-                        let t_cur = *tr;
-                        let next_t = t_cur * (F::one() - alpha);
-                        if next_t <= t_min {
-                            *d = true;
-                            active -= 1;
-                            continue;
-                        }
-                        let vis = alpha * t_cur;
-                        for (a, v) in colour_row[i * ch..(i + 1) * ch].iter_mut().zip(v_k) {
-                            *a += *v * vis;
-                        }
-                        *tr = next_t;
-                        *e = k_end;
-                    }
-                }
-            }
-            (colour, final_t, ends)
+            let kernel = ForwardTile {
+                geom: &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES],
+                vals: &packed.values[range.start * ch..range.end * ch],
+                ch,
+                frame: &frame,
+            };
+            F::dispatch(kernel, wide)
         })
         .collect();
 
@@ -373,20 +427,21 @@ pub fn rasterize_forward<F: Real>(
     let mut rendered = vec![F::zero(); layout.len()];
     let mut final_t = vec![F::one(); w * h];
     let mut pixel_ends = vec![0u32; w * h];
-    for (t, (colour, tile_t, ends)) in tiles.iter().enumerate() {
+    for (t, tile) in tiles.iter().enumerate() {
         let (x0, y0, x1, y1) = tile_pixels(t, grid, width, height);
         for y in y0..y1 {
             for x in x0..x1 {
                 let local = ((y - y0) * TILE_SIZE + (x - x0)) as usize;
                 let pix = y as usize * w + x as usize;
-                let tr = tile_t[local];
+                let tr = tile.final_t[local];
                 for c in 0..ch {
                     let bg = background.get(c).copied().unwrap_or(F::zero());
-                    rendered[layout.channel(pix, c)] = colour[local * ch + c] + tr * bg;
+                    rendered[layout.channel(pix, c)] =
+                        tile.colour[c * TILE_PIXELS + local] + tr * bg;
                 }
                 rendered[layout.alpha(pix)] = F::one() - tr;
                 final_t[pix] = tr;
-                pixel_ends[pix] = ends[local];
+                pixel_ends[pix] = tile.ends[local];
             }
         }
     }
@@ -400,6 +455,144 @@ pub fn rasterize_forward<F: Real>(
 /// Number of lanes of a per-intersection gradient record: geometry lanes, then channels.
 pub fn grad_lanes(channels: usize) -> usize {
     isect::GRAD_LANES + channels
+}
+
+/// Tile-local inputs of one tile's backward pass, copied from the image-sized buffers.
+struct TileBackwardInput<F> {
+    /// Transmittance after the last contributing Gaussian.
+    t_final: Vec<F>,
+    ends: Vec<u32>,
+    /// Planar `[channels + 1][TILE_PIXELS]`: `∂L/∂` composited channels, then `∂L/∂alpha`.
+    v_out: Vec<F>,
+    /// `Σ_c background_c · ∂L/∂feature_c`.
+    bg_dot: Vec<F>,
+    /// Largest `ends` (records at or past it touch no pixel of the tile).
+    last: usize,
+}
+
+/// Backward pass of one tile: walks the records back to front, recovering each pixel's `T`
+/// before a Gaussian as `T/(1 − α)` (as gsplat), and writes each record's gradient into `out`
+/// (`[records, grad_lanes]`). Pixels go in aligned lane groups as in [`ForwardTile`]; a record's
+/// gradient is summed per lane over its rows, then over the lanes in order, so the result
+/// depends on nothing but the inputs.
+struct BackwardTile<'a, F> {
+    geom: &'a [F],
+    vals: &'a [F],
+    ch: usize,
+    frame: &'a TileFrame<F>,
+    input: &'a TileBackwardInput<F>,
+    out: &'a mut [F],
+}
+
+impl<F: Real> TileKernel<F> for BackwardTile<'_, F> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run<G: Group<F = F>>(self) {
+        let Self {
+            geom,
+            vals,
+            ch,
+            frame,
+            input,
+            out,
+        } = self;
+        let zero = F::zero();
+        let max_alpha = G::splat(F::c(MAX_ALPHA));
+        let alpha_min = G::splat(F::c(ALPHA_THRESHOLD));
+        let (g_zero, g_one, half) = (G::splat(zero), G::splat(F::one()), G::splat(F::c(0.5)));
+        let lanes = grad_lanes(ch);
+        // State of the back-to-front walk: transmittance before the current Gaussian, and
+        // Σ_{j behind} v_j·α_j·T_j per channel (planar).
+        let mut t_cur = input.t_final.clone();
+        let mut buffer = vec![zero; TILE_PIXELS * ch];
+        // Per-lane sums of the current record's gradients: geometry lanes, then channel values.
+        let mut acc_values = vec![g_zero; ch];
+        for k in (0..input.last).rev() {
+            let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
+            let v_k = &vals[k * ch..(k + 1) * ch];
+            let opac = G::splat(g[isect::OPACITY]);
+            let (ca, cb, cc) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
+            let (a, b, c) = (G::splat(ca), G::splat(cb), G::splat(cc));
+            let (mx, my) = (G::splat(g[isect::MEAN_X]), g[isect::MEAN_Y]);
+            let (r0, r1) = frame.rows(g);
+            let ellipse = Ellipse::new(g, frame);
+            let k_u = G::splat_u(k as u32);
+            let smax = G::splat(g[isect::SIGMA_MAX]);
+            let mut acc = [g_zero; isect::GRAD_LANES];
+            acc_values.fill(g_zero);
+            for y in r0..r1 {
+                let dy = my - frame.py[y as usize];
+                let (c0, c1) = frame.columns(&ellipse, dy);
+                if c0 >= c1 {
+                    continue;
+                }
+                let cdd = G::splat(cc * dy * dy);
+                let dy = G::splat(dy);
+                let row = (y * TILE_SIZE) as usize;
+                let mut s = group_start::<G>(c0);
+                while s < c1 as usize {
+                    let base = row + s;
+                    // Lanes in the row's span whose pixel this record reached in the forward.
+                    let reached = G::and(
+                        G::span(s, c0, c1),
+                        G::lt_u(k_u, G::load_u(&input.ends[base..])),
+                    );
+                    if G::none(reached) {
+                        s += G::WIDTH;
+                        continue;
+                    }
+                    let dx = mx - G::load(&frame.px[s..]);
+                    let sigma = sigma_at(half, a, b, cdd, dx, dy);
+                    let vis = (-sigma).exp();
+                    let ov = opac * vis;
+                    let alpha = ov.min(max_alpha);
+                    // σ > σmax: α < ALPHA_THRESHOLD for sure (`isect::SIGMA_MAX`).
+                    let valid = G::and_not(
+                        G::and_not(G::and_not(reached, sigma.gt(smax)), sigma.lt(g_zero)),
+                        alpha.lt(alpha_min),
+                    );
+                    let ra = g_one / (g_one - alpha);
+                    let t_prev = G::load(&t_cur[base..]);
+                    let t_k = t_prev * ra;
+                    t_prev.mul_where(valid, ra).store(&mut t_cur[base..]);
+                    let fac = alpha * t_k;
+                    let mut v_alpha = g_zero;
+                    for (j, (&vk, o)) in v_k.iter().zip(acc_values.iter_mut()).enumerate() {
+                        let at = j * TILE_PIXELS + base;
+                        let vp = G::load(&input.v_out[at..]);
+                        let bj = G::load(&buffer[at..]);
+                        let vk = G::splat(vk);
+                        *o = o.add_where(valid, fac * vp);
+                        v_alpha = v_alpha + (vk * t_k - bj * ra) * vp;
+                        bj.add_where(valid, vk * fac).store(&mut buffer[at..]);
+                    }
+                    let tf = G::load(&input.t_final[base..]);
+                    let v_a = G::load(&input.v_out[ch * TILE_PIXELS + base..]);
+                    let v_alpha = v_alpha + tf * ra * v_a;
+                    let v_alpha = v_alpha - tf * ra * G::load(&input.bg_dot[base..]);
+                    let geo = G::and(valid, ov.le(max_alpha));
+                    let v_sigma = -ov * v_alpha;
+                    let terms = [
+                        (isect::CONIC_A, half * v_sigma * dx * dx),
+                        (isect::CONIC_B, v_sigma * dx * dy),
+                        (isect::CONIC_C, half * v_sigma * dy * dy),
+                        (isect::MEAN_X, v_sigma * (a * dx + b * dy)),
+                        (isect::MEAN_Y, v_sigma * (b * dx + c * dy)),
+                        (isect::OPACITY, vis * v_alpha),
+                    ];
+                    for (lane, term) in terms {
+                        acc[lane] = acc[lane].add_where(geo, term);
+                    }
+                    s += G::WIDTH;
+                }
+            }
+            let rec = &mut out[k * lanes..(k + 1) * lanes];
+            for (o, lane) in rec.iter_mut().zip(acc.iter().chain(&acc_values)) {
+                *o = lane.sum();
+            }
+        }
+    }
 }
 
 /// Backward rasterization; `v_rendered` is `∂L/∂rendered` in [`OutputLayout`]. Returns per-intersection gradient records
@@ -416,19 +609,16 @@ pub fn rasterize_backward<F: Real>(
     final_t: &[F],
     pixel_ends: &[u32],
     v_rendered: &[F],
+    simd: CpuSimd,
 ) -> (Vec<F>, Vec<F>) {
     let ch = packed.channels;
-    let stride = ch + 1;
     let lanes = grad_lanes(ch);
     let n_bg = background.len();
     let w = width as usize;
     let layout = OutputLayout::new(w * height as usize, n_bg, ch);
-    let max_alpha = F::c(MAX_ALPHA);
-    let alpha_min = F::c(ALPHA_THRESHOLD);
-    let half = F::c(0.5);
-    let tp = (TILE_SIZE * TILE_SIZE) as usize;
     let m = bins.num_intersections();
     let mut grads = vec![F::zero(); m * lanes];
+    let wide = simd == CpuSimd::Auto && has_avx2();
 
     // Split the gradient buffer into the tiles' disjoint ranges.
     let mut slices: Vec<(usize, &mut [F])> = Vec::with_capacity(grid.count());
@@ -448,108 +638,42 @@ pub fn rasterize_backward<F: Real>(
             if range.is_empty() && n_bg == 0 {
                 return v_bg;
             }
-            let geom = &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES];
-            let vals = &packed.values[range.start * ch..range.end * ch];
             let frame = TileFrame::<F>::new(t, grid, width, height);
-            // Tile-local copies of the per-pixel inputs, and the state of the back-to-front
-            // walk: transmittance before the current Gaussian, Σ_{j behind} v_j·α_j·T_j.
-            let mut t_final = vec![F::zero(); tp];
-            let mut ends = vec![0u32; tp];
-            let mut v_loc = vec![F::zero(); tp * stride];
-            let mut bg_dot = vec![F::zero(); tp];
-            let mut last = 0usize;
+            let mut input = TileBackwardInput {
+                t_final: vec![F::zero(); TILE_PIXELS],
+                ends: vec![0u32; TILE_PIXELS],
+                v_out: vec![F::zero(); TILE_PIXELS * (ch + 1)],
+                bg_dot: vec![F::zero(); TILE_PIXELS],
+                last: 0,
+            };
             for y in 0..frame.th {
                 for x in 0..frame.tw {
                     let local = (y * TILE_SIZE + x) as usize;
                     let pix = (frame.y0 + y) as usize * w + (frame.x0 + x) as usize;
                     let tf = final_t[pix];
-                    t_final[local] = tf;
-                    ends[local] = pixel_ends[pix];
-                    last = last.max(pixel_ends[pix] as usize);
-                    let v_pix = &mut v_loc[local * stride..(local + 1) * stride];
-                    for (j, v) in v_pix[..ch].iter_mut().enumerate() {
-                        *v = v_rendered[layout.channel(pix, j)];
+                    input.t_final[local] = tf;
+                    input.ends[local] = pixel_ends[pix];
+                    input.last = input.last.max(pixel_ends[pix] as usize);
+                    for j in 0..ch {
+                        input.v_out[j * TILE_PIXELS + local] = v_rendered[layout.channel(pix, j)];
                     }
-                    v_pix[ch] = v_rendered[layout.alpha(pix)];
+                    input.v_out[ch * TILE_PIXELS + local] = v_rendered[layout.alpha(pix)];
                     for c in 0..n_bg {
-                        v_bg[c] += tf * v_pix[c];
-                        bg_dot[local] += background[c] * v_pix[c];
+                        let v = input.v_out[c * TILE_PIXELS + local];
+                        v_bg[c] += tf * v;
+                        input.bg_dot[local] += background[c] * v;
                     }
                 }
             }
-            let mut t_cur = t_final.clone();
-            let mut buffer = vec![F::zero(); tp * ch];
-            for k in (0..last).rev() {
-                let g = &geom[k * isect::GEOM_LANES..(k + 1) * isect::GEOM_LANES];
-                let v_k = &vals[k * ch..(k + 1) * ch];
-                let opac = g[isect::OPACITY];
-                let (a, b, c) = (g[isect::CONIC_A], g[isect::CONIC_B], g[isect::CONIC_C]);
-                let out = &mut tile_grads[k * lanes..(k + 1) * lanes];
-                let (mx, my) = (g[isect::MEAN_X], g[isect::MEAN_Y]);
-                let (r0, r1) = frame.rows(g);
-                let ellipse = Ellipse::new(g, &frame);
-                let k32 = k as u32;
-                let smax = g[isect::SIGMA_MAX];
-                // The record's geometry gradients, summed in registers in the same pixel order
-                // as before, written once.
-                let mut acc = [F::zero(); isect::GRAD_LANES];
-                let (v_values, _) = out[isect::GRAD_LANES..].split_at_mut(ch);
-                for y in r0..r1 {
-                    let dy = my - frame.py[y as usize];
-                    let (c0, c1) = frame.columns(&ellipse, dy);
-                    if c0 >= c1 {
-                        continue;
-                    }
-                    let cdd = c * dy * dy;
-                    let row = (y * TILE_SIZE) as usize;
-                    for x in c0 as usize..c1 as usize {
-                        let local = row + x;
-                        if k32 >= ends[local] {
-                            continue;
-                        }
-                        let dx = mx - frame.px[x];
-                        let sigma = sigma_at(a, b, cdd, dx, dy);
-                        if sigma > smax {
-                            continue; // α < ALPHA_THRESHOLD for sure (`isect::SIGMA_MAX`)
-                        }
-                        let vis = (-sigma).exp();
-                        let alpha = (opac * vis).min(max_alpha);
-                        if sigma < F::zero() || alpha < alpha_min {
-                            continue;
-                        }
-                        let v_pix = &v_loc[local * stride..(local + 1) * stride];
-                        let tf = t_final[local];
-                        let ra = F::one() / (F::one() - alpha);
-                        let t_k = t_cur[local] * ra;
-                        t_cur[local] = t_k;
-                        let fac = alpha * t_k;
-                        let buf = &mut buffer[local * ch..(local + 1) * ch];
-                        let mut v_alpha = F::zero();
-                        for (((o, &vp), &vk), bj) in v_values
-                            .iter_mut()
-                            .zip(&v_pix[..ch])
-                            .zip(v_k)
-                            .zip(buf.iter_mut())
-                        {
-                            *o += fac * vp;
-                            v_alpha += (vk * t_k - *bj * ra) * vp;
-                            *bj += vk * fac;
-                        }
-                        v_alpha += tf * ra * v_pix[ch];
-                        v_alpha -= tf * ra * bg_dot[local];
-                        if opac * vis <= max_alpha {
-                            let v_sigma = -opac * vis * v_alpha;
-                            acc[isect::CONIC_A] += half * v_sigma * dx * dx;
-                            acc[isect::CONIC_B] += v_sigma * dx * dy;
-                            acc[isect::CONIC_C] += half * v_sigma * dy * dy;
-                            acc[isect::MEAN_X] += v_sigma * (a * dx + b * dy);
-                            acc[isect::MEAN_Y] += v_sigma * (b * dx + c * dy);
-                            acc[isect::OPACITY] += vis * v_alpha;
-                        }
-                    }
-                }
-                out[..isect::GRAD_LANES].copy_from_slice(&acc);
-            }
+            let kernel = BackwardTile {
+                geom: &packed.geom[range.start * isect::GEOM_LANES..range.end * isect::GEOM_LANES],
+                vals: &packed.values[range.start * ch..range.end * ch],
+                ch,
+                frame: &frame,
+                input: &input,
+                out: tile_grads,
+            };
+            F::dispatch(kernel, wide);
             v_bg
         })
         .collect();

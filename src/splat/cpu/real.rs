@@ -1,6 +1,7 @@
 //! The scalar type of the CPU rasterizer (f32 in the op, f64 for finite-difference tests) and
 //! the tiny fixed-size matrix helpers the projection needs.
 
+use super::lanes::{self, TileKernel};
 use num_traits::Float;
 use std::fmt::Debug;
 use std::ops::{AddAssign, MulAssign, SubAssign};
@@ -14,9 +15,33 @@ pub trait Real:
     fn c(v: f64) -> Self {
         Self::from(v).unwrap_or_else(Self::nan)
     }
+
+    /// Runs a tile kernel with the widest lane group this type has on this CPU: [`F32x8`] for
+    /// `f32` where `wide` (the caller checked [`lanes::has_avx2`]), else the scalar itself.
+    ///
+    /// [`F32x8`]: lanes::F32x8
+    fn dispatch<K: TileKernel<Self>>(kernel: K, wide: bool) -> K::Output;
 }
-impl Real for f32 {}
-impl Real for f64 {}
+
+impl Real for f32 {
+    #[inline]
+    fn dispatch<K: TileKernel<f32>>(kernel: K, wide: bool) -> K::Output {
+        #[cfg(target_arch = "x86_64")]
+        if wide && lanes::has_avx2() {
+            // SAFETY: the CPU supports AVX2 (checked on this line).
+            return unsafe { lanes::run_avx2(kernel) };
+        }
+        let _ = wide;
+        kernel.run::<f32>()
+    }
+}
+
+impl Real for f64 {
+    #[inline]
+    fn dispatch<K: TileKernel<f64>>(kernel: K, _wide: bool) -> K::Output {
+        kernel.run::<f64>()
+    }
+}
 
 pub type M3<F> = [[F; 3]; 3];
 pub type V3<F> = [F; 3];
