@@ -63,7 +63,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use glam::Vec3;
 use pica::capture::Camera;
 use pica::splat::cpu::{
-    self, CameraParams, CpuSimd, RasterMode, Scene, TileGrid, bins, project, raster,
+    self, CameraParams, CpuSimd, RasterMode, Scene, Shape, TileGrid, bins, project, raster,
 };
 use pica::splat::{Gaussians, RenderOptions, render};
 use std::time::{Duration, Instant};
@@ -184,8 +184,10 @@ fn main() {
             let params = CameraParams::<f32>::from_camera(&cam);
             let s = Scene {
                 means: &d.means,
-                quats: &d.quats,
-                scales: &d.scales,
+                shape: Shape::QuatScale {
+                    quats: &d.quats,
+                    scales: &d.scales,
+                },
                 opacities: &d.opacities,
                 features: &d.features,
                 channels: 3,
@@ -252,8 +254,10 @@ fn stages(reps: usize) {
     let d = scene(n);
     let s = Scene {
         means: &d.means,
-        quats: &d.quats,
-        scales: &d.scales,
+        shape: Shape::QuatScale {
+            quats: &d.quats,
+            scales: &d.scales,
+        },
         opacities: &d.opacities,
         features: &d.features,
         channels: 3,

@@ -3,11 +3,15 @@
 //! reference fixtures (`scripts/make_splat_fixtures.py`), closed forms and invariants.
 #![allow(deprecated)] // Device::ndarray
 
+mod common;
+
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::{Mat3, Vec3};
 use pica::capture::Camera;
-use pica::splat::cpu::{self, CameraParams, CpuSimd, Scene};
-use pica::splat::{Gaussians, RasterMode, RenderOptions, render};
+use pica::splat::cpu::{self, CameraParams, CpuSimd, Scene, Shape};
+use pica::splat::{
+    CovarianceGaussians, Gaussians, RasterMode, RenderOptions, render, render_covariances,
+};
 
 // ---------------------------------------------------------------- helpers
 
@@ -77,8 +81,10 @@ impl SceneData {
     fn scene(&self) -> Scene<'_, f64> {
         Scene {
             means: &self.means,
-            quats: &self.quats,
-            scales: &self.scales,
+            shape: Shape::QuatScale {
+                quats: &self.quats,
+                scales: &self.scales,
+            },
             opacities: &self.opacities,
             features: &self.features,
             channels: self.channels,
@@ -587,8 +593,10 @@ fn run_f32(d: &SceneData, camera: &Camera, opts: RenderOptions) -> (Vec<f32>, cp
     );
     let scene = Scene {
         means: &m,
-        quats: &q,
-        scales: &s,
+        shape: Shape::QuatScale {
+            quats: &q,
+            scales: &s,
+        },
         opacities: &o,
         features: &f,
         channels: d.channels,
@@ -995,6 +1003,211 @@ fn simd_lane_groups_match_the_scalar_path() {
             );
         }
     }
+}
+
+// ---------------------------------------------------------------- covariance and rotation inputs
+
+/// `Σ = R(q̂)·diag(s)²·R(q̂)ᵀ` per Gaussian as the `[N, 6]` upper triangle, computed here
+/// independently of the library, and the rotation matrices `[N, 3, 3]`.
+fn covariances_of(d: &SceneData) -> (Vec<f64>, Vec<f64>) {
+    let (mut covars, mut rotations) = (vec![], vec![]);
+    for i in 0..d.len() {
+        let q = std::array::from_fn(|k| d.quats[4 * i + k]);
+        let s = std::array::from_fn(|k| d.scales[3 * i + k]);
+        let (r, upper) = common::quat_scale_covariance(q, s);
+        covars.extend(upper);
+        rotations.extend(r.iter().flatten());
+    }
+    (covars, rotations)
+}
+
+fn covariance_scene<'a>(d: &'a SceneData, covars: &'a [f64]) -> Scene<'a, f64> {
+    Scene {
+        shape: Shape::Covariance { covars },
+        ..d.scene()
+    }
+}
+
+/// Covariance input renders what the same Gaussians give as quaternions and scales, and its
+/// gradient (with respect to the six upper-triangle numbers) matches central differences.
+#[test]
+fn covariance_input_matches_quaternions_and_finite_differences() {
+    for (seed, mode) in [(71, RasterMode::Classic), (72, RasterMode::Antialiased)] {
+        let d = SceneData::random(seed, 9, 2, 1.0);
+        let (covars, _) = covariances_of(&d);
+        let camera = test_camera(40, 34);
+        let cam = CameraParams::<f64>::from_camera(&camera);
+        let opts = RenderOptions {
+            mode,
+            depth: true,
+            ..Default::default()
+        };
+        let quat = cpu::forward(&d.scene(), &cam, opts);
+        let scene = covariance_scene(&d, &covars);
+        let cov = cpu::forward(&scene, &cam, opts);
+        let err = max_rel_err(&quat.rendered, &cov.rendered, 1.0);
+        assert!(err < 1e-12, "seed {seed}: images differ by {err:e}");
+        let v = weights(seed + 3, cov.rendered.len());
+        let grads = cpu::backward(&scene, &cam, opts, cov.view(), &v);
+        assert!(grads.quats.is_empty() && grads.scales.is_empty());
+        let quat_grads = cpu::backward(&d.scene(), &cam, opts, quat.view(), &v);
+        let err = max_rel_err(&grads.means, &quat_grads.means, max_abs(&quat_grads.means));
+        assert!(err < 1e-9, "seed {seed}: mean gradients differ by {err:e}");
+        let h = 1e-6;
+        let numeric: Vec<f64> = (0..covars.len())
+            .map(|i| {
+                let (mut plus, mut minus) = (covars.clone(), covars.clone());
+                plus[i] += h;
+                minus[i] -= h;
+                (loss(&covariance_scene(&d, &plus), &cam, opts, &v)
+                    - loss(&covariance_scene(&d, &minus), &cam, opts, &v))
+                    / (2.0 * h)
+            })
+            .collect();
+        let scale = max_abs(&numeric).max(1e-3);
+        let err = max_rel_err(&grads.covars, &numeric, scale);
+        assert!(max_abs(&grads.covars) > 0.0, "covariance gradient is zero");
+        assert!(
+            err < 1e-5,
+            "seed {seed}: covars gradient off by {err:.3e} of {scale:.3e}"
+        );
+    }
+}
+
+/// A covariance that is not positive definite (or not finite) culls its Gaussian: nothing
+/// drawn, zero gradients, no NaN anywhere.
+#[test]
+fn invalid_covariances_are_culled() {
+    let d = SceneData::random(73, 4, 3, 0.3);
+    let (mut covars, _) = covariances_of(&d);
+    covars[0] = -covars[0]; // xx < 0
+    covars[6 + 1] = 10.0; // |xy| > √(xx·yy): 2×2 minor < 0
+    covars[12 + 5] = f64::NAN;
+    let camera = test_camera(32, 32);
+    let cam = CameraParams::<f64>::from_camera(&camera);
+    let opts = RenderOptions::default();
+    let scene = covariance_scene(&d, &covars);
+    let fwd = cpu::forward(&scene, &cam, opts);
+    let v = weights(5, fwd.rendered.len());
+    let g = cpu::backward(&scene, &cam, opts, fwd.view(), &v);
+    assert!(fwd.rendered.iter().all(|x| x.is_finite()));
+    for i in 0..3 {
+        assert_eq!(
+            fwd.projected[i * 10 + 7],
+            0.0,
+            "Gaussian {i} should be culled"
+        );
+        assert!(g.covars[6 * i..6 * i + 6].iter().all(|&x| x == 0.0));
+        assert_eq!(g.opacities[i], 0.0);
+    }
+    assert!(
+        fwd.projected[3 * 10 + 7] > 0.0,
+        "the valid Gaussian is drawn"
+    );
+}
+
+/// Through the Burn op: `render_covariances` of `CovarianceGaussians::from_rotations(R, s)` is
+/// `render` of the quaternions giving `R`, and autodiff reaches `rotations` and `scales`: the
+/// scale gradients agree with the quaternion path's, and the rotation gradient contracted with
+/// `∂R/∂q` gives its quaternion gradient.
+#[test]
+fn rotation_matrix_input_matches_quaternions_through_the_op() {
+    let device = autodiff_device();
+    let d = SceneData::random(74, 40, 3, 1.0);
+    let camera = test_camera(48, 40);
+    let n = d.len();
+    let (_, rotations) = covariances_of(&d);
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    let opts = RenderOptions {
+        depth: true,
+        ..Default::default()
+    };
+    let loss_of = |out: &pica::splat::SplatOutput| {
+        let [h, w, c] = out.features.dims();
+        let v = Tensor::<3>::from_data(
+            TensorData::new(f32s(&weights(9, h * w * c)), [h, w, c]),
+            &device,
+        );
+        (out.features.clone() * v).sum() + out.alpha.clone().sum()
+    };
+    // Quaternion path.
+    let g = d.gaussians(&device);
+    let (quats, scales) = (
+        g.quats.clone().require_grad(),
+        g.scales.clone().require_grad(),
+    );
+    let gq = Gaussians {
+        quats: quats.clone(),
+        scales: scales.clone(),
+        ..g.clone()
+    };
+    let out_q = render(&gq, &camera, d.background(&device), opts).unwrap();
+    let grads_q = loss_of(&out_q).backward();
+    // Rotation-matrix path.
+    let rot = Tensor::<3>::from_data(TensorData::new(f32s(&rotations), [n, 3, 3]), &device)
+        .require_grad();
+    let scales_r = g.scales.clone().require_grad();
+    let gc = CovarianceGaussians::from_rotations(
+        g.means.clone(),
+        rot.clone(),
+        scales_r.clone(),
+        g.opacities.clone(),
+        g.features.clone(),
+    )
+    .unwrap();
+    let out_r = render_covariances(&gc, &camera, d.background(&device), opts).unwrap();
+    let grads_r = loss_of(&out_r).backward();
+
+    let img_err = flat(out_q.features.clone())
+        .iter()
+        .zip(flat(out_r.features.clone()))
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(img_err < 1e-5, "images differ by {img_err:e}");
+    let to64 = |v: Vec<f32>| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+    let vs_q = to64(flat(scales.grad(&grads_q).unwrap()));
+    let vs_r = flat(
+        scales_r
+            .grad(&grads_r)
+            .expect("gradient reaches the scales"),
+    );
+    assert_close(
+        "scales (rotation path vs quaternion path)",
+        &vs_r,
+        &vs_q,
+        1e-3,
+    );
+    // ∂L/∂q from ∂L/∂R through R(q̂), q̂ = q/|q| (the formulas of `covariances_of`).
+    let v_rot = to64(flat3(
+        rot.grad(&grads_r).expect("gradient reaches the rotations"),
+    ));
+    let vq_q = to64(flat(quats.grad(&grads_q).unwrap()));
+    let mut vq_r = vec![0.0; 4 * n];
+    for i in 0..n {
+        let q = &d.quats[4 * i..4 * i + 4];
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let eps = 1e-6;
+        let rot_of = |qq: [f64; 4]| {
+            let mut dd = d.clone();
+            dd.quats[4 * i..4 * i + 4].copy_from_slice(&qq);
+            covariances_of(&dd).1[9 * i..9 * i + 9].to_vec()
+        };
+        for k in 0..4 {
+            let (mut qp, mut qm) = ([q[0], q[1], q[2], q[3]], [q[0], q[1], q[2], q[3]]);
+            qp[k] += eps * norm;
+            qm[k] -= eps * norm;
+            let (rp, rm) = (rot_of(qp), rot_of(qm));
+            vq_r[4 * i + k] = (0..9)
+                .map(|e| v_rot[9 * i + e] * (rp[e] - rm[e]) / (2.0 * eps * norm))
+                .sum::<f64>();
+        }
+    }
+    let vq_r32: Vec<f32> = vq_r.iter().map(|&x| x as f32).collect();
+    assert_close("quats (via ∂L/∂R) vs quaternion path", &vq_r32, &vq_q, 2e-3);
+}
+
+fn flat3(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().to_vec::<f32>().unwrap()
 }
 
 /// Wrong shapes are clear errors naming the input, not panics.

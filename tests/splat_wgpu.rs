@@ -11,11 +11,15 @@
 #![cfg(feature = "wgpu")]
 #![allow(deprecated)] // Device::ndarray
 
+mod common;
+
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::Vec3;
 use pica::capture::Camera;
 use pica::config::BackendKind;
-use pica::splat::{Gaussians, RasterMode, RenderOptions, render};
+use pica::splat::{
+    CovarianceGaussians, Gaussians, RasterMode, RenderOptions, render, render_covariances,
+};
 use std::sync::OnceLock;
 use std::time::Instant;
 
@@ -122,6 +126,24 @@ impl SceneData {
     fn len(&self) -> usize {
         self.opacities.len()
     }
+
+    /// `[N, 6]` upper triangles of `Σ = R(q̂)·diag(s)²·R(q̂)ᵀ`.
+    fn covariances(&self) -> Vec<f32> {
+        (0..self.len())
+            .flat_map(|i| {
+                let q = std::array::from_fn(|k| self.quats[4 * i + k] as f64);
+                let s = std::array::from_fn(|k| self.scales[3 * i + k] as f64);
+                common::quat_scale_covariance(q, s).1.map(|v| v as f32)
+            })
+            .collect()
+    }
+}
+
+/// How a test hands the Gaussians' shapes to the renderer.
+#[derive(Clone, Copy, PartialEq)]
+enum ShapeAs {
+    QuatScale,
+    Covariance,
 }
 
 fn test_camera(width: u32, height: u32) -> Camera {
@@ -171,6 +193,16 @@ struct Run {
 /// Renders `data` on `device` (made autodiff here) and back-propagates
 /// `L = Σ features·v + Σ alpha·v_alpha (+ Σ accumulated_depth·v_depth)`.
 fn run(device: &Device, data: &SceneData, camera: &Camera, opts: RenderOptions) -> Run {
+    run_as(device, data, camera, opts, ShapeAs::QuatScale)
+}
+
+fn run_as(
+    device: &Device,
+    data: &SceneData,
+    camera: &Camera,
+    opts: RenderOptions,
+    shape: ShapeAs,
+) -> Run {
     let device = device.clone().autodiff();
     let n = data.len();
     let c = data.channels;
@@ -187,7 +219,19 @@ fn run(device: &Device, data: &SceneData, camera: &Camera, opts: RenderOptions) 
     };
     let bg = Tensor::<1>::from_data(TensorData::new(data.background.clone(), [c]), &device)
         .require_grad();
-    let out = render(&g, camera, bg.clone(), opts).unwrap();
+    let covars = t2(&data.covariances(), 6);
+    let out = match shape {
+        ShapeAs::QuatScale => render(&g, camera, bg.clone(), opts).unwrap(),
+        ShapeAs::Covariance => {
+            let gc = CovarianceGaussians {
+                means: g.means.clone(),
+                covars: covars.clone(),
+                opacities: g.opacities.clone(),
+                features: g.features.clone(),
+            };
+            render_covariances(&gc, camera, bg.clone(), opts).unwrap()
+        }
+    };
     let (h, w) = (camera.height as usize, camera.width as usize);
     let vf = Tensor::<3>::from_data(TensorData::new(weights(5, h * w * c), [h, w, c]), &device);
     let va = Tensor::<2>::from_data(TensorData::new(weights(6, h * w), [h, w]), &device);
@@ -209,15 +253,20 @@ fn run(device: &Device, data: &SceneData, camera: &Camera, opts: RenderOptions) 
             .convert::<i64>()
             .to_vec::<i64>()
             .unwrap(),
-        grads: vec![
-            ("means", g2(&g.means)),
-            ("quats", g2(&g.quats)),
-            ("scales", g2(&g.scales)),
-            ("opacities", g1(&g.opacities)),
-            ("features", g2(&g.features)),
-            ("background", g1(&bg)),
-            ("grad2d", g1(&out.grad2d_probe)),
-        ],
+        grads: [
+            vec![("means", g2(&g.means))],
+            match shape {
+                ShapeAs::QuatScale => vec![("quats", g2(&g.quats)), ("scales", g2(&g.scales))],
+                ShapeAs::Covariance => vec![("covars", g2(&covars))],
+            },
+            vec![
+                ("opacities", g1(&g.opacities)),
+                ("features", g2(&g.features)),
+                ("background", g1(&bg)),
+                ("grad2d", g1(&out.grad2d_probe)),
+            ],
+        ]
+        .concat(),
         features: flat(out.features),
         alpha: flat(out.alpha),
     }
@@ -255,9 +304,18 @@ fn assert_rel(name: &str, got: &[f32], want: &[f32], tol: f32) {
 
 /// wgpu and CPU agree on `data` under `opts`.
 fn check_parity(data: &SceneData, camera: &Camera, opts: RenderOptions) -> Option<usize> {
+    check_parity_as(data, camera, opts, ShapeAs::QuatScale)
+}
+
+fn check_parity_as(
+    data: &SceneData,
+    camera: &Camera,
+    opts: RenderOptions,
+    shape: ShapeAs,
+) -> Option<usize> {
     let gpu = wgpu_device()?;
-    let cpu = run(&Device::ndarray(), data, camera, opts);
-    let gpu = run(&gpu, data, camera, opts);
+    let cpu = run_as(&Device::ndarray(), data, camera, opts, shape);
+    let gpu = run_as(&gpu, data, camera, opts, shape);
     assert_abs("features", &gpu.features, &cpu.features, 1e-4);
     assert_abs("alpha", &gpu.alpha, &cpu.alpha, 1e-4);
     if let (Some(g), Some(c)) = (&gpu.depth, &cpu.depth) {
@@ -289,6 +347,19 @@ fn check_parity(data: &SceneData, camera: &Camera, opts: RenderOptions) -> Optio
 fn wgpu_matches_cpu_classic_rgb() {
     let data = SceneData::random(11, 40, 3, 1.0, 0.05);
     check_parity(&data, &test_camera(48, 40), RenderOptions::default());
+}
+
+/// Covariance input (the same Gaussians as `[N, 6]` covariances), antialiased, with depth:
+/// images, intersections and the covariance gradient agree with the CPU path.
+#[test]
+fn wgpu_matches_cpu_covariance_input() {
+    let data = SceneData::random(13, 40, 3, 1.0, 0.05);
+    let opts = RenderOptions {
+        mode: RasterMode::Antialiased,
+        depth: true,
+        ..Default::default()
+    };
+    check_parity_as(&data, &test_camera(44, 36), opts, ShapeAs::Covariance);
 }
 
 /// Antialiased mode with the depth channel and four feature channels.

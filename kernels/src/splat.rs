@@ -152,12 +152,45 @@ fn camera_space_mean(params: &[f32], mean: &Array<f32>, wr: &mut Array<f32>, mc:
     }
 }
 
+/// Reads Gaussian `i`'s covariance `[xx, xy, xz, yy, yz, zz]` into the symmetric 3×3 `sigma`;
+/// `false` unless every entry is finite and `Σ` is positive definite (Sylvester's criterion).
+#[cube]
+fn read_covariance(covars: &[f32], i: usize, sigma: &mut Array<f32>) -> bool {
+    let xx = covars[i * 6];
+    let xy = covars[i * 6 + 1];
+    let xz = covars[i * 6 + 2];
+    let yy = covars[i * 6 + 3];
+    let yz = covars[i * 6 + 4];
+    let zz = covars[i * 6 + 5];
+    sigma[0] = xx;
+    sigma[1] = xy;
+    sigma[2] = xz;
+    sigma[3] = xy;
+    sigma[4] = yy;
+    sigma[5] = yz;
+    sigma[6] = xz;
+    sigma[7] = yz;
+    sigma[8] = zz;
+    let minor2 = xx * yy - xy * xy;
+    let det = xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz);
+    finite(xx)
+        && finite(xy)
+        && finite(xz)
+        && finite(yy)
+        && finite(yz)
+        && finite(zz)
+        && xx > 0.0f32
+        && minor2 > 0.0f32
+        && det > 0.0f32
+}
+
 #[cube(launch)]
 #[allow(clippy::too_many_arguments)]
 pub fn project_forward(
     means: &[f32],
     quats: &[f32],
     scales: &[f32],
+    covars: &[f32],
     opacities: &[f32],
     features: &[f32],
     params: &[f32],
@@ -170,6 +203,7 @@ pub fn project_forward(
     tiles_y: u32,
     #[comptime] layout: ProjLayout,
     #[comptime] tile_size: u32,
+    #[comptime] covariance_input: bool,
 ) {
     let i = ABSOLUTE_POS;
     if i >= num_gaussians as usize {
@@ -187,23 +221,13 @@ pub fn project_forward(
     tile_counts[i] = 0u32;
 
     let mut mean = Array::<f32>::new(3usize);
-    let mut scale = Array::<f32>::new(3usize);
     let mut ok = true;
     #[unroll]
     for k in 0..3usize {
         mean[k] = means[i * 3 + k];
-        scale[k] = scales[i * 3 + k];
-        if !finite(mean[k]) || !finite(scale[k]) || !(scale[k] > 0.0f32) {
+        if !finite(mean[k]) {
             ok = false;
         }
-    }
-    let qw = quats[i * 4];
-    let qx = quats[i * 4 + 1];
-    let qy = quats[i * 4 + 2];
-    let qz = quats[i * 4 + 3];
-    let qnorm = (qw * qw + qx * qx + qy * qy + qz * qz).sqrt();
-    if !finite(qnorm) || !(qnorm > 0.0f32) {
-        ok = false;
     }
     let opacity_in = opacities[i];
     if !finite(opacity_in) {
@@ -215,20 +239,47 @@ pub fn project_forward(
             ok = false;
         }
     }
+    let mut sigma = Array::<f32>::new(9usize);
+    if covariance_input {
+        // Σ as given; culled unless positive definite (every leading minor > 0).
+        if !read_covariance(covars, i, &mut sigma) {
+            ok = false;
+        }
+    } else {
+        let mut scale = Array::<f32>::new(3usize);
+        #[unroll]
+        for k in 0..3usize {
+            scale[k] = scales[i * 3 + k];
+            if !finite(scale[k]) || !(scale[k] > 0.0f32) {
+                ok = false;
+            }
+        }
+        let qw = quats[i * 4];
+        let qx = quats[i * 4 + 1];
+        let qy = quats[i * 4 + 2];
+        let qz = quats[i * 4 + 3];
+        let qnorm = (qw * qw + qx * qx + qy * qy + qz * qz).sqrt();
+        if !finite(qnorm) || !(qnorm > 0.0f32) {
+            ok = false;
+        }
+        // R(q̂), M = R·diag(s), Σ = M·Mᵀ.
+        let inv = 1.0f32 / qnorm;
+        let mut r = Array::<f32>::new(9usize);
+        let mut m = Array::<f32>::new(9usize);
+        gaussian_covariance(
+            qw * inv,
+            qx * inv,
+            qy * inv,
+            qz * inv,
+            &scale,
+            &mut r,
+            &mut m,
+            &mut sigma,
+        );
+    }
     if !ok {
         terminate!();
     }
-
-    // R(q̂), M = R·diag(s), Σ = M·Mᵀ.
-    let inv = 1.0f32 / qnorm;
-    let w = qw * inv;
-    let x = qx * inv;
-    let y = qy * inv;
-    let z = qz * inv;
-    let mut r = Array::<f32>::new(9usize);
-    let mut m = Array::<f32>::new(9usize);
-    let mut sigma = Array::<f32>::new(9usize);
-    gaussian_covariance(w, x, y, z, &scale, &mut r, &mut m, &mut sigma);
 
     // Camera space.
     let mut wr = Array::<f32>::new(9usize);
@@ -862,6 +913,7 @@ pub fn project_backward(
     means: &[f32],
     quats: &[f32],
     scales: &[f32],
+    covars: &[f32],
     opacities: &[f32],
     params: &[f32],
     projected: &[f32],
@@ -869,10 +921,12 @@ pub fn project_backward(
     v_means: &mut [f32],
     v_quats: &mut [f32],
     v_scales: &mut [f32],
+    v_covars: &mut [f32],
     v_opacities: &mut [f32],
     mean2d_norm: &mut [f32],
     num_gaussians: u32,
     #[comptime] layout: ProjLayout,
+    #[comptime] covariance_input: bool,
 ) {
     let i = ABSOLUTE_POS;
     if i >= num_gaussians as usize {
@@ -881,11 +935,21 @@ pub fn project_backward(
     #[unroll]
     for k in 0..3usize {
         v_means[i * 3 + k] = 0.0f32;
-        v_scales[i * 3 + k] = 0.0f32;
     }
-    #[unroll]
-    for k in 0..4usize {
-        v_quats[i * 4 + k] = 0.0f32;
+    if covariance_input {
+        #[unroll]
+        for k in 0..6usize {
+            v_covars[i * 6 + k] = 0.0f32;
+        }
+    } else {
+        #[unroll]
+        for k in 0..3usize {
+            v_scales[i * 3 + k] = 0.0f32;
+        }
+        #[unroll]
+        for k in 0..4usize {
+            v_quats[i * 4 + k] = 0.0f32;
+        }
     }
     v_opacities[i] = 0.0f32;
     let gb = i * vgrad::LANES;
@@ -910,22 +974,35 @@ pub fn project_backward(
     #[unroll]
     for k in 0..3usize {
         mean[k] = means[i * 3 + k];
-        scale[k] = scales[i * 3 + k];
+        scale[k] = 1.0f32;
     }
-    let qw = quats[i * 4];
-    let qx = quats[i * 4 + 1];
-    let qy = quats[i * 4 + 2];
-    let qz = quats[i * 4 + 3];
-    let qnorm = (qw * qw + qx * qx + qy * qy + qz * qz).sqrt();
-    let inv = 1.0f32 / qnorm;
-    let w = qw * inv;
-    let x = qx * inv;
-    let y = qy * inv;
-    let z = qz * inv;
+    let mut inv = 1.0f32;
+    let mut w = 1.0f32;
+    let mut x = 0.0f32;
+    let mut y = 0.0f32;
+    let mut z = 0.0f32;
     let mut r = Array::<f32>::new(9usize);
     let mut m = Array::<f32>::new(9usize);
     let mut sigma = Array::<f32>::new(9usize);
-    gaussian_covariance(w, x, y, z, &scale, &mut r, &mut m, &mut sigma);
+    if covariance_input {
+        let _valid = read_covariance(covars, i, &mut sigma);
+    } else {
+        #[unroll]
+        for k in 0..3usize {
+            scale[k] = scales[i * 3 + k];
+        }
+        let qw = quats[i * 4];
+        let qx = quats[i * 4 + 1];
+        let qy = quats[i * 4 + 2];
+        let qz = quats[i * 4 + 3];
+        let qnorm = (qw * qw + qx * qx + qy * qy + qz * qz).sqrt();
+        inv = 1.0f32 / qnorm;
+        w = qw * inv;
+        x = qx * inv;
+        y = qy * inv;
+        z = qz * inv;
+        gaussian_covariance(w, x, y, z, &scale, &mut r, &mut m, &mut sigma);
+    }
     let mut wr = Array::<f32>::new(9usize);
     let mut mc = Array::<f32>::new(3usize);
     camera_space_mean(params, &mean, &mut wr, &mut mc);
@@ -1083,38 +1160,48 @@ pub fn project_backward(
             gs[p * 3 + q] = u[p * 3] * wr[q] + u[p * 3 + 1] * wr[3 + q] + u[p * 3 + 2] * wr[6 + q];
         }
     }
-    let mut gr = Array::<f32>::new(9usize);
-    let mut vs = Array::<f32>::new(3usize);
-    #[unroll]
-    for q in 0..3usize {
-        vs[q] = 0.0f32;
-    }
-    #[unroll]
-    for p in 0..3usize {
+    if covariance_input {
+        // Each off-diagonal input stands for both Σᵢⱼ and Σⱼᵢ.
+        v_covars[i * 6] = gs[0];
+        v_covars[i * 6 + 1] = gs[1] + gs[3];
+        v_covars[i * 6 + 2] = gs[2] + gs[6];
+        v_covars[i * 6 + 3] = gs[4];
+        v_covars[i * 6 + 4] = gs[5] + gs[7];
+        v_covars[i * 6 + 5] = gs[8];
+    } else {
+        let mut gr = Array::<f32>::new(9usize);
+        let mut vs = Array::<f32>::new(3usize);
         #[unroll]
         for q in 0..3usize {
-            let gm =
-                2.0f32 * (gs[p * 3] * m[q] + gs[p * 3 + 1] * m[3 + q] + gs[p * 3 + 2] * m[6 + q]);
-            gr[p * 3 + q] = gm * scale[q];
-            vs[q] += gm * r[p * 3 + q];
+            vs[q] = 0.0f32;
         }
-    }
-    #[unroll]
-    for q in 0..3usize {
-        v_scales[i * 3 + q] = vs[q];
-    }
+        #[unroll]
+        for p in 0..3usize {
+            #[unroll]
+            for q in 0..3usize {
+                let gm = 2.0f32
+                    * (gs[p * 3] * m[q] + gs[p * 3 + 1] * m[3 + q] + gs[p * 3 + 2] * m[6 + q]);
+                gr[p * 3 + q] = gm * scale[q];
+                vs[q] += gm * r[p * 3 + q];
+            }
+        }
+        #[unroll]
+        for q in 0..3usize {
+            v_scales[i * 3 + q] = vs[q];
+        }
 
-    // R(q̂) VJP (Hamilton (w, x, y, z)), then through the normalisation.
-    let vw = 2.0f32 * (-z * gr[1] + y * gr[2] + z * gr[3] - x * gr[5] - y * gr[6] + x * gr[7]);
-    let vx = 2.0f32 * (y * gr[1] + z * gr[2] + y * gr[3] - w * gr[5] + z * gr[6] + w * gr[7])
-        - 4.0f32 * x * (gr[4] + gr[8]);
-    let vy = 2.0f32 * (x * gr[1] + w * gr[2] + x * gr[3] + z * gr[5] - w * gr[6] + z * gr[7])
-        - 4.0f32 * y * (gr[0] + gr[8]);
-    let vz = 2.0f32 * (-w * gr[1] + x * gr[2] + w * gr[3] + y * gr[5] + x * gr[6] + y * gr[7])
-        - 4.0f32 * z * (gr[0] + gr[4]);
-    let dot = vw * w + vx * x + vy * y + vz * z;
-    v_quats[i * 4] = (vw - w * dot) * inv;
-    v_quats[i * 4 + 1] = (vx - x * dot) * inv;
-    v_quats[i * 4 + 2] = (vy - y * dot) * inv;
-    v_quats[i * 4 + 3] = (vz - z * dot) * inv;
+        // R(q̂) VJP (Hamilton (w, x, y, z)), then through the normalisation.
+        let vw = 2.0f32 * (-z * gr[1] + y * gr[2] + z * gr[3] - x * gr[5] - y * gr[6] + x * gr[7]);
+        let vx = 2.0f32 * (y * gr[1] + z * gr[2] + y * gr[3] - w * gr[5] + z * gr[6] + w * gr[7])
+            - 4.0f32 * x * (gr[4] + gr[8]);
+        let vy = 2.0f32 * (x * gr[1] + w * gr[2] + x * gr[3] + z * gr[5] - w * gr[6] + z * gr[7])
+            - 4.0f32 * y * (gr[0] + gr[8]);
+        let vz = 2.0f32 * (-w * gr[1] + x * gr[2] + w * gr[3] + y * gr[5] + x * gr[6] + y * gr[7])
+            - 4.0f32 * z * (gr[0] + gr[4]);
+        let dot = vw * w + vx * x + vy * y + vz * z;
+        v_quats[i * 4] = (vw - w * dot) * inv;
+        v_quats[i * 4 + 1] = (vx - x * dot) * inv;
+        v_quats[i * 4 + 2] = (vy - y * dot) * inv;
+        v_quats[i * 4 + 3] = (vz - z * dot) * inv;
+    }
 }

@@ -1,6 +1,7 @@
 //! `[avatar]`: the double-layer avatar's representation, deformation and appearance settings.
 
 use crate::config::{Checker, ConfigError, Validate};
+use crate::splat::CpuSimd;
 use serde::{Deserialize, Serialize};
 
 /// How Gaussian colours are computed.
@@ -69,6 +70,9 @@ pub struct AvatarConfig {
     pub collision_margin: f32,
     /// Seed of the random initialisation (MLP weights, features, latents).
     pub init_seed: u64,
+    /// SIMD lane groups in the CPU rasterizer: `"auto"` (8-wide AVX2 where the CPU has it) or
+    /// `"off"` (the scalar path, bit-identical on every machine). Ignored on wgpu.
+    pub cpu_simd: CpuSimd,
 }
 
 impl Default for AvatarConfig {
@@ -94,6 +98,7 @@ impl Default for AvatarConfig {
             laplacian: LaplacianKind::Uniform,
             collision_margin: 0.002,
             init_seed: 0,
+            cpu_simd: CpuSimd::Auto,
         }
     }
 }

@@ -579,7 +579,11 @@ impl Avatar {
             &device,
         );
         let start = Instant::now();
-        let out = splat::render(&g, camera, bg, RenderOptions::default())?;
+        let options = RenderOptions {
+            simd: self.config.cpu_simd,
+            ..RenderOptions::default()
+        };
+        let out = splat::render(&g, camera, bg, options)?;
         timings.splat = start.elapsed().as_secs_f64();
         let [h, w, _] = out.features.dims();
         Ok(AvatarRender {

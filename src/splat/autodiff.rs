@@ -1,10 +1,12 @@
 //! `Autodiff<B, C>` implementation of [`SplatBackend`]: the forward runs the inner backend's op
-//! and records one `Backward` node with seven parents (means, quats, scales, opacities,
-//! features, background, grad2d probe). Its state keeps the inputs and the forward's
+//! and records one `Backward` node with eight parents (means, quats, scales, covars,
+//! opacities, features, background, grad2d probe). Its state keeps the inputs and the forward's
 //! intermediates, so the backward runs rasterize-backward and project-backward directly.
 
 use super::cpu::RenderOptions;
-use super::op::{SplatBackend, SplatForwardPrimitive, SplatGradsPrimitive, SplatInputsPrimitive};
+use super::op::{
+    ShapeInput, SplatBackend, SplatForwardPrimitive, SplatGradsPrimitive, SplatInputsPrimitive,
+};
 use crate::capture::Camera;
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
 use burn::backend::autodiff::grads::Gradients;
@@ -16,6 +18,7 @@ use burn::backend::{Autodiff, AutodiffBackend, tensor::FloatTensor};
 struct SplatState<B: SplatBackend> {
     inputs: SplatInputsPrimitive<B>,
     forward: SplatForwardPrimitive<B>,
+    shape: ShapeInput,
     camera: Camera,
     options: RenderOptions,
 }
@@ -23,22 +26,24 @@ struct SplatState<B: SplatBackend> {
 #[derive(Debug)]
 struct SplatBackward;
 
-impl<B: SplatBackend> Backward<B, 7> for SplatBackward {
+impl<B: SplatBackend> Backward<B, 8> for SplatBackward {
     type State = SplatState<B>;
 
-    fn backward(self, ops: Ops<Self::State, 7>, grads: &mut Gradients, _: &mut Checkpointer) {
+    fn backward(self, ops: Ops<Self::State, 8>, grads: &mut Gradients, _: &mut Checkpointer) {
         let v_rendered = grads.consume::<B>(&ops.node);
         let SplatState {
             inputs,
             forward,
+            shape,
             camera,
             options,
         } = ops.state;
-        let g = B::splat_backward(inputs, forward, v_rendered, camera, options);
+        let g = B::splat_backward(inputs, forward, v_rendered, shape, camera, options);
         let per_parent = [
             g.means,
             g.quats,
             g.scales,
+            g.covars,
             g.opacities,
             g.features,
             g.background,
@@ -63,28 +68,31 @@ fn lift<B: SplatBackend, C: CheckpointStrategy>(t: FloatTensor<B>) -> FloatTenso
 impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
     fn splat_forward(
         inputs: SplatInputsPrimitive<Self>,
+        shape: ShapeInput,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatForwardPrimitive<Self> {
         let (means, n0) = inputs.means.into_parts();
         let (quats, n1) = inputs.quats.into_parts();
         let (scales, n2) = inputs.scales.into_parts();
-        let (opacities, n3) = inputs.opacities.into_parts();
-        let (features, n4) = inputs.features.into_parts();
-        let (background, n5) = inputs.background.into_parts();
-        let (grad2d_probe, n6) = inputs.grad2d_probe.into_parts();
+        let (covars, n3) = inputs.covars.into_parts();
+        let (opacities, n4) = inputs.opacities.into_parts();
+        let (features, n5) = inputs.features.into_parts();
+        let (background, n6) = inputs.background.into_parts();
+        let (grad2d_probe, n7) = inputs.grad2d_probe.into_parts();
         let inner_inputs = SplatInputsPrimitive::<B> {
             means,
             quats,
             scales,
+            covars,
             opacities,
             features,
             background,
             grad2d_probe,
         };
-        let fwd = B::splat_forward(inner_inputs.clone(), camera, options);
+        let fwd = B::splat_forward(inner_inputs.clone(), shape, camera, options);
         let rendered = match SplatBackward
-            .prepare::<C>([n0, n1, n2, n3, n4, n5, n6])
+            .prepare::<C>([n0, n1, n2, n3, n4, n5, n6, n7])
             .compute_bound()
             .stateful()
         {
@@ -93,6 +101,7 @@ impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
                 let state = SplatState {
                     inputs: inner_inputs,
                     forward: fwd.clone(),
+                    shape,
                     camera,
                     options,
                 };
@@ -116,6 +125,7 @@ impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
         inputs: SplatInputsPrimitive<Self>,
         forward: SplatForwardPrimitive<Self>,
         v_rendered: FloatTensor<Self>,
+        shape: ShapeInput,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatGradsPrimitive<Self> {
@@ -123,6 +133,7 @@ impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
             means: inner::<B, C>(inputs.means),
             quats: inner::<B, C>(inputs.quats),
             scales: inner::<B, C>(inputs.scales),
+            covars: inner::<B, C>(inputs.covars),
             opacities: inner::<B, C>(inputs.opacities),
             features: inner::<B, C>(inputs.features),
             background: inner::<B, C>(inputs.background),
@@ -136,11 +147,19 @@ impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
             tile_offsets: forward.tile_offsets,
             pixel_ends: forward.pixel_ends,
         };
-        let g = B::splat_backward(inputs, forward, inner::<B, C>(v_rendered), camera, options);
+        let g = B::splat_backward(
+            inputs,
+            forward,
+            inner::<B, C>(v_rendered),
+            shape,
+            camera,
+            options,
+        );
         SplatGradsPrimitive {
             means: lift::<B, C>(g.means),
             quats: lift::<B, C>(g.quats),
             scales: lift::<B, C>(g.scales),
+            covars: lift::<B, C>(g.covars),
             opacities: lift::<B, C>(g.opacities),
             features: lift::<B, C>(g.features),
             background: lift::<B, C>(g.background),

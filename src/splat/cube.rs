@@ -22,7 +22,9 @@ use super::constants::{
     TRANSMITTANCE_THRESHOLD, proj,
 };
 use super::cpu::{RasterMode, RenderOptions, TileGrid};
-use super::op::{SplatBackend, SplatForwardPrimitive, SplatGradsPrimitive, SplatInputsPrimitive};
+use super::op::{
+    ShapeInput, SplatBackend, SplatForwardPrimitive, SplatGradsPrimitive, SplatInputsPrimitive,
+};
 use crate::capture::Camera;
 use burn::backend::TensorMetadata;
 use burn::backend::ops::FloatTensorOps;
@@ -189,6 +191,7 @@ struct ContiguousInputs {
     means: CubeTensor,
     quats: CubeTensor,
     scales: CubeTensor,
+    covars: CubeTensor,
     opacities: CubeTensor,
     features: CubeTensor,
     background: CubeTensor,
@@ -200,6 +203,7 @@ impl From<SplatInputsPrimitive<CubeBackend>> for ContiguousInputs {
             means: f32_contiguous(inputs.means),
             quats: f32_contiguous(inputs.quats),
             scales: f32_contiguous(inputs.scales),
+            covars: f32_contiguous(inputs.covars),
             opacities: f32_contiguous(inputs.opacities),
             features: f32_contiguous(inputs.features),
             background: f32_contiguous(inputs.background),
@@ -210,6 +214,7 @@ impl From<SplatInputsPrimitive<CubeBackend>> for ContiguousInputs {
 impl SplatBackend for CubeBackend {
     fn splat_forward(
         inputs: SplatInputsPrimitive<CubeBackend>,
+        shape: ShapeInput,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatForwardPrimitive<CubeBackend> {
@@ -217,6 +222,7 @@ impl SplatBackend for CubeBackend {
             means,
             quats,
             scales,
+            covars,
             opacities,
             features,
             background,
@@ -248,6 +254,7 @@ impl SplatBackend for CubeBackend {
                 arg(&means),
                 arg(&quats),
                 arg(&scales),
+                arg(&covars),
                 arg(&opacities),
                 arg(&alloc.bindable(&features)),
                 arg(&params),
@@ -260,6 +267,7 @@ impl SplatBackend for CubeBackend {
                 grid.tiles_y,
                 layout,
                 TILE_SIZE,
+                shape == ShapeInput::Covariance,
             );
             key_offsets = alloc.empty(&[n + 1], DType::U32);
             let total = alloc.empty(&[1], DType::U32);
@@ -396,6 +404,7 @@ impl SplatBackend for CubeBackend {
         inputs: SplatInputsPrimitive<CubeBackend>,
         forward: SplatForwardPrimitive<CubeBackend>,
         v_rendered: FloatTensor<CubeBackend>,
+        shape: ShapeInput,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatGradsPrimitive<CubeBackend> {
@@ -403,6 +412,7 @@ impl SplatBackend for CubeBackend {
             means,
             quats,
             scales,
+            covars,
             opacities,
             features,
             background,
@@ -469,8 +479,10 @@ impl SplatBackend for CubeBackend {
         );
 
         let v_means = alloc.zeros(&[n, 3], DType::F32);
-        let v_quats = alloc.zeros(&[n, 4], DType::F32);
-        let v_scales = alloc.zeros(&[n, 3], DType::F32);
+        // Gradients of the shape inputs have the inputs' shapes (placeholders get zeros).
+        let v_quats = alloc.zeros(&quats.shape().to_vec(), DType::F32);
+        let v_scales = alloc.zeros(&scales.shape().to_vec(), DType::F32);
+        let v_covars = alloc.zeros(&covars.shape().to_vec(), DType::F32);
         let v_opacities = alloc.zeros(&[n], DType::F32);
         let mean2d_norm = alloc.zeros(&[n], DType::F32);
         if n > 0 {
@@ -482,6 +494,7 @@ impl SplatBackend for CubeBackend {
                 arg(&means),
                 arg(&quats),
                 arg(&scales),
+                arg(&covars),
                 arg(&opacities),
                 arg(&params),
                 arg(&forward.projected),
@@ -489,16 +502,19 @@ impl SplatBackend for CubeBackend {
                 arg(&v_means),
                 arg(&v_quats),
                 arg(&v_scales),
+                arg(&v_covars),
                 arg(&v_opacities),
                 arg(&mean2d_norm),
                 n as u32,
                 layout,
+                shape == ShapeInput::Covariance,
             );
         }
         SplatGradsPrimitive {
             means: v_means,
             quats: v_quats,
             scales: v_scales,
+            covars: v_covars,
             opacities: v_opacities,
             features: v_features,
             background: v_background,

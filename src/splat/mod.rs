@@ -1,7 +1,9 @@
 //! The differentiable Gaussian rasterizer (gsplat 1.5.3 "classic" semantics).
 //!
 //! [`render`] composites Gaussians (`means [N,3]`, unit-or-not quaternions `(w,x,y,z) [N,4]`,
-//! **activated** scales `[N,3]` (world units, > 0 — not log-scales), activated opacities `[N]`,
+//! **activated** scales `[N,3]` (world units, > 0 — not log-scales) — or, with
+//! [`render_covariances`], covariances `[N,6]` or rotation matrices `[N,3,3]` with scales —
+//! activated opacities `[N]`,
 //! features `[N,C]` for any `C ≥ 1`) seen by a [`Camera`] over a background `[C]`, and returns
 //! the features `[H,W,C]`, alpha `[H,W]`, optionally expected depth `[H,W]`, and per-Gaussian
 //! statistics. Gradients reach every input through Burn's autodiff.
@@ -36,12 +38,12 @@ pub mod op;
 pub mod sh;
 
 pub use cpu::{CpuSimd, RasterMode, RenderOptions};
-pub use op::SplatBackend;
+pub use op::{ShapeInput, SplatBackend};
 
 use crate::capture::Camera;
 use crate::{Error, Result};
 use burn::backend::Dispatch;
-use burn::tensor::{Bool, Int, Tensor};
+use burn::tensor::{Bool, Int, Tensor, TensorData};
 use op::SplatInputsPrimitive;
 
 /// A set of 3-D Gaussians as tensors (see the module doc for shapes and activations).
@@ -69,30 +71,109 @@ impl Gaussians {
     }
 
     fn check(&self, background: &Tensor<1>) -> Result<()> {
-        let n = self.len();
-        let c = self.channels();
-        let expect = |what: &str, got: Vec<usize>, want: Vec<usize>| {
-            if got == want {
-                Ok(())
-            } else {
-                Err(Error::invalid(
-                    format!("splat input `{what}`"),
-                    format!("shape {want:?} (N = {n} Gaussians, C = {c} channels), got {got:?}"),
-                ))
-            }
+        check_shapes(
+            self.len(),
+            &[
+                ("means", self.means.dims().to_vec(), 3),
+                ("quats", self.quats.dims().to_vec(), 4),
+                ("scales", self.scales.dims().to_vec(), 3),
+            ],
+            &self.features,
+            background,
+        )
+    }
+}
+
+/// Checks `[n, width]` inputs and `features [n, C]`, `background [C]` with `C ≥ 1` (`n` is the
+/// number of opacities).
+fn check_shapes(
+    n: usize,
+    inputs: &[(&str, Vec<usize>, usize)],
+    features: &Tensor<2>,
+    background: &Tensor<1>,
+) -> Result<()> {
+    let c = features.dims()[1];
+    let expect = |what: &str, got: Vec<usize>, want: Vec<usize>| {
+        if got == want {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                format!("splat input `{what}`"),
+                format!("shape {want:?} (N = {n} Gaussians, C = {c} channels), got {got:?}"),
+            ))
+        }
+    };
+    for (what, dims, width) in inputs {
+        expect(what, dims.clone(), vec![n, *width])?;
+    }
+    expect("features", features.dims().to_vec(), vec![n, c])?;
+    expect("background", background.dims().to_vec(), vec![c])?;
+    if c == 0 {
+        return Err(Error::invalid(
+            "splat input `features`",
+            "at least one channel (C ≥ 1)",
+        ));
+    }
+    Ok(())
+}
+
+/// A set of 3-D Gaussians whose shapes are world-space covariances (gsplat's `covars`).
+#[derive(Debug, Clone)]
+pub struct CovarianceGaussians {
+    pub means: Tensor<2>,
+    /// `[N, 6]`: the upper triangle `(xx, xy, xz, yy, yz, zz)` of each symmetric
+    /// positive-definite `Σ` (others are culled). The gradient of an off-diagonal entry
+    /// counts it for both `Σᵢⱼ` and `Σⱼᵢ`.
+    pub covars: Tensor<2>,
+    pub opacities: Tensor<1>,
+    pub features: Tensor<2>,
+}
+
+impl CovarianceGaussians {
+    /// Gaussians given by rotation matrices `[N, 3, 3]` and activated scales `[N, 3]`:
+    /// `Σ = R·diag(s)²·Rᵀ`, built with tensor ops, so gradients reach `rotations` and `scales`.
+    /// (A rotation need not be exactly orthonormal; `Σ` is whatever this product gives.)
+    pub fn from_rotations(
+        means: Tensor<2>,
+        rotations: Tensor<3>,
+        scales: Tensor<2>,
+        opacities: Tensor<1>,
+        features: Tensor<2>,
+    ) -> Result<Self> {
+        let n = opacities.dims()[0];
+        let bad = |what: &str, want: String, got: Vec<usize>| {
+            Error::invalid(
+                format!("splat input `{what}`"),
+                format!("shape {want} (N = {n} Gaussians), got {got:?}"),
+            )
         };
-        expect("means", self.means.dims().to_vec(), vec![n, 3])?;
-        expect("quats", self.quats.dims().to_vec(), vec![n, 4])?;
-        expect("scales", self.scales.dims().to_vec(), vec![n, 3])?;
-        expect("features", self.features.dims().to_vec(), vec![n, c])?;
-        expect("background", background.dims().to_vec(), vec![c])?;
-        if c == 0 {
-            return Err(Error::invalid(
-                "splat input `features`",
-                "at least one channel (C ≥ 1)",
+        if rotations.dims() != [n, 3, 3] {
+            return Err(bad(
+                "rotations",
+                format!("[{n}, 3, 3]"),
+                rotations.dims().to_vec(),
             ));
         }
-        Ok(())
+        if scales.dims() != [n, 3] {
+            return Err(bad("scales", format!("[{n}, 3]"), scales.dims().to_vec()));
+        }
+        let device = means.device();
+        // (R·diag(s²))ᵢₖ = Rᵢₖ·sₖ², then Σ = (R·diag(s²))·Rᵀ.
+        let s2 = (scales.clone() * scales).reshape([n, 1, 3]);
+        let sigma = (rotations.clone() * s2).matmul(rotations.swap_dims(1, 2));
+        let upper =
+            Tensor::<1, Int>::from_data(TensorData::new(vec![0i64, 1, 2, 4, 5, 8], [6]), &device);
+        let covars = sigma.reshape([n, 9]).select(1, upper);
+        Ok(Self {
+            means,
+            covars,
+            opacities,
+            features,
+        })
+    }
+
+    fn len(&self) -> usize {
+        self.opacities.dims()[0]
     }
 }
 
@@ -142,25 +223,97 @@ pub fn render(
     options: RenderOptions,
 ) -> Result<SplatOutput> {
     gaussians.check(&background)?;
-    camera.validate()?;
-    let n = gaussians.len();
-    let c = gaussians.channels();
     let device = gaussians.means.device();
+    let shape = ShapeTensors {
+        quats: gaussians.quats.clone(),
+        scales: gaussians.scales.clone(),
+        covars: Tensor::zeros([1, 6], &device),
+        input: ShapeInput::QuatScale,
+    };
+    render_shapes(
+        &gaussians.means,
+        shape,
+        &gaussians.opacities,
+        &gaussians.features,
+        camera,
+        background,
+        options,
+    )
+}
+
+/// Renders Gaussians given by covariances (or, through
+/// [`CovarianceGaussians::from_rotations`], by rotation matrices and scales); otherwise as
+/// [`render`].
+pub fn render_covariances(
+    gaussians: &CovarianceGaussians,
+    camera: &Camera,
+    background: Tensor<1>,
+    options: RenderOptions,
+) -> Result<SplatOutput> {
+    check_shapes(
+        gaussians.len(),
+        &[
+            ("means", gaussians.means.dims().to_vec(), 3),
+            ("covars", gaussians.covars.dims().to_vec(), 6),
+        ],
+        &gaussians.features,
+        &background,
+    )?;
+    let device = gaussians.means.device();
+    let shape = ShapeTensors {
+        quats: Tensor::zeros([1, 4], &device),
+        scales: Tensor::zeros([1, 3], &device),
+        covars: gaussians.covars.clone(),
+        input: ShapeInput::Covariance,
+    };
+    render_shapes(
+        &gaussians.means,
+        shape,
+        &gaussians.opacities,
+        &gaussians.features,
+        camera,
+        background,
+        options,
+    )
+}
+
+/// The op's shape inputs: the ones `input` names, and placeholders for the others.
+struct ShapeTensors {
+    quats: Tensor<2>,
+    scales: Tensor<2>,
+    covars: Tensor<2>,
+    input: ShapeInput,
+}
+
+fn render_shapes(
+    means: &Tensor<2>,
+    shape: ShapeTensors,
+    opacities: &Tensor<1>,
+    features: &Tensor<2>,
+    camera: &Camera,
+    background: Tensor<1>,
+    options: RenderOptions,
+) -> Result<SplatOutput> {
+    camera.validate()?;
+    let n = opacities.dims()[0];
+    let c = features.dims()[1];
+    let device = means.device();
     check_backend(&device)?;
     let mut probe = Tensor::<1>::zeros([n], &device);
     if device.is_autodiff() {
         probe = probe.require_grad();
     }
     let inputs = SplatInputsPrimitive::<Dispatch> {
-        means: gaussians.means.clone().into_dispatch(),
-        quats: gaussians.quats.clone().into_dispatch(),
-        scales: gaussians.scales.clone().into_dispatch(),
-        opacities: gaussians.opacities.clone().into_dispatch(),
-        features: gaussians.features.clone().into_dispatch(),
+        means: means.clone().into_dispatch(),
+        quats: shape.quats.into_dispatch(),
+        scales: shape.scales.into_dispatch(),
+        covars: shape.covars.into_dispatch(),
+        opacities: opacities.clone().into_dispatch(),
+        features: features.clone().into_dispatch(),
         background: background.into_dispatch(),
         grad2d_probe: probe.clone().into_dispatch(),
     };
-    let fwd = <Dispatch as SplatBackend>::splat_forward(inputs, *camera, options);
+    let fwd = <Dispatch as SplatBackend>::splat_forward(inputs, shape.input, *camera, options);
     let rendered = Tensor::<1>::from_dispatch(fwd.rendered);
     let projected = Tensor::<2>::from_dispatch(fwd.projected);
     let gid_from_isect = Tensor::<1, Int>::from_dispatch(fwd.gid_from_isect);

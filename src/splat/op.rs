@@ -7,7 +7,7 @@
 //! them and never re-projects or re-sorts. A GPU implementation fills the same buffers.
 #![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
 
-use super::cpu::{self, CameraParams, RenderOptions, Scene, TileBins};
+use super::cpu::{self, CameraParams, RenderOptions, Scene, Shape, TileBins};
 use crate::capture::Camera;
 use burn::backend::ops::{FloatTensorOps, IntTensorOps};
 use burn::backend::{
@@ -16,8 +16,20 @@ use burn::backend::{
 };
 use burn::tensor::TensorData;
 
-/// Inputs of one render (backend primitives). Shapes: `means [N,3]`, `quats [N,4]` (w, x, y, z;
-/// any non-zero norm), `scales [N,3]` (activated, > 0), `opacities [N]` (activated),
+/// Which shape inputs of [`SplatInputsPrimitive`] the op reads (the others are placeholders of
+/// any shape, e.g. `[1, 4]`, `[1, 3]`, `[1, 6]`, and get zero gradients of their own shape).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ShapeInput {
+    /// `quats [N,4]` and `scales [N,3]`.
+    #[default]
+    QuatScale,
+    /// `covars [N,6]`.
+    Covariance,
+}
+
+/// Inputs of one render (backend primitives). Shapes: `means [N,3]`; the shape as `quats [N,4]`
+/// (w, x, y, z; any non-zero norm) with `scales [N,3]` (activated, > 0), or as `covars [N,6]`
+/// (upper triangle xx, xy, xz, yy, yz, zz; see [`ShapeInput`]); `opacities [N]` (activated),
 /// `features [N,C]`, `background [C]`, `grad2d_probe [N]` (zeros; its gradient receives the
 /// per-Gaussian screen-space gradient norm `‖∂L/∂mean2d‖`).
 #[derive(ExtensionType, Clone, Debug)]
@@ -25,6 +37,7 @@ pub struct SplatInputsPrimitive<B: Backend> {
     pub means: FloatTensor<B>,
     pub quats: FloatTensor<B>,
     pub scales: FloatTensor<B>,
+    pub covars: FloatTensor<B>,
     pub opacities: FloatTensor<B>,
     pub features: FloatTensor<B>,
     pub background: FloatTensor<B>,
@@ -55,6 +68,7 @@ pub struct SplatGradsPrimitive<B: Backend> {
     pub means: FloatTensor<B>,
     pub quats: FloatTensor<B>,
     pub scales: FloatTensor<B>,
+    pub covars: FloatTensor<B>,
     pub opacities: FloatTensor<B>,
     pub features: FloatTensor<B>,
     pub background: FloatTensor<B>,
@@ -69,6 +83,7 @@ pub trait SplatBackend: Backend {
     /// Projection, tile binning and compositing.
     fn splat_forward(
         #[extension_type] inputs: SplatInputsPrimitive<Self>,
+        shape: ShapeInput,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatForwardPrimitive<Self>;
@@ -78,6 +93,7 @@ pub trait SplatBackend: Backend {
         #[extension_type] inputs: SplatInputsPrimitive<Self>,
         #[extension_type] forward: SplatForwardPrimitive<Self>,
         v_rendered: FloatTensor<Self>,
+        shape: ShapeInput,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatGradsPrimitive<Self>;
@@ -130,11 +146,13 @@ fn int_tensor(
     NdArray::int_from_data(TensorData::new(v, shape.to_vec()), device)
 }
 
-/// Host copies of the inputs.
+/// Host copies of the inputs (of the shape inputs, only those the op reads).
 struct HostInputs {
     means: Vec<f32>,
     quats: Vec<f32>,
     scales: Vec<f32>,
+    covars: Vec<f32>,
+    shape: ShapeInput,
     opacities: Vec<f32>,
     features: Vec<f32>,
     background: Vec<f32>,
@@ -142,12 +160,18 @@ struct HostInputs {
 }
 
 impl HostInputs {
-    fn read(inputs: SplatInputsPrimitive<NdArray>) -> Self {
+    fn read(inputs: SplatInputsPrimitive<NdArray>, shape: ShapeInput) -> Self {
         let channels = inputs.background.shape().num_elements();
+        let (quats, scales, covars) = match shape {
+            ShapeInput::QuatScale => (floats(inputs.quats), floats(inputs.scales), Vec::new()),
+            ShapeInput::Covariance => (Vec::new(), Vec::new(), floats(inputs.covars)),
+        };
         Self {
             means: floats(inputs.means),
-            quats: floats(inputs.quats),
-            scales: floats(inputs.scales),
+            quats,
+            scales,
+            covars,
+            shape,
             opacities: floats(inputs.opacities),
             features: floats(inputs.features),
             background: floats(inputs.background),
@@ -158,8 +182,15 @@ impl HostInputs {
     fn scene(&self) -> Scene<'_, f32> {
         Scene {
             means: &self.means,
-            quats: &self.quats,
-            scales: &self.scales,
+            shape: match self.shape {
+                ShapeInput::QuatScale => Shape::QuatScale {
+                    quats: &self.quats,
+                    scales: &self.scales,
+                },
+                ShapeInput::Covariance => Shape::Covariance {
+                    covars: &self.covars,
+                },
+            },
             opacities: &self.opacities,
             features: &self.features,
             channels: self.channels,
@@ -171,11 +202,12 @@ impl HostInputs {
 impl SplatBackend for NdArray {
     fn splat_forward(
         inputs: SplatInputsPrimitive<NdArray>,
+        shape: ShapeInput,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatForwardPrimitive<NdArray> {
         let device = inputs.means.device();
-        let host = HostInputs::read(inputs);
+        let host = HostInputs::read(inputs, shape);
         let cam = CameraParams::<f32>::from_camera(&camera);
         let fwd = cpu::forward(&host.scene(), &cam, options);
         let (h, w) = (camera.height as usize, camera.width as usize);
@@ -200,6 +232,7 @@ impl SplatBackend for NdArray {
         inputs: SplatInputsPrimitive<NdArray>,
         forward: SplatForwardPrimitive<NdArray>,
         v_rendered: FloatTensor<NdArray>,
+        shape: ShapeInput,
         camera: Camera,
         options: RenderOptions,
     ) -> SplatGradsPrimitive<NdArray> {
@@ -208,11 +241,12 @@ impl SplatBackend for NdArray {
             inputs.means.shape().to_vec(),
             inputs.quats.shape().to_vec(),
             inputs.scales.shape().to_vec(),
+            inputs.covars.shape().to_vec(),
             inputs.opacities.shape().to_vec(),
             inputs.features.shape().to_vec(),
             inputs.background.shape().to_vec(),
         ];
-        let host = HostInputs::read(inputs);
+        let host = HostInputs::read(inputs, shape);
         let cam = CameraParams::<f32>::from_camera(&camera);
         let projected = floats(forward.projected);
         let final_t = floats(forward.final_t);
@@ -229,11 +263,20 @@ impl SplatBackend for NdArray {
             pixel_ends: &pixel_ends,
         };
         let g = cpu::backward(&host.scene(), &cam, options, view, &v);
-        let [s_means, s_quats, s_scales, s_opac, s_feat, s_bg] = shapes;
+        let [s_means, s_quats, s_scales, s_covars, s_opac, s_feat, s_bg] = shapes;
+        // The shape inputs the op did not read get zeros of their own shape.
+        let or_zeros = |v: Vec<f32>, shape: &[usize]| {
+            if v.is_empty() {
+                vec![0.0; shape.iter().product()]
+            } else {
+                v
+            }
+        };
         SplatGradsPrimitive {
             means: float_tensor(g.means, &s_means, &device),
-            quats: float_tensor(g.quats, &s_quats, &device),
-            scales: float_tensor(g.scales, &s_scales, &device),
+            quats: float_tensor(or_zeros(g.quats, &s_quats), &s_quats, &device),
+            scales: float_tensor(or_zeros(g.scales, &s_scales), &s_scales, &device),
+            covars: float_tensor(or_zeros(g.covars, &s_covars), &s_covars, &device),
             opacities: float_tensor(g.opacities, &s_opac, &device),
             features: float_tensor(g.features, &s_feat, &device),
             background: float_tensor(g.background, &s_bg, &device),

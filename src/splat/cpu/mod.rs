@@ -29,16 +29,38 @@ pub enum RasterMode {
     Antialiased,
 }
 
+/// How the Gaussians' 3-D shapes are given.
+#[derive(Debug, Clone, Copy)]
+pub enum Shape<'a, F> {
+    /// Rotations as quaternions `(w, x, y, z)` `[N, 4]` of any non-zero norm (normalised
+    /// inside, as gsplat) and *activated* scales `[N, 3]` (positive, world units; not
+    /// log-scales): `Σ = R(q̂)·diag(s)²·R(q̂)ᵀ`.
+    QuatScale { quats: &'a [F], scales: &'a [F] },
+    /// World-space covariances `[N, 6]`, the upper triangle `(xx, xy, xz, yy, yz, zz)` of a
+    /// symmetric positive-definite `Σ` (gsplat's `covars`). Its gradient is with respect to
+    /// those six numbers (an off-diagonal entry stands for both `Σᵢⱼ` and `Σⱼᵢ`).
+    Covariance { covars: &'a [F] },
+}
+
+impl<F> Shape<'_, F> {
+    /// Values per Gaussian of the shape's gradient: quaternion then scales (4 + 3), or the
+    /// covariance (6).
+    pub fn grad_lanes(&self) -> usize {
+        match self {
+            Shape::QuatScale { .. } => 7,
+            Shape::Covariance { .. } => 6,
+        }
+    }
+}
+
 /// The Gaussians and background of one render, as flat row-major slices.
 ///
-/// `scales` are *activated* (positive, in world units; not log-scales). `quats` are `(w, x, y,
-/// z)` of any non-zero norm (normalised inside, as gsplat). `opacities` are activated (in
-/// `[0, 1]`). `features` is `[N, channels]`, `background` is `[channels]`.
+/// `opacities` are activated (in `[0, 1]`). `features` is `[N, channels]`, `background` is
+/// `[channels]`.
 #[derive(Debug, Clone, Copy)]
 pub struct Scene<'a, F> {
     pub means: &'a [F],
-    pub quats: &'a [F],
-    pub scales: &'a [F],
+    pub shape: Shape<'a, F>,
     pub opacities: &'a [F],
     pub features: &'a [F],
     pub channels: usize,
@@ -64,13 +86,19 @@ impl<F> Scene<'_, F> {
                 format!("{want} values for {n} Gaussians and {c} channels, got {got}"),
             )
         };
-        for (what, got, want) in [
+        let mut lengths = vec![
             ("means", self.means.len(), 3 * n),
-            ("quats", self.quats.len(), 4 * n),
-            ("scales", self.scales.len(), 3 * n),
             ("features", self.features.len(), c * n),
             ("background", self.background.len(), c),
-        ] {
+        ];
+        match self.shape {
+            Shape::QuatScale { quats, scales } => {
+                lengths.push(("quats", quats.len(), 4 * n));
+                lengths.push(("scales", scales.len(), 3 * n));
+            }
+            Shape::Covariance { covars } => lengths.push(("covars", covars.len(), 6 * n)),
+        }
+        for (what, got, want) in lengths {
             if got != want {
                 return Err(bad(what, got, want));
             }
@@ -223,8 +251,11 @@ pub fn forward<F: Real>(
 #[derive(Debug, Clone, Default)]
 pub struct Gradients<F> {
     pub means: Vec<F>,
+    /// `[N, 4]` and `[N, 3]` for [`Shape::QuatScale`] input, else empty.
     pub quats: Vec<F>,
     pub scales: Vec<F>,
+    /// `[N, 6]` for [`Shape::Covariance`] input, else empty.
+    pub covars: Vec<F>,
     pub opacities: Vec<F>,
     pub features: Vec<F>,
     pub background: Vec<F>,
@@ -284,15 +315,10 @@ pub fn backward<F: Real>(
         .map(|r| (r.mean2d[0] * r.mean2d[0] + r.mean2d[1] * r.mean2d[1]).sqrt())
         .collect();
 
-    let mut grads = Gradients {
-        means: vec![F::zero(); 3 * n],
-        quats: vec![F::zero(); 4 * n],
-        scales: vec![F::zero(); 3 * n],
-        opacities: vec![F::zero(); n],
-        features,
-        background: v_background,
-        mean2d_norm,
-    };
+    let mut means = vec![F::zero(); 3 * n];
+    let mut opacities = vec![F::zero(); n];
+    let k = scene.shape.grad_lanes();
+    let mut shape = vec![F::zero(); k * n];
     project::project_backward(
         scene,
         cam,
@@ -300,11 +326,27 @@ pub fn backward<F: Real>(
         fwd.projected,
         &record_grads,
         project::ProjectGrads {
-            means: &mut grads.means,
-            quats: &mut grads.quats,
-            scales: &mut grads.scales,
-            opacities: &mut grads.opacities,
+            means: &mut means,
+            shape: &mut shape,
+            opacities: &mut opacities,
         },
     );
-    grads
+    let (quats, scales, covars) = match scene.shape {
+        Shape::QuatScale { .. } => {
+            let quats = shape.chunks(k).flat_map(|g| g[..4].to_vec()).collect();
+            let scales = shape.chunks(k).flat_map(|g| g[4..].to_vec()).collect();
+            (quats, scales, Vec::new())
+        }
+        Shape::Covariance { .. } => (Vec::new(), Vec::new(), shape),
+    };
+    Gradients {
+        means,
+        quats,
+        scales,
+        covars,
+        opacities,
+        features,
+        background: v_background,
+        mean2d_norm,
+    }
 }

@@ -1,16 +1,18 @@
 //! Stage 1 — EWA projection of 3-D Gaussians to screen-space records, and its vector–Jacobian
 //! product (gsplat 1.5.3 `projection_ewa_3dgs_fused_{fwd,bwd}`, `_torch_impl._persp_proj`).
 //!
-//! Per Gaussian: `q̂ = q/|q|`, `Σ = R(q̂)·S·Sᵀ·R(q̂)ᵀ` with `S = diag(scales)`, `μc = Wμ + t`,
+//! Per Gaussian: `q̂ = q/|q|`, `Σ = R(q̂)·S·Sᵀ·R(q̂)ᵀ` with `S = diag(scales)` (or `Σ` as given,
+//! [`Shape::Covariance`]), `μc = Wμ + t`,
 //! `Σc = WΣWᵀ`, `J = [[fx/z, 0, −fx·tx/z²], [0, fy/z, −fy·ty/z²]]` where `tx = z·clamp(x/z, −lim⁻,
 //! lim⁺)` (the image border plus `FOV_CLAMP_MARGIN·tan(fov/2)`), `Σ2D = JΣcJᵀ + EPS2D·I`, mean
 //! `(fx·x/z + cx, fy·y/z + cy)`. Culling (all record lanes zero): any non-finite input, a
 //! non-positive scale, a zero quaternion, `z` outside `[near, far]`, `det Σ2D ≤ 0`, opacity below
-//! `ALPHA_THRESHOLD`, and a screen box entirely outside the image. Guards are phrased positively
+//! `ALPHA_THRESHOLD`, a given covariance that is not positive definite (a leading minor `≤ 0`),
+//! and a screen box entirely outside the image. Guards are phrased positively
 //! (`if !(ok)`) so that NaN fails them.
 
 use super::real::{M3, Real, V3, mat_mul, mat_vec, quat_to_rotmat, quat_to_rotmat_vjp, transpose};
-use super::{CameraParams, RasterMode, Scene};
+use super::{CameraParams, RasterMode, Scene, Shape};
 use crate::splat::constants::{ALPHA_THRESHOLD, EPS2D, EXTENT_SIGMAS, FOV_CLAMP_MARGIN, proj};
 use rayon::prelude::*;
 
@@ -71,14 +73,63 @@ fn jajt<F: Real>(j: &[[F; 3]; 2], a: &M3<F>) -> [F; 3] {
     [dot(0, 0), dot(0, 1), dot(1, 1)]
 }
 
+/// A Gaussian's shape, validated.
+enum ShapeIn<F> {
+    /// Normalised quaternion, the norm it had, and the scales.
+    QuatScale {
+        qhat: [F; 4],
+        qnorm: F,
+        scale: V3<F>,
+    },
+    /// The given world-space covariance.
+    Covariance(M3<F>),
+}
+
 /// Everything a single Gaussian's projection needs from the scene, validated.
 struct Inputs<F> {
     mean: V3<F>,
-    /// Normalised quaternion and the norm it had.
-    qhat: [F; 4],
-    qnorm: F,
-    scale: V3<F>,
+    shape: ShapeIn<F>,
     opacity: F,
+}
+
+fn gather_shape<F: Real>(shape: &Shape<'_, F>, i: usize) -> Option<ShapeIn<F>> {
+    match *shape {
+        Shape::QuatScale { quats, scales } => {
+            let q = [
+                quats[4 * i],
+                quats[4 * i + 1],
+                quats[4 * i + 2],
+                quats[4 * i + 3],
+            ];
+            let scale = [scales[3 * i], scales[3 * i + 1], scales[3 * i + 2]];
+            let qnorm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+            let ok = scale.iter().all(|&s| s.is_finite() && s > F::zero())
+                && qnorm.is_finite()
+                && qnorm > F::zero();
+            if !ok {
+                return None;
+            }
+            let inv = F::one() / qnorm;
+            Some(ShapeIn::QuatScale {
+                qhat: [q[0] * inv, q[1] * inv, q[2] * inv, q[3] * inv],
+                qnorm,
+                scale,
+            })
+        }
+        Shape::Covariance { covars } => {
+            let [xx, xy, xz, yy, yz, zz]: [F; 6] = std::array::from_fn(|k| covars[6 * i + k]);
+            let sigma = [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]];
+            // Sylvester's criterion: positive definite iff every leading minor is positive.
+            let minor2 = xx * yy - xy * xy;
+            let det =
+                xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz);
+            let ok = sigma.iter().flatten().all(|v| v.is_finite())
+                && xx > F::zero()
+                && minor2 > F::zero()
+                && det > F::zero();
+            ok.then_some(ShapeIn::Covariance(sigma))
+        }
+    }
 }
 
 fn gather<F: Real>(scene: &Scene<'_, F>, i: usize) -> Option<Inputs<F>> {
@@ -87,53 +138,41 @@ fn gather<F: Real>(scene: &Scene<'_, F>, i: usize) -> Option<Inputs<F>> {
         scene.means[3 * i + 1],
         scene.means[3 * i + 2],
     ];
-    let q = [
-        scene.quats[4 * i],
-        scene.quats[4 * i + 1],
-        scene.quats[4 * i + 2],
-        scene.quats[4 * i + 3],
-    ];
-    let scale = [
-        scene.scales[3 * i],
-        scene.scales[3 * i + 1],
-        scene.scales[3 * i + 2],
-    ];
     let opacity = scene.opacities[i];
     let c = scene.channels;
     let features_ok = scene.features[c * i..c * (i + 1)]
         .iter()
         .all(|v| v.is_finite());
-    let qnorm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    let ok = mean.iter().all(|v| v.is_finite())
-        && scale.iter().all(|&s| s.is_finite() && s > F::zero())
-        && qnorm.is_finite()
-        && qnorm > F::zero()
-        && opacity.is_finite()
-        && features_ok;
+    let ok = mean.iter().all(|v| v.is_finite()) && opacity.is_finite() && features_ok;
     if !ok {
         return None;
     }
-    let inv = F::one() / qnorm;
     Some(Inputs {
         mean,
-        qhat: [q[0] * inv, q[1] * inv, q[2] * inv, q[3] * inv],
-        qnorm,
-        scale,
+        shape: gather_shape(&scene.shape, i)?,
         opacity,
     })
 }
 
 /// `M = R(q̂)·diag(s)` and `Σ = M·Mᵀ`.
-fn covariance<F: Real>(g: &Inputs<F>) -> (M3<F>, M3<F>, M3<F>) {
-    let r = quat_to_rotmat(g.qhat);
+fn quat_scale_covariance<F: Real>(qhat: [F; 4], scale: V3<F>) -> (M3<F>, M3<F>, M3<F>) {
+    let r = quat_to_rotmat(qhat);
     let mut m = r;
     for row in m.iter_mut() {
-        for (v, s) in row.iter_mut().zip(g.scale) {
+        for (v, s) in row.iter_mut().zip(scale) {
             *v *= s;
         }
     }
     let sigma = mat_mul(&m, &transpose(&m));
     (r, m, sigma)
+}
+
+/// The world-space covariance `Σ` of a validated Gaussian.
+fn covariance<F: Real>(g: &Inputs<F>) -> M3<F> {
+    match g.shape {
+        ShapeIn::QuatScale { qhat, scale, .. } => quat_scale_covariance(qhat, scale).2,
+        ShapeIn::Covariance(sigma) => sigma,
+    }
 }
 
 /// Projects one Gaussian into its record (`proj::LANES` values); `false` if it is culled.
@@ -154,7 +193,7 @@ fn project_one<F: Real>(
     if !(z >= cam.near && z <= cam.far) {
         return false;
     }
-    let (_, _, sigma) = covariance(&g);
+    let sigma = covariance(&g);
     let sigma_c = mat_mul(&mat_mul(&cam.rotation, &sigma), &transpose(&cam.rotation));
     let p = persp(cam, &mc);
     let [c00, c01, c11] = jajt(&p.j, &sigma_c);
@@ -246,12 +285,13 @@ pub struct RecordGrad<F> {
 /// Per-Gaussian input gradients written by [`project_backward`].
 pub struct ProjectGrads<'a, F> {
     pub means: &'a mut [F],
-    pub quats: &'a mut [F],
-    pub scales: &'a mut [F],
+    /// `[N, scene.shape.grad_lanes()]`: `∂L/∂quat` then `∂L/∂scale`, or `∂L/∂covars`.
+    pub shape: &'a mut [F],
     pub opacities: &'a mut [F],
 }
 
-/// VJP of [`project_one`] for one visible Gaussian: writes `∂L/∂(mean, quat, scale, opacity)`.
+/// VJP of [`project_one`] for one visible Gaussian: writes `∂L/∂mean`, the shape's gradient
+/// (`∂L/∂(quat, scale)` or `∂L/∂covars`) and `∂L/∂opacity`.
 #[allow(clippy::needless_range_loop)]
 fn project_one_backward<F: Real>(
     scene: &Scene<'_, F>,
@@ -260,14 +300,14 @@ fn project_one_backward<F: Real>(
     i: usize,
     rec: &[F],
     v: &RecordGrad<F>,
-    out: (&mut [F], &mut [F], &mut [F], &mut F),
+    out: (&mut [F], &mut [F], &mut F),
 ) {
     let Some(g) = gather(scene, i) else {
         return;
     };
-    let (v_mean, v_quat, v_scale, v_opacity) = out;
+    let (v_mean, v_shape, v_opacity) = out;
     let mc = add(mat_vec(&cam.rotation, &g.mean), cam.translation);
-    let (r, m, sigma) = covariance(&g);
+    let sigma = covariance(&g);
     let w = &cam.rotation;
     let sigma_c = mat_mul(&mat_mul(w, &sigma), &transpose(w));
     let p = persp(cam, &mc);
@@ -373,24 +413,44 @@ fn project_one_backward<F: Real>(
     let vm = mat_vec(&transpose(w), &v_mc);
     v_mean.copy_from_slice(&vm);
 
-    // Σc = W Σ Wᵀ → G_Σ = Wᵀ G_Σc W; Σ = M Mᵀ → G_M = 2 G_Σ M; M = R diag(s).
+    // Σc = W Σ Wᵀ → G_Σ = Wᵀ G_Σc W.
     let g_sigma = mat_mul(&mat_mul(&transpose(w), &g_sigma_c), w);
-    let g_m = mat_mul(&g_sigma, &m);
-    let mut g_r = [[F::zero(); 3]; 3];
-    let mut vs = [F::zero(); 3];
-    for i3 in 0..3 {
-        for j3 in 0..3 {
-            let gm = two * g_m[i3][j3];
-            g_r[i3][j3] = gm * g.scale[j3];
-            vs[j3] += gm * r[i3][j3];
+    match g.shape {
+        ShapeIn::Covariance(_) => {
+            // Each off-diagonal input stands for both Σᵢⱼ and Σⱼᵢ.
+            let gs = &g_sigma;
+            let v = [
+                gs[0][0],
+                gs[0][1] + gs[1][0],
+                gs[0][2] + gs[2][0],
+                gs[1][1],
+                gs[1][2] + gs[2][1],
+                gs[2][2],
+            ];
+            v_shape.copy_from_slice(&v);
         }
-    }
-    v_scale.copy_from_slice(&vs);
-    // R(q̂), q̂ = q/|q|: ∂L/∂q = (g − q̂(q̂·g))/|q|.
-    let gq = quat_to_rotmat_vjp(g.qhat, &g_r);
-    let dot = gq[0] * g.qhat[0] + gq[1] * g.qhat[1] + gq[2] * g.qhat[2] + gq[3] * g.qhat[3];
-    for k in 0..4 {
-        v_quat[k] = (gq[k] - g.qhat[k] * dot) / g.qnorm;
+        ShapeIn::QuatScale { qhat, qnorm, scale } => {
+            // Σ = M Mᵀ → G_M = 2 G_Σ M; M = R diag(s).
+            let (r, m, _) = quat_scale_covariance(qhat, scale);
+            let g_m = mat_mul(&g_sigma, &m);
+            let mut g_r = [[F::zero(); 3]; 3];
+            let mut vs = [F::zero(); 3];
+            for i3 in 0..3 {
+                for j3 in 0..3 {
+                    let gm = two * g_m[i3][j3];
+                    g_r[i3][j3] = gm * scale[j3];
+                    vs[j3] += gm * r[i3][j3];
+                }
+            }
+            let (v_quat, v_scale) = v_shape.split_at_mut(4);
+            v_scale.copy_from_slice(&vs);
+            // R(q̂), q̂ = q/|q|: ∂L/∂q = (g − q̂(q̂·g))/|q|.
+            let gq = quat_to_rotmat_vjp(qhat, &g_r);
+            let dot = gq[0] * qhat[0] + gq[1] * qhat[1] + gq[2] * qhat[2] + gq[3] * qhat[3];
+            for k in 0..4 {
+                v_quat[k] = (gq[k] - qhat[k] * dot) / qnorm;
+            }
+        }
     }
 }
 
@@ -406,17 +466,16 @@ pub fn project_backward<F: Real>(
 ) {
     let ProjectGrads {
         means,
-        quats,
-        scales,
+        shape,
         opacities,
     } = out;
+    let k_shape = scene.shape.grad_lanes();
     means
         .par_chunks_mut(3 * CHUNK)
-        .zip(quats.par_chunks_mut(4 * CHUNK))
-        .zip(scales.par_chunks_mut(3 * CHUNK))
+        .zip(shape.par_chunks_mut(k_shape * CHUNK))
         .zip(opacities.par_chunks_mut(CHUNK))
         .enumerate()
-        .for_each(|(chunk, (((vm, vq), vs), vo))| {
+        .for_each(|(chunk, ((vm, vs), vo))| {
             for k in 0..vo.len() {
                 let i = chunk * CHUNK + k;
                 let rec = &projected[i * proj::LANES..(i + 1) * proj::LANES];
@@ -432,8 +491,7 @@ pub fn project_backward<F: Real>(
                     &record_grads[i],
                     (
                         &mut vm[3 * k..3 * k + 3],
-                        &mut vq[4 * k..4 * k + 4],
-                        &mut vs[3 * k..3 * k + 3],
+                        &mut vs[k_shape * k..k_shape * (k + 1)],
                         &mut vo[k],
                     ),
                 );
