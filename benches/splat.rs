@@ -57,6 +57,22 @@
 //! pack 0.8 / 1.1, rasterize forward 15.1 / 28.9, rasterize backward 18.7 / 37.8. Repeats of
 //! the 20k 256×192 row minutes later on the same idle machine: CPU-path fwd+bwd 35.5, 48.3,
 //! 52.2, 53.4 ms (CPU 67–94 ms): the machine's speed drifts by about a third.
+//!
+//! Session 4: the raster loops in 8-wide AVX2 lane groups (`CpuSimd::Auto`; the stage rows
+//! "…, scalar" run `CpuSimd::Off` in the same binary). Release, idle, 9 reps, ms wall / CPU:
+//!
+//! | N | image | isect/px | CPU-path fwd | CPU-path fwd+bwd | op fwd | op fwd+bwd (L1 loss) |
+//! |---|---|---|---|---|---|---|
+//! | 2k | 256×192 | 0.11 | 1.5 / 3.3 | 4.2 / 6.7 | 3.7 / 2.2 | 6.3 / 8.9 |
+//! | 20k | 256×192 | 1.11 | 10.4 / 18.9 | 25.5 / 45.6 | 13.2 / 21.1 | 35.7 / 50.0 |
+//! | 200k | 256×192 | 11.1 | 51.8 / 77.8 | 127 / 200 | 72.9 / 107 | 144 / 206 |
+//! | 2k | 512×512 | 0.05 | 5.1 / 8.9 | 11.8 / 20.0 | 6.1 / 8.9 | 16.8 / 25.6 |
+//! | 20k | 512×512 | 0.50 | 29.6 / 53.3 | 75.7 / 142 | 31.8 / 54.4 | 90.8 / 151 |
+//! | 200k | 512×512 | 4.97 | 103 / 161 | 245 / 404 | 138 / 208 | 281 / 434 |
+//!
+//! Stages, 20k at 256×192: rasterize forward 6.8 (scalar 14.4), backward 10.9 (scalar 19.3).
+//! The session-3 binary and this one alternated 3× back to back, 20k 256×192 fwd+bwd: CPU path
+//! 39.7–40.3 → 27.3–28.1 ms, op 42.3–46.1 → 29.5–30.0 ms.
 #![allow(deprecated)] // Device::ndarray
 
 use burn::tensor::{Device, Tensor, TensorData};
