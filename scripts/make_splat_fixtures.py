@@ -13,7 +13,11 @@ compositing is the small per-tile torch compositor below with the semantics of g
 alpha < 1/255, stop when T <= 1e-4 excluding that Gaussian, background * T). Everything runs
 in float64; gradients come from torch autograd of L = sum(render * v_render) + sum(alpha * v_alpha).
 
-Each scene is written as <name>.npz (inputs float64, outputs and cotangents float32).
+Each scene is written as <name>.npz (inputs float64, outputs and cotangents float32). Four
+scenes give the shapes as quaternions + scales; `covariance_rgb` gives them as covariance upper
+triangles [N,6] and `rotation_aa_c2` as rotation matrices [N,3,3] + scales, each with the
+gradient of its own leaves. The random draws are the same for every shape, so adding a scene
+leaves the earlier ones unchanged (torch 2.15.0 reproduces the committed four within 2e-13).
 """
 import sys
 from pathlib import Path
@@ -101,7 +105,26 @@ def composite(means2d, conics, opacities, colors, background, tile_offsets, flat
     return img, alp
 
 
-def make_scene(name, seed, n, W, H, channels, mode, depth, out_dir, spread=1.0, opaque=False):
+def rotation_matrices(quats):
+    """Rotation matrices [N,3,3] of quaternions (w, x, y, z), normalised first."""
+    q = quats / np.linalg.norm(quats, axis=1, keepdims=True)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], 1)
+
+
+UPPER = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+
+
+def make_scene(name, seed, n, W, H, channels, mode, depth, out_dir, spread=1.0, opaque=False,
+               shape="quat"):
+    """One scene. `shape` picks the Gaussians' shape input, as the leaf gradients are taken for:
+    "quat" (quats [N,4] + scales [N,3]), "covariance" (the upper triangle [N,6] of each world
+    covariance, xx xy xz yy yz zz; an off-diagonal entry stands for both of its symmetric
+    elements) or "rotation" (rotation matrices [N,3,3] + scales, covariance R diag(s)^2 R^T)."""
     STATS["stopped_pixels"] = STATS["clamped"] = 0
     rng = np.random.default_rng(seed)
     eye = np.array([0.3, -0.2, -3.0])
@@ -123,12 +146,24 @@ def make_scene(name, seed, n, W, H, channels, mode, depth, out_dir, spread=1.0, 
 
     td = lambda a: torch.tensor(a, dtype=torch.float64, requires_grad=True)
     tm, tq, ts, to, tf, tb = map(td, (means, quats, scales, opac, feats, bg))
+    rotations = rotation_matrices(quats)
+    sigma = (rotations * scales[:, None, :] ** 2) @ rotations.transpose(0, 2, 1)
+    upper = sigma[:, [i for i, _ in UPPER], [j for _, j in UPPER]]
+    tr, tc = td(rotations), td(upper)
     viewmat = torch.eye(4, dtype=torch.float64)
     viewmat[:3, :3] = torch.tensor(R)
     viewmat[:3, 3] = torch.tensor(t)
     K = torch.tensor([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=torch.float64)
 
-    covars, _ = _quat_scale_to_covar_preci(tq, ts, compute_covar=True, compute_preci=False)
+    if shape == "quat":
+        covars, _ = _quat_scale_to_covar_preci(tq, ts, compute_covar=True, compute_preci=False)
+    elif shape == "rotation":
+        covars = (tr * (ts * ts)[:, None, :]) @ tr.transpose(1, 2)
+    elif shape == "covariance":
+        rows = [[tc[:, UPPER.index((min(i, j), max(i, j)))] for j in range(3)] for i in range(3)]
+        covars = torch.stack([torch.stack(r, dim=-1) for r in rows], dim=-2)
+    else:
+        raise ValueError(shape)
     radii, means2d, depths, conics, comps = _fully_fused_projection(
         tm, covars, viewmat[None], K[None], W, H, eps2d=0.3, near_plane=near, far_plane=far,
         calc_compensations=(mode == "antialiased"),
@@ -148,22 +183,29 @@ def make_scene(name, seed, n, W, H, channels, mode, depth, out_dir, spread=1.0, 
     loss = (img * torch.tensor(v_render)).sum() + (alpha * torch.tensor(v_alpha)).sum()
     loss.backward()
 
+    shape_arrays = {
+        "quat": lambda: dict(quats=quats, scales=scales, grad_quats=tq.grad.numpy(),
+                             grad_scales=ts.grad.numpy()),
+        "rotation": lambda: dict(rotations=rotations, scales=scales,
+                                 grad_rotations=tr.grad.numpy(), grad_scales=ts.grad.numpy()),
+        "covariance": lambda: dict(covars=upper, grad_covars=tc.grad.numpy()),
+    }[shape]()
     arrays = dict(
-        means=means, quats=quats, scales=scales, opacities=opac, features=feats, background=bg,
+        **shape_arrays, means=means, opacities=opac, features=feats, background=bg,
         rotation=R, translation=t, intrinsics=np.array([fx, fy, cx, cy]),
         size=np.array([W, H], dtype=np.int64), clip=np.array([near, far]),
         antialiased=np.array([1 if mode == "antialiased" else 0], dtype=np.int64),
         depth=np.array([1 if depth else 0], dtype=np.int64),
         render=img.detach().numpy().astype(np.float32), alpha=alpha.detach().numpy().astype(np.float32),
         v_render=v_render.astype(np.float32), v_alpha=v_alpha.astype(np.float32),
-        grad_means=tm.grad.numpy(), grad_quats=tq.grad.numpy(), grad_scales=ts.grad.numpy(),
-        grad_opacities=to.grad.numpy(), grad_features=tf.grad.numpy(), grad_background=tb.grad.numpy(),
+        grad_means=tm.grad.numpy(), grad_opacities=to.grad.numpy(), grad_features=tf.grad.numpy(), grad_background=tb.grad.numpy(),
         visible=(radii > 0).all(dim=-1).numpy().astype(np.int64),
     )
     path = out_dir / f"{name}.npz"
     np.savez_compressed(path, **arrays)
     print(f"{path}: {STATS['stopped_pixels']} pixels stop at T <= 1e-4, "
-          f"{STATS['clamped']} clamped alphas; {n} Gaussians, {W}x{H}, C={channels}, mode={mode}, depth={depth}, "
+          f"{STATS['clamped']} clamped alphas; {n} Gaussians ({shape}), {W}x{H}, C={channels}, mode={mode}, "
+          f"depth={depth}, "
           f"{flatten_ids.numel()} intersections, {(radii > 0).all(dim=-1).sum().item()} visible, "
           f"{path.stat().st_size} bytes")
 
@@ -176,6 +218,9 @@ def main():
     make_scene("antialiased_c4_depth", 2, 40, 56, 40, 4, "antialiased", True, out_dir)
     make_scene("dense_opaque", 3, 160, 48, 48, 3, "classic", False, out_dir, spread=0.5, opaque=True)
     make_scene("wide_c1", 4, 60, 72, 40, 1, "classic", True, out_dir, spread=2.2)
+    make_scene("covariance_rgb", 5, 50, 64, 48, 3, "classic", True, out_dir, shape="covariance")
+    make_scene("rotation_aa_c2", 6, 50, 56, 48, 2, "antialiased", False, out_dir, spread=0.8,
+               opaque=True, shape="rotation")
 
 
 if __name__ == "__main__":

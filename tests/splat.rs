@@ -261,11 +261,12 @@ fn autodiff_device() -> Device {
 }
 
 /// Input gradients of `L = Σ features·v_f + Σ accumulated_depth·v_d + Σ alpha·v_a` through
-/// `splat::render` on the autodiff ndarray device.
+/// `splat::render` (or `render_covariances`) on the autodiff ndarray device.
 struct OpGrads {
     means: Vec<f32>,
-    quats: Vec<f32>,
-    scales: Vec<f32>,
+    /// The shape input's gradients, named: `quats` and `scales`, `covars`, or `rotations` and
+    /// `scales`.
+    shape: Vec<(&'static str, Vec<f32>)>,
     opacities: Vec<f32>,
     features: Vec<f32>,
     background: Vec<f32>,
@@ -273,6 +274,28 @@ struct OpGrads {
     rendered: Vec<f32>,
     alpha: Vec<f32>,
     visible: Vec<bool>,
+}
+
+/// The shape input of a scene rendered through the op.
+enum ShapeInput<'a> {
+    /// `render`: the scene's own quaternions and scales.
+    QuatScale,
+    /// `render_covariances`: upper triangles `[N, 6]`.
+    Covariance(&'a [f64]),
+    /// `CovarianceGaussians::from_rotations`: rotation matrices `[N, 3, 3]` and the scene's
+    /// scales.
+    Rotation(&'a [f64]),
+}
+
+/// A shape-input leaf tensor whose gradient is read back.
+enum Leaf {
+    D2(Tensor<2>),
+    D3(Tensor<3>),
+}
+
+fn tensor<const D: usize>(v: &[f64], dims: [usize; D], device: &Device) -> Tensor<D> {
+    let v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+    Tensor::<D>::from_data(TensorData::new(v, dims), device)
 }
 
 /// `v` is `[H, W, C (+1 depth)]` and `v_alpha` is `[H, W]`.
@@ -283,17 +306,69 @@ fn op_grads(
     v: &[f32],
     v_alpha: &[f32],
 ) -> OpGrads {
+    op_grads_with(data, ShapeInput::QuatScale, camera, opts, v, v_alpha)
+}
+
+fn op_grads_with(
+    data: &SceneData,
+    input: ShapeInput<'_>,
+    camera: &Camera,
+    opts: RenderOptions,
+    v: &[f32],
+    v_alpha: &[f32],
+) -> OpGrads {
     let device = autodiff_device();
-    let g = data.gaussians(&device);
-    let g = Gaussians {
-        means: g.means.require_grad(),
-        quats: g.quats.require_grad(),
-        scales: g.scales.require_grad(),
-        opacities: g.opacities.require_grad(),
-        features: g.features.require_grad(),
-    };
+    let n = data.len();
+    let means = tensor(&data.means, [n, 3], &device).require_grad();
+    let opacities = tensor(&data.opacities, [n], &device).require_grad();
+    let features = tensor(&data.features, [n, data.channels], &device).require_grad();
     let bg = data.background(&device).require_grad();
-    let out = render(&g, camera, bg.clone(), opts).unwrap();
+    let (out, leaves) = match input {
+        ShapeInput::QuatScale => {
+            let quats = tensor(&data.quats, [n, 4], &device).require_grad();
+            let scales = tensor(&data.scales, [n, 3], &device).require_grad();
+            let g = Gaussians {
+                means: means.clone(),
+                quats: quats.clone(),
+                scales: scales.clone(),
+                opacities: opacities.clone(),
+                features: features.clone(),
+            };
+            let out = render(&g, camera, bg.clone(), opts).unwrap();
+            (
+                out,
+                vec![("quats", Leaf::D2(quats)), ("scales", Leaf::D2(scales))],
+            )
+        }
+        ShapeInput::Covariance(covars) => {
+            let covars = tensor(covars, [n, 6], &device).require_grad();
+            let g = CovarianceGaussians {
+                means: means.clone(),
+                covars: covars.clone(),
+                opacities: opacities.clone(),
+                features: features.clone(),
+            };
+            let out = render_covariances(&g, camera, bg.clone(), opts).unwrap();
+            (out, vec![("covars", Leaf::D2(covars))])
+        }
+        ShapeInput::Rotation(rotations) => {
+            let rot = tensor(rotations, [n, 3, 3], &device).require_grad();
+            let scales = tensor(&data.scales, [n, 3], &device).require_grad();
+            let g = CovarianceGaussians::from_rotations(
+                means.clone(),
+                rot.clone(),
+                scales.clone(),
+                opacities.clone(),
+                features.clone(),
+            )
+            .unwrap();
+            let out = render_covariances(&g, camera, bg.clone(), opts).unwrap();
+            (
+                out,
+                vec![("rotations", Leaf::D3(rot)), ("scales", Leaf::D2(scales))],
+            )
+        }
+    };
     let (h, w, c) = (camera.height as usize, camera.width as usize, data.channels);
     let ch = c + usize::from(opts.depth);
     let vt = Tensor::<3>::from_data(TensorData::new(v.to_vec(), [h, w, ch]), &device);
@@ -307,11 +382,19 @@ fn op_grads(
     let gr = |t: &Tensor<2>| flat(t.grad(&grads).expect("gradient reaches the input"));
     let g1 = |t: &Tensor<1>| to_vec(t.grad(&grads).expect("gradient reaches the input"));
     OpGrads {
-        means: gr(&g.means),
-        quats: gr(&g.quats),
-        scales: gr(&g.scales),
-        opacities: g1(&g.opacities),
-        features: gr(&g.features),
+        means: gr(&means),
+        shape: leaves
+            .iter()
+            .map(|(name, leaf)| {
+                let g = match leaf {
+                    Leaf::D2(t) => gr(t),
+                    Leaf::D3(t) => flat3(t.grad(&grads).expect("gradient reaches the input")),
+                };
+                (*name, g)
+            })
+            .collect(),
+        opacities: g1(&opacities),
+        features: gr(&features),
         background: g1(&bg),
         probe: g1(&out.grad2d_probe),
         visible: out.visible.into_data().to_vec::<bool>().unwrap(),
@@ -372,8 +455,11 @@ fn autodiff_op_matches_f64_backward() {
             .collect();
         assert_close("image", &got.rendered, &rendered_ref, 1e-5);
         assert_close("means", &got.means, &want.means, 1e-4);
-        assert_close("quats", &got.quats, &want.quats, 1e-4);
-        assert_close("scales", &got.scales, &want.scales, 1e-4);
+        let [("quats", quats), ("scales", scales)] = &got.shape[..] else {
+            panic!("quaternion-path gradients: {:?}", got.shape.len())
+        };
+        assert_close("quats", quats, &want.quats, 1e-4);
+        assert_close("scales", scales, &want.scales, 1e-4);
         assert_close("opacities", &got.opacities, &want.opacities, 1e-4);
         assert_close("features", &got.features, &want.features, 1e-4);
         assert_close("background", &got.background, &want.background, 1e-4);
@@ -384,16 +470,36 @@ fn autodiff_op_matches_f64_backward() {
 
 // ---------------------------------------------------------------- gsplat 1.5.3 fixtures
 
+/// The shape input a fixture scene was made with (`shape` in the generator).
+enum FixtureShape {
+    /// Quaternions and scales, held in `Fixture::data`.
+    QuatScale,
+    /// Upper triangles `[N, 6]` of the world covariances.
+    Covariance(Vec<f64>),
+    /// Rotation matrices `[N, 3, 3]`; the scales are in `Fixture::data`.
+    Rotation(Vec<f64>),
+}
+
 struct Fixture {
+    /// Means, opacities, features, background, and the scales (and quaternions) where the
+    /// shape input has them (empty otherwise).
     data: SceneData,
+    shape: FixtureShape,
     camera: Camera,
     opts: RenderOptions,
     render: Vec<f64>,
     alpha: Vec<f64>,
     v_render: Vec<f32>,
     v_alpha: Vec<f32>,
-    grads: [Vec<f64>; 6],
+    /// gsplat's gradients of means, opacities, features and background.
+    grads: [Vec<f64>; 4],
+    /// gsplat's gradients of the shape input, named as in [`OpGrads::shape`].
+    shape_grads: Vec<(&'static str, Vec<f64>)>,
     visible: Vec<i64>,
+}
+
+fn read_f64(z: &mut pica::io::npz::NpzArchive, name: &str) -> Vec<f64> {
+    z.f32(name).unwrap().iter().map(|&v| v as f64).collect()
 }
 
 fn load_fixture(name: &str) -> Fixture {
@@ -402,11 +508,9 @@ fn load_fixture(name: &str) -> Fixture {
         env!("CARGO_MANIFEST_DIR")
     );
     let mut z = pica::io::npz::NpzArchive::open(&path).unwrap();
-    let mut f = |k: &str| -> Vec<f64> { z.f32(k).unwrap().iter().map(|&v| v as f64).collect() };
     // Inputs are stored in f64; reading through f32 is what the op consumes anyway.
+    let mut f = |k: &str| read_f64(&mut z, k);
     let means = f("means");
-    let quats = f("quats");
-    let scales = f("scales");
     let opacities = f("opacities");
     let features = f("features");
     let background = f("background");
@@ -420,13 +524,35 @@ fn load_fixture(name: &str) -> Fixture {
     let v_alpha: Vec<f32> = f("v_alpha").iter().map(|&v| v as f32).collect();
     let grads = [
         f("grad_means"),
-        f("grad_quats"),
-        f("grad_scales"),
         f("grad_opacities"),
         f("grad_features"),
         f("grad_background"),
     ];
-    let mut z = pica::io::npz::NpzArchive::open(&path).unwrap();
+    let (shape, quats, scales, shape_grads) = if z.has("covars") {
+        let grads = vec![("covars", read_f64(&mut z, "grad_covars"))];
+        (
+            FixtureShape::Covariance(read_f64(&mut z, "covars")),
+            vec![],
+            vec![],
+            grads,
+        )
+    } else {
+        let rotations = z.has("rotations");
+        let mut f = |k: &str| read_f64(&mut z, k);
+        let grad_scales = ("scales", f("grad_scales"));
+        if rotations {
+            let grads = vec![("rotations", f("grad_rotations")), grad_scales];
+            (
+                FixtureShape::Rotation(f("rotations")),
+                vec![],
+                f("scales"),
+                grads,
+            )
+        } else {
+            let grads = vec![("quats", f("grad_quats")), grad_scales];
+            (FixtureShape::QuatScale, f("quats"), f("scales"), grads)
+        }
+    };
     let size: Vec<i64> = z.i64("size").unwrap().iter().copied().collect();
     let aa = z
         .i64("antialiased")
@@ -467,6 +593,7 @@ fn load_fixture(name: &str) -> Fixture {
             background,
             channels,
         },
+        shape,
         camera,
         opts: RenderOptions {
             mode: if aa {
@@ -482,6 +609,7 @@ fn load_fixture(name: &str) -> Fixture {
         v_render,
         v_alpha,
         grads,
+        shape_grads,
         visible,
     }
 }
@@ -500,7 +628,12 @@ fn check_fixture(name: &str) {
 }
 
 fn check_fixture_with(name: &str, fx: &Fixture, opts: RenderOptions) {
-    let got = op_grads(&fx.data, &fx.camera, opts, &fx.v_render, &fx.v_alpha);
+    let input = match &fx.shape {
+        FixtureShape::QuatScale => ShapeInput::QuatScale,
+        FixtureShape::Covariance(c) => ShapeInput::Covariance(c),
+        FixtureShape::Rotation(r) => ShapeInput::Rotation(r),
+    };
+    let got = op_grads_with(&fx.data, input, &fx.camera, opts, &fx.v_render, &fx.v_alpha);
     let (h, w) = (fx.camera.height as usize, fx.camera.width as usize);
     let c = fx.data.channels;
     let ch = c + usize::from(opts.depth);
@@ -522,23 +655,26 @@ fn check_fixture_with(name: &str, fx: &Fixture, opts: RenderOptions) {
         assert!(err <= 1e-4, "{name} {what}: max abs error {err:.3e} > 1e-4");
     }
     // Gradients: within 1e-3 of the largest reference magnitude of each array.
-    let names = [
-        "means",
-        "quats",
-        "scales",
-        "opacities",
-        "features",
-        "background",
+    let common = [
+        ("means", &got.means, &fx.grads[0]),
+        ("opacities", &got.opacities, &fx.grads[1]),
+        ("features", &got.features, &fx.grads[2]),
+        ("background", &got.background, &fx.grads[3]),
     ];
-    let gots = [
-        &got.means,
-        &got.quats,
-        &got.scales,
-        &got.opacities,
-        &got.features,
-        &got.background,
-    ];
-    for ((n, g), want) in names.iter().zip(gots).zip(&fx.grads) {
+    assert_eq!(got.shape.len(), fx.shape_grads.len());
+    let shape = got
+        .shape
+        .iter()
+        .zip(&fx.shape_grads)
+        .map(|((n, g), (m, want))| {
+            assert_eq!(n, m, "{name}: shape gradients in the same order");
+            (*n, g, want)
+        });
+    for (n, g, want) in common.into_iter().chain(shape) {
+        assert!(
+            max_abs(want) > 0.0,
+            "{name}: reference grad {n} is all zero"
+        );
         assert_close(&format!("{name} grad {n}"), g, want, 1e-3);
     }
     // Culling: the opacity-aware extent keeps a subset of what gsplat's 3.33σ torch reference
@@ -551,7 +687,7 @@ fn check_fixture_with(name: &str, fx: &Fixture, opts: RenderOptions) {
         );
         if theirs == 0 {
             assert_eq!(
-                fx.grads[3][i], 0.0,
+                fx.grads[1][i], 0.0,
                 "{name}: gsplat-culled Gaussian {i} has a gradient"
             );
         }
@@ -576,6 +712,20 @@ fn gsplat_fixture_dense_opaque() {
 #[test]
 fn gsplat_fixture_wide_c1() {
     check_fixture("wide_c1");
+}
+
+/// Covariance `[N, 6]` input against gsplat's projection of the same covariances, with
+/// gradients with respect to the six upper-triangle numbers.
+#[test]
+fn gsplat_fixture_covariance_rgb() {
+    check_fixture("covariance_rgb");
+}
+
+/// Rotation-matrix input (`CovarianceGaussians::from_rotations`), antialiased, with gradients
+/// with respect to the matrices' nine entries and the scales.
+#[test]
+fn gsplat_fixture_rotation_aa_c2() {
+    check_fixture("rotation_aa_c2");
 }
 
 // ---------------------------------------------------------------- closed forms and invariants
