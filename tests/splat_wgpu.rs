@@ -16,40 +16,13 @@ mod common;
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::Vec3;
 use pica::capture::Camera;
-use pica::config::BackendKind;
 use pica::splat::{
     CovarianceGaussians, Gaussians, RasterMode, RenderOptions, render, render_covariances,
 };
-use std::sync::OnceLock;
 use std::time::Instant;
 
-// ---------------------------------------------------------------- device
-
-/// The wgpu device (one per test binary), or `None` with the reason printed. Panics under
-/// `CI=true` when there is no adapter or it lacks f32 atomic add.
 fn wgpu_device() -> Option<Device> {
-    static DEVICE: OnceLock<Result<Device, String>> = OnceLock::new();
-    let result = DEVICE.get_or_init(|| {
-        let device = pica::backend::device(BackendKind::Wgpu).map_err(|e| e.to_string())?;
-        if !pica::splat::cube::f32_atomic_add_supported() {
-            return Err(
-                "the wgpu adapter has no f32 atomic add (wgpu's OpenGL fallback?); \
-                        install mesa-vulkan-drivers libvulkan1"
-                    .to_string(),
-            );
-        }
-        Ok(device)
-    });
-    match result {
-        Ok(device) => Some(device.clone()),
-        Err(why) => {
-            if std::env::var("CI").is_ok_and(|v| v == "true") {
-                panic!("wgpu splat tests cannot run under CI=true: {why}");
-            }
-            eprintln!("skipping wgpu splat test: {why}");
-            None
-        }
-    }
+    common::wgpu_device("wgpu splat test")
 }
 
 // ---------------------------------------------------------------- scenes

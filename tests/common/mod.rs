@@ -1,4 +1,37 @@
-//! Helpers shared by the splat test crates.
+//! Helpers shared by the test crates that include this module (each uses some of them).
+#![allow(dead_code)]
+
+/// The wgpu device (one per test binary), or `None` with the reason printed (`what` names the
+/// test for that message). Panics under `CI=true` when there is no adapter or it lacks f32
+/// atomic add, so a broken driver install (e.g. wgpu's silent OpenGL fallback, whose f32 atomics
+/// do nothing) cannot hide.
+#[cfg(feature = "wgpu")]
+pub fn wgpu_device(what: &str) -> Option<burn::tensor::Device> {
+    use std::sync::OnceLock;
+    static DEVICE: OnceLock<Result<burn::tensor::Device, String>> = OnceLock::new();
+    let result = DEVICE.get_or_init(|| {
+        let device =
+            pica::backend::device(pica::config::BackendKind::Wgpu).map_err(|e| e.to_string())?;
+        if !pica::splat::cube::f32_atomic_add_supported() {
+            return Err(
+                "the wgpu adapter has no f32 atomic add (wgpu's OpenGL fallback?); \
+                        install mesa-vulkan-drivers libvulkan1"
+                    .to_string(),
+            );
+        }
+        Ok(device)
+    });
+    match result {
+        Ok(device) => Some(device.clone()),
+        Err(why) => {
+            if std::env::var("CI").is_ok_and(|v| v == "true") {
+                panic!("{what} cannot run under CI=true: {why}");
+            }
+            eprintln!("skipping {what}: {why}");
+            None
+        }
+    }
+}
 
 /// A Gaussian's rotation matrix `R(q̂)` (Hamilton `(w, x, y, z)`, `q̂ = q/|q|`) and the upper
 /// triangle `(xx, xy, xz, yy, yz, zz)` of `Σ = R·diag(s)²·Rᵀ`, computed here independently of
