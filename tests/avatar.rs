@@ -683,6 +683,75 @@ fn avatar_regularisers_start_at_zero_and_measure_drift() {
     assert!(host(av2.regularizers(0).unwrap().collision)[0] > 1e-6);
 }
 
+/// The training step's single posing pass gives what `render` and `regularizers` give as two
+/// calls: the same values, and gradients that agree to float rounding (the two paths sum the
+/// same terms in another order).
+#[test]
+fn render_with_regularizers_matches_the_two_calls() {
+    let av = Avatar::new(&init(true), &small_config(), &device()).unwrap();
+    // One Adam step moves the deformers, latents and body parameters off their initial values.
+    let av = adam_step(av, &front(), 0.01);
+    let cam = front();
+    let loss_of = |r: &pica::avatar::AvatarRender, reg: &pica::avatar::Regularizers| {
+        r.rgb.clone().mean()
+            + r.alpha.clone().mean()
+            + reg.laplacian.clone()
+            + reg.normal.clone()
+            + reg.collision.clone().mul_scalar(1e3)
+            + reg.distance.clone()
+    };
+    let r1 = av.render(1, &cam, [0.0; 3], 0.5).unwrap();
+    let g1 = av.regularizers(1).unwrap();
+    let (r2, g2, _) = av.render_with_regularizers(1, &cam, [0.0; 3], 0.5).unwrap();
+    for (what, a, b) in [
+        ("laplacian", &g1.laplacian, &g2.laplacian),
+        ("normal", &g1.normal, &g2.normal),
+        ("collision", &g1.collision, &g2.collision),
+        ("distance", &g1.distance, &g2.distance),
+    ] {
+        assert_eq!(host(a.clone()), host(b.clone()), "{what}");
+    }
+    assert!(host(g2.laplacian.clone())[0] > 0.0 && host(g2.distance.clone())[0] > 0.0);
+    assert_eq!(host(r1.rgb.clone()), host(r2.rgb.clone()), "image");
+    let (grads1, grads2) = (loss_of(&r1, &g1).backward(), loss_of(&r2, &g2).backward());
+    let cloth = av.clothing.as_ref().unwrap();
+    let embedding = av.embedding.as_ref().unwrap();
+    let pairs = [
+        (
+            "body vertices",
+            av.body.vertices.grad(&grads1),
+            av.body.vertices.grad(&grads2),
+        ),
+        (
+            "clothing vertices",
+            cloth.vertices.grad(&grads1),
+            cloth.vertices.grad(&grads2),
+        ),
+        (
+            "translation",
+            av.frames.transl.grad(&grads1),
+            av.frames.transl.grad(&grads2),
+        ),
+        ("latents", embedding.grad(&grads1), embedding.grad(&grads2)),
+    ];
+    for (what, a, b) in pairs {
+        let (a, b) = (host(a.expect(what)), host(b.expect(what)));
+        let scale = a.iter().fold(0f32, |m, x| m.max(x.abs()));
+        assert!(scale > 0.0, "{what}: zero gradient");
+        assert_close(&a, &b, 1e-5 * scale, what);
+    }
+    let (a, b) = (
+        host(av.frames.pose.grad(&grads1).unwrap()),
+        host(av.frames.pose.grad(&grads2).unwrap()),
+    );
+    assert_close(
+        &a,
+        &b,
+        1e-5 * a.iter().fold(0f32, |m, x| m.max(x.abs())),
+        "pose",
+    );
+}
+
 // ---------------------------------------------------------------- pose code, novel poses
 
 #[test]

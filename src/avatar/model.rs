@@ -430,6 +430,32 @@ impl Avatar {
         background: [f32; 3],
         progress: f32,
     ) -> Result<(AvatarRender, RenderTimings)> {
+        let (out, timings, _) = self.render_posed(t, camera, background, progress)?;
+        Ok((out, timings))
+    }
+
+    /// [`Self::render_timed`] and [`Self::regularizers`] of the same frame from one posing
+    /// pass (what a training step needs): the values are those of the two calls, and the
+    /// deformers and LBS run once, so their backward does too.
+    pub fn render_with_regularizers(
+        &self,
+        t: usize,
+        camera: &Camera,
+        background: [f32; 3],
+        progress: f32,
+    ) -> Result<(AvatarRender, Regularizers, RenderTimings)> {
+        let (out, timings, posed) = self.render_posed(t, camera, background, progress)?;
+        let reg = self.regularizers_of(t, &posed)?;
+        Ok((out, reg, timings))
+    }
+
+    fn render_posed(
+        &self,
+        t: usize,
+        camera: &Camera,
+        background: [f32; 3],
+        progress: f32,
+    ) -> Result<(AvatarRender, RenderTimings, PosedLayers)> {
         self.check_frame(t)?;
         if !(0.0..=1.0).contains(&progress) {
             return Err(Error::invalid(
@@ -449,7 +475,7 @@ impl Avatar {
             anneal: self.config.anneal_weight(progress),
         };
         let out = self.splat(&posed, cond, camera, background, &mut timings)?;
-        Ok((out, timings))
+        Ok((out, timings, posed))
     }
 
     /// Renders a novel pose (module doc: what replaces `h_t` and the per-frame parameters).
@@ -615,6 +641,11 @@ impl Avatar {
     pub fn regularizers(&self, t: usize) -> Result<Regularizers> {
         self.check_frame(t)?;
         let posed = self.pose_layers(&self.frames.batch(t)?, self.latent(t))?;
+        self.regularizers_of(t, &posed)
+    }
+
+    /// [`Self::regularizers`] of frame `t` posed as `posed`.
+    fn regularizers_of(&self, t: usize, posed: &PosedLayers) -> Result<Regularizers> {
         let mut laplacian = self
             .body_geometry
             .laplacian

@@ -191,12 +191,24 @@ impl Trainer {
         let w = self.config.loss.clone();
         let progress = it as f32 / iterations.max(1) as f32;
         let t_load = start.elapsed().as_secs_f64();
-        let (r, rt) = self.avatar.render_timed(
-            s.frame,
-            &view.camera,
-            self.config.data.background,
-            progress,
-        )?;
+        let wants_regularizers = w.laplacian + w.normal + w.collision + w.distance > 0.0;
+        let (r, reg, rt) = if wants_regularizers {
+            let (r, reg, rt) = self.avatar.render_with_regularizers(
+                s.frame,
+                &view.camera,
+                self.config.data.background,
+                progress,
+            )?;
+            (r, Some(reg), rt)
+        } else {
+            let (r, rt) = self.avatar.render_timed(
+                s.frame,
+                &view.camera,
+                self.config.data.background,
+                progress,
+            )?;
+            (r, None, rt)
+        };
         let t_render = start.elapsed().as_secs_f64();
         let target = view.image_tensor(&self.device);
         let mut terms: Vec<(&'static str, f64, Tensor<1>)> = Vec::new();
@@ -230,8 +242,7 @@ impl Trainer {
                 losses::opacity_sparsity(r.opacities.clone()),
             ));
         }
-        if w.laplacian + w.normal + w.collision + w.distance > 0.0 {
-            let reg = self.avatar.regularizers(s.frame)?;
+        if let Some(reg) = reg {
             for (name, weight, t) in [
                 ("laplacian", w.laplacian, reg.laplacian),
                 ("normal", w.normal, reg.normal),
