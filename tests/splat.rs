@@ -94,17 +94,12 @@ impl SceneData {
 
     fn gaussians(&self, device: &Device) -> Gaussians {
         let n = self.len();
-        let t2 = |v: &[f64], w: usize| {
-            let v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
-            Tensor::<2>::from_data(TensorData::new(v, [n, w]), device)
-        };
-        let op: Vec<f32> = self.opacities.iter().map(|&x| x as f32).collect();
         Gaussians {
-            means: t2(&self.means, 3),
-            quats: t2(&self.quats, 4),
-            scales: t2(&self.scales, 3),
-            opacities: Tensor::<1>::from_data(TensorData::new(op, [n]), device),
-            features: t2(&self.features, self.channels),
+            means: tensor(&self.means, [n, 3], device),
+            quats: tensor(&self.quats, [n, 4], device),
+            scales: tensor(&self.scales, [n, 3], device),
+            opacities: tensor(&self.opacities, [n], device),
+            features: tensor(&self.features, [n, self.channels], device),
         }
     }
 
@@ -276,15 +271,15 @@ struct OpGrads {
     visible: Vec<bool>,
 }
 
-/// The shape input of a scene rendered through the op.
-enum ShapeInput<'a> {
+/// How a scene's Gaussian shapes reach the op (for fixtures: `shape` in the generator).
+enum SceneShape {
     /// `render`: the scene's own quaternions and scales.
     QuatScale,
     /// `render_covariances`: upper triangles `[N, 6]`.
-    Covariance(&'a [f64]),
+    Covariance(Vec<f64>),
     /// `CovarianceGaussians::from_rotations`: rotation matrices `[N, 3, 3]` and the scene's
     /// scales.
-    Rotation(&'a [f64]),
+    Rotation(Vec<f64>),
 }
 
 /// A shape-input leaf tensor whose gradient is read back.
@@ -306,12 +301,12 @@ fn op_grads(
     v: &[f32],
     v_alpha: &[f32],
 ) -> OpGrads {
-    op_grads_with(data, ShapeInput::QuatScale, camera, opts, v, v_alpha)
+    op_grads_with(data, &SceneShape::QuatScale, camera, opts, v, v_alpha)
 }
 
 fn op_grads_with(
     data: &SceneData,
-    input: ShapeInput<'_>,
+    shape: &SceneShape,
     camera: &Camera,
     opts: RenderOptions,
     v: &[f32],
@@ -323,8 +318,8 @@ fn op_grads_with(
     let opacities = tensor(&data.opacities, [n], &device).require_grad();
     let features = tensor(&data.features, [n, data.channels], &device).require_grad();
     let bg = data.background(&device).require_grad();
-    let (out, leaves) = match input {
-        ShapeInput::QuatScale => {
+    let (out, leaves) = match shape {
+        SceneShape::QuatScale => {
             let quats = tensor(&data.quats, [n, 4], &device).require_grad();
             let scales = tensor(&data.scales, [n, 3], &device).require_grad();
             let g = Gaussians {
@@ -340,7 +335,7 @@ fn op_grads_with(
                 vec![("quats", Leaf::D2(quats)), ("scales", Leaf::D2(scales))],
             )
         }
-        ShapeInput::Covariance(covars) => {
+        SceneShape::Covariance(covars) => {
             let covars = tensor(covars, [n, 6], &device).require_grad();
             let g = CovarianceGaussians {
                 means: means.clone(),
@@ -351,7 +346,7 @@ fn op_grads_with(
             let out = render_covariances(&g, camera, bg.clone(), opts).unwrap();
             (out, vec![("covars", Leaf::D2(covars))])
         }
-        ShapeInput::Rotation(rotations) => {
+        SceneShape::Rotation(rotations) => {
             let rot = tensor(rotations, [n, 3, 3], &device).require_grad();
             let scales = tensor(&data.scales, [n, 3], &device).require_grad();
             let g = CovarianceGaussians::from_rotations(
@@ -470,21 +465,11 @@ fn autodiff_op_matches_f64_backward() {
 
 // ---------------------------------------------------------------- gsplat 1.5.3 fixtures
 
-/// The shape input a fixture scene was made with (`shape` in the generator).
-enum FixtureShape {
-    /// Quaternions and scales, held in `Fixture::data`.
-    QuatScale,
-    /// Upper triangles `[N, 6]` of the world covariances.
-    Covariance(Vec<f64>),
-    /// Rotation matrices `[N, 3, 3]`; the scales are in `Fixture::data`.
-    Rotation(Vec<f64>),
-}
-
 struct Fixture {
     /// Means, opacities, features, background, and the scales (and quaternions) where the
     /// shape input has them (empty otherwise).
     data: SceneData,
-    shape: FixtureShape,
+    shape: SceneShape,
     camera: Camera,
     opts: RenderOptions,
     render: Vec<f64>,
@@ -531,7 +516,7 @@ fn load_fixture(name: &str) -> Fixture {
     let (shape, quats, scales, shape_grads) = if z.has("covars") {
         let grads = vec![("covars", read_f64(&mut z, "grad_covars"))];
         (
-            FixtureShape::Covariance(read_f64(&mut z, "covars")),
+            SceneShape::Covariance(read_f64(&mut z, "covars")),
             vec![],
             vec![],
             grads,
@@ -543,14 +528,14 @@ fn load_fixture(name: &str) -> Fixture {
         if rotations {
             let grads = vec![("rotations", f("grad_rotations")), grad_scales];
             (
-                FixtureShape::Rotation(f("rotations")),
+                SceneShape::Rotation(f("rotations")),
                 vec![],
                 f("scales"),
                 grads,
             )
         } else {
             let grads = vec![("quats", f("grad_quats")), grad_scales];
-            (FixtureShape::QuatScale, f("quats"), f("scales"), grads)
+            (SceneShape::QuatScale, f("quats"), f("scales"), grads)
         }
     };
     let size: Vec<i64> = z.i64("size").unwrap().iter().copied().collect();
@@ -628,12 +613,14 @@ fn check_fixture(name: &str) {
 }
 
 fn check_fixture_with(name: &str, fx: &Fixture, opts: RenderOptions) {
-    let input = match &fx.shape {
-        FixtureShape::QuatScale => ShapeInput::QuatScale,
-        FixtureShape::Covariance(c) => ShapeInput::Covariance(c),
-        FixtureShape::Rotation(r) => ShapeInput::Rotation(r),
-    };
-    let got = op_grads_with(&fx.data, input, &fx.camera, opts, &fx.v_render, &fx.v_alpha);
+    let got = op_grads_with(
+        &fx.data,
+        &fx.shape,
+        &fx.camera,
+        opts,
+        &fx.v_render,
+        &fx.v_alpha,
+    );
     let (h, w) = (fx.camera.height as usize, fx.camera.width as usize);
     let c = fx.data.channels;
     let ch = c + usize::from(opts.depth);

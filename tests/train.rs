@@ -2,14 +2,13 @@
 //! checkpoints resume exactly, evaluation writes its tables, bad configs and run folders give
 //! clear errors.
 
+mod common;
+
+use common::root;
 use pica::train::config::TrainConfig;
 use pica::train::{Trainer, checkpoint};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pica-train-{}-{name}", std::process::id()));
@@ -22,13 +21,7 @@ fn capture() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = tmp("capture");
-        std::env::set_current_dir(root()).unwrap();
-        let cfg = pica::synth::capture::SynthConfig::load(
-            Some(&root().join("configs/synth-tiny.toml")),
-            &[],
-        )
-        .unwrap();
-        pica::synth::capture::generate(&cfg, &dir, false).unwrap();
+        common::generate_tiny_capture(&dir);
         dir
     })
 }

@@ -8,13 +8,10 @@
 
 mod common;
 
+use common::root;
 use pica::train::Trainer;
 use pica::train::config::TrainConfig;
-use std::path::{Path, PathBuf};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use std::path::PathBuf;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pica-train-wgpu-{}-{name}", std::process::id()));
@@ -46,15 +43,11 @@ fn wgpu_training_reproduces_ndarray_training() {
         return;
     }
     let capture = tmp("capture");
-    std::env::set_current_dir(root()).unwrap();
-    let synth =
-        pica::synth::capture::SynthConfig::load(Some(&root().join("configs/synth-tiny.toml")), &[])
-            .unwrap();
-    pica::synth::capture::generate(&synth, &capture, false).unwrap();
+    common::generate_tiny_capture(&capture);
 
     let trainer = |backend: &str| -> (Trainer, PathBuf) {
         let run = tmp(backend);
-        let t = Trainer::new(config(backend), Path::new(&capture), &run, false).unwrap();
+        let t = Trainer::new(config(backend), &capture, &run, false).unwrap();
         (t, run)
     };
     let (mut cpu, cpu_run) = trainer("ndarray");

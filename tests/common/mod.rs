@@ -1,6 +1,22 @@
 //! Helpers shared by the test crates that include this module (each uses some of them).
 #![allow(dead_code)]
 
+use std::path::{Path, PathBuf};
+
+/// The source tree (where the configs and assets live).
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Generates the tiny synthetic capture (`configs/synth-tiny.toml`, about 2 s) into `dir`.
+pub fn generate_tiny_capture(dir: &Path) {
+    std::env::set_current_dir(root()).unwrap();
+    let cfg =
+        pica::synth::capture::SynthConfig::load(Some(&root().join("configs/synth-tiny.toml")), &[])
+            .unwrap();
+    pica::synth::capture::generate(&cfg, dir, false).unwrap();
+}
+
 /// The wgpu device (one per test binary), or `None` with the reason printed (`what` names the
 /// test for that message). Panics under `CI=true` when there is no adapter or it lacks f32
 /// atomic add, so a broken driver install (e.g. wgpu's silent OpenGL fallback, whose f32 atomics
