@@ -1,6 +1,7 @@
 //! File helpers shared by every reader and writer: atomic writes, directories, `.npz` archives.
 
 pub mod npz;
+pub mod pth;
 
 use crate::{Error, Result};
 use std::io::Write;
