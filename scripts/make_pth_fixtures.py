@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Tiny `torch.save` archives with known values for pica's `.pth` reader (tests/pth.rs).
 
-Pinned: Python 3.11, torch == 2.5.1, numpy == 1.26.4.
-    python3 -m venv /tmp/venv && /tmp/venv/bin/pip install torch==2.5.1 numpy==1.26.4
+Pinned: Python 3.10, torch == 2.5.1, numpy == 1.26.4 (the HOOD fixture's venv serves).
+    python3.10 -m venv /tmp/venv && /tmp/venv/bin/pip install torch==2.5.1 numpy==1.26.4
     /tmp/venv/bin/python scripts/make_pth_fixtures.py tests/fixtures/pth
 
 Every value is a closed form of its index, so the Rust test recomputes the expected numbers
@@ -105,8 +105,10 @@ def save_checkpoint(out):
     sd = runner.state_dict()
     assert isinstance(sd, collections.OrderedDict)
     sd["model.extra"] = {"deep": {"w": base()[0].clone()}, "n": 3, "name": "x"}
-    opt = torch.optim.Adam(runner.parameters(), lr=1e-3)
-    loss = runner.model.norm(runner.model.lin(torch.ones(1, 2))).pow(2).sum()
+    # The optimizer steps a second copy, so the saved parameters keep their known values.
+    other = Runner()
+    opt = torch.optim.Adam(other.parameters(), lr=1e-3)
+    loss = other.model.norm(other.model.lin(torch.ones(1, 2))).pow(2).sum()
     loss.backward()
     opt.step()
     torch.save(
