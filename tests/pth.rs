@@ -97,7 +97,10 @@ fn every_real_dtype_converts_to_f32() {
     }
     assert_eq!(get(&dict, "i64").data, [-2.0, -1.0, 0.0, 1.0, 2.0, 3.0]);
     assert_eq!(get(&dict, "bool").data, [1.0, 0.0, 1.0, 1.0, 0.0, 0.0]);
-    assert_eq!(get(&dict, "u8").data, [0.0, 40.0, 80.0, 120.0, 160.0, 200.0]);
+    assert_eq!(
+        get(&dict, "u8").data,
+        [0.0, 40.0, 80.0, 120.0, 160.0, 200.0]
+    );
 }
 
 #[test]
@@ -128,7 +131,10 @@ fn hood_checkpoint_layout_reads_the_training_module_only() {
     assert_eq!(get(&dict, "model.norm.weight").data, [1.0; 3]);
     assert_eq!(get(&dict, "model.norm.bias").data, [0.0; 3]);
     let count = get(&dict, "model._acc_count");
-    assert_eq!((count.shape.as_slice(), count.data.as_slice()), (&[1][..], &[7.0][..]));
+    assert_eq!(
+        (count.shape.as_slice(), count.data.as_slice()),
+        (&[1][..], &[7.0][..])
+    );
     assert_eq!(
         get(&dict, "model.extra.deep.w").data,
         (0..4).map(|j| base(0, j)).collect::<Vec<_>>()
@@ -158,7 +164,10 @@ fn missing_top_level_key_lists_the_keys_present() {
     let path = fixture("checkpoint.pth");
     let text = error_text(&path, Some("state_dict"));
     assert!(text.contains("state_dict"), "{text}");
-    assert!(text.contains("training_module") && text.contains("optimizer"), "{text}");
+    assert!(
+        text.contains("training_module") && text.contains("optimizer"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -344,7 +353,11 @@ fn assert_normalised(raw: &[f32], norm: &[f32], width: usize, mean: &[f32], std:
             let want = (r[c] - mean[c]) / std[c];
             worst = worst.max((n[c] - want).abs() / want.abs().max(1.0));
         }
-        assert_eq!(&r[cols..], &n[cols..], "un-normalised columns must pass through");
+        assert_eq!(
+            &r[cols..],
+            &n[cols..],
+            "un-normalised columns must pass through"
+        );
     }
     assert!(worst < 1e-4, "worst relative error {worst}");
 }
@@ -354,7 +367,11 @@ fn hood_normaliser_statistics_reproduce_the_fixture_features() {
     let dict = read_state_dict(&hood_fixture("weights.pth"), Some("training_module")).unwrap();
     // Four training-mode steps accumulated every normaliser.
     for name in ["output", "node", "mesh_edge", "world_edge"] {
-        let n = get(&dict, &format!("model._{name}_normalizer._num_accumulations")).data[0];
+        let n = get(
+            &dict,
+            &format!("model._{name}_normalizer._num_accumulations"),
+        )
+        .data[0];
         assert_eq!(n, if name == "mesh_edge" { 16.0 } else { 4.0 }, "{name}");
     }
     let mut npz = pica::io::npz::NpzArchive::open(hood_fixture("step.npz")).unwrap();
@@ -388,7 +405,10 @@ fn hood_normaliser_statistics_reproduce_the_fixture_features() {
     for (o, a) in out.chunks(3).zip(acc.chunks(3)) {
         for c in 0..3 {
             let want = o[c] * std[c] + mean[c];
-            assert!((a[c] - want).abs() <= 1e-6 + 1e-5 * want.abs(), "{a:?} vs {want}");
+            assert!(
+                (a[c] - want).abs() <= 1e-6 + 1e-5 * want.abs(),
+                "{a:?} vs {want}"
+            );
         }
     }
 }

@@ -234,7 +234,11 @@ fn collect_tensors(value: Value, path: &mut String, out: &mut Vec<(String, Tenso
 }
 
 /// The tensor's elements in C order, read from its storage's bytes through offset and strides.
-fn gather(t: &TensorRef, dtype: pickle::DType, bytes: &[u8]) -> std::result::Result<Vec<f32>, String> {
+fn gather(
+    t: &TensorRef,
+    dtype: pickle::DType,
+    bytes: &[u8],
+) -> std::result::Result<Vec<f32>, String> {
     let size = dtype.size();
     let available = bytes.len() / size;
     let numel: usize = t.shape.iter().product();
@@ -261,7 +265,12 @@ fn gather(t: &TensorRef, dtype: pickle::DType, bytes: &[u8]) -> std::result::Res
     let mut out = Vec::with_capacity(numel);
     let mut index = vec![0usize; t.shape.len()];
     for _ in 0..numel {
-        let at = t.offset + index.iter().zip(&t.stride).map(|(i, s)| i * s).sum::<usize>();
+        let at = t.offset
+            + index
+                .iter()
+                .zip(&t.stride)
+                .map(|(i, s)| i * s)
+                .sum::<usize>();
         out.push(dtype.to_f32(&bytes[at * size..(at + 1) * size]));
         for d in (0..index.len()).rev() {
             index[d] += 1;

@@ -102,7 +102,10 @@ pub enum Value {
     /// Entries in insertion order (plain dicts and `OrderedDict`s alike).
     Dict(Vec<(Value, Value)>),
     /// A class or function named by GLOBAL / STACK_GLOBAL.
-    Global { module: String, name: String },
+    Global {
+        module: String,
+        name: String,
+    },
     Storage(StorageRef),
     Tensor(Box<TensorRef>),
     /// An instance or call result this reader does not interpret (its class name).
@@ -171,7 +174,12 @@ impl Machine<'_> {
             .pos
             .checked_add(n)
             .filter(|&e| e <= self.bytes.len())
-            .ok_or_else(|| format!("a complete pickle; it ends inside an opcode at byte {}", self.pos))?;
+            .ok_or_else(|| {
+                format!(
+                    "a complete pickle; it ends inside an opcode at byte {}",
+                    self.pos
+                )
+            })?;
         let out = &self.bytes[self.pos..end];
         self.pos = end;
         Ok(out)
@@ -355,7 +363,10 @@ impl Machine<'_> {
             }
             b'F' => {
                 let s = self.line()?;
-                let v = s.trim().parse().map_err(|_| format!("a float, found {s:?}"))?;
+                let v = s
+                    .trim()
+                    .parse()
+                    .map_err(|_| format!("a float, found {s:?}"))?;
                 self.push(Value::Float(v));
             }
             b'X' => {
@@ -448,7 +459,9 @@ impl Machine<'_> {
             }
             b'p' => {
                 let s = self.line()?;
-                let k = s.parse().map_err(|_| format!("a memo index, found {s:?}"))?;
+                let k = s
+                    .parse()
+                    .map_err(|_| format!("a memo index, found {s:?}"))?;
                 self.memo_put(k)?;
             }
             0x94 => {
@@ -467,7 +480,9 @@ impl Machine<'_> {
             }
             b'g' => {
                 let s = self.line()?;
-                let k = s.parse().map_err(|_| format!("a memo index, found {s:?}"))?;
+                let k = s
+                    .parse()
+                    .map_err(|_| format!("a memo index, found {s:?}"))?;
                 let v = self.memo_get(k)?;
                 self.push(v);
             }
@@ -524,7 +539,7 @@ impl Machine<'_> {
 }
 
 fn pairs(items: Vec<Value>) -> R<Vec<(Value, Value)>> {
-    if items.len() % 2 != 0 {
+    if !items.len().is_multiple_of(2) {
         return Err("key/value pairs for a dict".into());
     }
     let mut it = items.into_iter();
@@ -538,7 +553,10 @@ fn pairs(items: Vec<Value>) -> R<Vec<(Value, Value)>> {
 fn dict_mut(v: &mut Value) -> R<&mut Vec<(Value, Value)>> {
     match v {
         Value::Dict(d) => Ok(d),
-        other => Err(format!("a dict to set items on, found {}", other.type_name())),
+        other => Err(format!(
+            "a dict to set items on, found {}",
+            other.type_name()
+        )),
     }
 }
 
@@ -552,7 +570,10 @@ fn list_mut(v: &mut Value) -> R<&mut Vec<Value>> {
 fn int(v: &Value, what: &str) -> R<usize> {
     match v {
         Value::Int(i) if *i >= 0 => Ok(*i as usize),
-        other => Err(format!("a non-negative integer {what}, found {}", other.type_name())),
+        other => Err(format!(
+            "a non-negative integer {what}, found {}",
+            other.type_name()
+        )),
     }
 }
 
@@ -613,12 +634,11 @@ fn reduce(callable: Value, args: Value) -> R<Value> {
                 stride,
             })))
         }
-        ("torch._utils", "_rebuild_parameter") | ("torch._utils", "_rebuild_parameter_with_state") => {
-            match fields.first() {
-                Some(t @ Value::Tensor(_)) => Ok(t.clone()),
-                _ => Err(format!("{module}.{name}(tensor, …)")),
-            }
-        }
+        ("torch._utils", "_rebuild_parameter")
+        | ("torch._utils", "_rebuild_parameter_with_state") => match fields.first() {
+            Some(t @ Value::Tensor(_)) => Ok(t.clone()),
+            _ => Err(format!("{module}.{name}(tensor, …)")),
+        },
         ("torch._utils", other) if other.starts_with("_rebuild_") => Err(format!(
             "a dense tensor; {module}.{other} (quantized, sparse or other tensor kinds) is not supported"
         )),
