@@ -10,14 +10,14 @@
 //! persistent id `('storage', torch.FloatStorage, key, location, numel)`; the storage's raw
 //! little-endian bytes are the entry `<root>/data/<key>` (`<root>` is named after the file that
 //! was saved, so it varies). [`read_state_dict`] runs the pickle opcodes `torch.save` writes
-//! ([`pickle`]), rebuilds each tensor from its storage, offset, shape and strides (a transposed,
+//! (module `pickle`), rebuilds each tensor from its storage, offset, shape and strides (a transposed,
 //! sliced or expanded view is gathered into C order; tensors sharing one storage each get their
 //! own copy) and walks dicts, `OrderedDict`s, lists and tuples, naming each tensor by its dotted
 //! path. Values that are not tensors (numbers, strings, a saved config, optimizer
 //! hyper-parameters, Python objects it does not know) are skipped. The zip entries are read with
-//! the `zip` crate; the pickle machine is ours: a small one over the opcodes of pickle protocols
-//! 2–4, because the one crate that reads these files pulls a second zip version that rebuilds
-//! Burn's whole dependency tree with changed features.
+//! the `zip` crate `.npz` files already use; the pickle machine is our own, over the opcodes of
+//! protocols 2–4. (Burn's `pytorch-reader` 0.22.1 reads these files too, but brings a second
+//! zip major version and eight more crates for what is one small module here.)
 
 mod pickle;
 
