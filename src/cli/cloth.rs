@@ -11,13 +11,15 @@ use pica::cloth::eval::{EvalConfig, EvalSequence, evaluate};
 use pica::cloth::scene::{self, Scene};
 use pica::cloth::sequence::{BodyMotion, ClothSequence, read_obj};
 use pica::cloth::solver::closest::{BodySurface, face_normal};
-use pica::cloth::solver::{BodyStep, ClothModel, ClothSimConfig, ClothSimulator, FrameReport};
+use pica::cloth::driver::{BodyFrame, ClothDriver, DriverReport};
+use pica::cloth::gnn::{GnnDriver, GnnFileConfig};
+use pica::cloth::solver::{BodyStep, ClothModel, ClothSimConfig, ClothSimulator};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Subcommand)]
 pub enum ClothCommand {
-    /// Simulate a garment with the implicit-Euler solver and write the sequence.
+    /// Simulate a garment (implicit-Euler solver or the cloth GNN) and write the sequence.
     Simulate(SimulateArgs),
     /// HOOD's physics metrics of a cloth sequence: per-frame energy terms, total, gradient norm
     /// of the incremental potential, penetration fraction (ε = 1 mm); prints a table, writes JSON.
@@ -33,8 +35,28 @@ pub enum SceneKind {
     Skirt,
 }
 
+/// What moves the cloth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DriverKind {
+    /// The implicit-Euler solver (projected Newton on HOOD's incremental potential).
+    Solver,
+    /// The HOOD cloth GNN (`--gnn MODEL`), with HOOD's inference warm start.
+    Gnn,
+}
+
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
+    /// What moves the cloth.
+    #[arg(long, value_enum, default_value = "solver")]
+    pub driver: DriverKind,
+    /// The GNN model for --driver gnn: a pica .bpk (config and normalisers inside) or a HOOD
+    /// .pth checkpoint.
+    #[arg(long, required_if_eq("driver", "gnn"))]
+    pub gnn: Option<PathBuf>,
+    /// A GNN config ([model] table, e.g. configs/gnn.toml) for a .pth checkpoint (default:
+    /// widths inferred from the checkpoint, HOOD postcvpr's schedule).
+    #[arg(long)]
+    pub gnn_config: Option<PathBuf>,
     /// A built-in scene instead of --garment/--body-motion.
     #[arg(long, value_enum, conflicts_with_all = ["garment", "body_motion"])]
     pub scene: Option<SceneKind>,
@@ -238,9 +260,71 @@ fn build_scene(args: &SimulateArgs, fps: f64, frames: Option<usize>) -> anyhow::
 #[derive(Serialize)]
 struct RunReport<'a> {
     scene: &'a str,
+    driver: &'a str,
     vertices: usize,
     faces: usize,
-    frames: &'a [FrameReport],
+    /// The driver's preparation of frame 0 (the GNN's warm start), if any.
+    start: Option<&'a DriverReport>,
+    frames: &'a [DriverReport],
+}
+
+/// The driver `args` ask for, on `scene`.
+fn make_driver(
+    args: &SimulateArgs,
+    config: &ClothSimConfig,
+    scene: &Scene,
+) -> anyhow::Result<Box<dyn ClothDriver>> {
+    match args.driver {
+        DriverKind::Solver => {
+            if args.gnn.is_some() {
+                bail!("--gnn is only used with --driver gnn");
+            }
+            let model = ClothModel::new(
+                scene.rest.clone(),
+                scene.faces.clone(),
+                &config.material,
+                config.solver.flat_rest_bending,
+            )
+            .context("preparing the garment")?;
+            Ok(Box::new(ClothSimulator::new(
+                model,
+                config.solver.clone(),
+                scene.pinned.clone(),
+            )?))
+        }
+        DriverKind::Gnn => {
+            let path = args.gnn.as_ref().context("--driver gnn needs --gnn MODEL")?;
+            let model_config = match &args.gnn_config {
+                Some(p) => {
+                    let c: GnnFileConfig = pica::config::load_config(p, &[])?;
+                    Some(c.model)
+                }
+                None => None,
+            };
+            let device = pica::backend::device(config.runtime.backend)?;
+            let gnn = pica::cloth::gnn::checkpoint::load_model(path, model_config, &device)
+                .with_context(|| format!("loading the cloth GNN {}", path.display()))?;
+            let fps = 1.0 / gnn.config().regular_timestep;
+            if (fps - config.solver.fps).abs() > 1e-6 * fps {
+                bail!(
+                    "the GNN {} steps at {fps} fps (regular_timestep {} s) but solver.fps is {}; set --set solver.fps={fps}",
+                    path.display(),
+                    gnn.config().regular_timestep,
+                    config.solver.fps
+                );
+            }
+            Ok(Box::new(
+                GnnDriver::new(
+                    gnn,
+                    scene.rest.clone(),
+                    &scene.faces,
+                    scene.pinned.clone(),
+                    config.material,
+                )
+                .context("preparing the garment for the GNN")?,
+            ))
+        }
+    }
 }
 
 fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
@@ -269,23 +353,23 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     if frames == 0 {
         bail!("nothing to simulate: 0 frames (a body motion needs at least 2 frames)");
     }
-    let model = ClothModel::new(
-        scene.rest.clone(),
-        scene.faces.clone(),
-        &config.material,
-        config.solver.flat_rest_bending,
-    )
-    .context("preparing the garment")?;
-    let mut sim = ClothSimulator::new(model, config.solver.clone(), scene.pinned.clone())?;
+    let mut driver = make_driver(&args, &config, &scene)?;
     pica::io::create_dir(&args.out)?;
     pica::config::save_resolved(&config, &args.out)?;
 
+    let start = driver.start(
+        scene.body.as_ref().map(|b| BodyFrame {
+            faces: &b.faces,
+            positions: &b.frames[0],
+        }),
+        scene.pin_trajectory.as_ref().map(|p| p[0].as_slice()),
+    )?;
     let bar = ProgressBar::new(frames as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} frames {elapsed}<{eta} {msg}")
             .expect("static progress template"),
     );
-    let mut positions = vec![sim.positions().to_vec()];
+    let mut positions = vec![driver.positions().to_vec()];
     let mut reports = Vec::with_capacity(frames);
     let mut unconverged = 0;
     for f in 0..frames {
@@ -295,17 +379,14 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
             end: &b.frames[f + 1],
         });
         let pins = scene.pin_trajectory.as_ref().map(|p| p[f + 1].as_slice());
-        let r = sim.step(body, pins)?;
-        if !r.converged {
+        let r = driver.step(body, pins)?;
+        if !r.converged() {
             unconverged += 1;
         }
-        bar.set_message(format!(
-            "newton {:?} |∇E| {:.2e} N",
-            r.newton_iterations, r.gradient_norm
-        ));
+        bar.set_message(r.summary());
         bar.inc(1);
-        tracing::info!(frame = f + 1, iterations = ?r.newton_iterations, gradient_norm = r.gradient_norm, "frame");
-        positions.push(sim.positions().to_vec());
+        tracing::info!(frame = f + 1, report = r.summary(), "frame");
+        positions.push(driver.positions().to_vec());
         reports.push(r);
     }
     bar.finish();
@@ -324,8 +405,10 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     let path = seq.save_npz(&args.out.join("sequence.npz"))?;
     let report = RunReport {
         scene: scene.name,
+        driver: driver.name(),
         vertices: scene.rest.len(),
         faces: scene.faces.len(),
+        start: start.as_ref(),
         frames: &reports,
     };
     pica::io::write_atomic(
@@ -335,10 +418,26 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     if args.obj {
         seq.write_obj_frames(&args.out.join("obj"))?;
     }
-    let iters: usize = reports.iter().flat_map(|r| &r.newton_iterations).sum();
-    let secs: f64 = reports.iter().map(|r| r.seconds).sum();
-    let worst = reports.iter().map(|r| r.gradient_norm).fold(0.0, f64::max);
+    let secs: f64 = reports.iter().map(|r| r.seconds()).sum();
     println!("wrote {}", path.display());
+    let solver: Vec<&pica::cloth::solver::FrameReport> = reports
+        .iter()
+        .filter_map(|r| match r {
+            DriverReport::Solver(s) => Some(s),
+            DriverReport::Gnn(_) => None,
+        })
+        .collect();
+    if solver.is_empty() {
+        println!(
+            "{frames} frames, {} vertices, driver {}: {:.1} ms/frame",
+            scene.rest.len(),
+            driver.name(),
+            1e3 * secs / frames as f64
+        );
+        return Ok(());
+    }
+    let iters: usize = solver.iter().flat_map(|r| &r.newton_iterations).sum();
+    let worst = solver.iter().map(|r| r.gradient_norm).fold(0.0, f64::max);
     println!(
         "{frames} frames, {} vertices: {:.1} Newton iterations/frame, worst final |∇E| {worst:.2e} N (tolerance {:.1e}), {:.1} ms/frame",
         scene.rest.len(),

@@ -1,8 +1,10 @@
 //! Cloth physics: materials, energies, the implicit solver, and evaluation.
 
+pub mod driver;
 pub mod energy;
 pub mod eval;
 pub mod garment;
+pub mod gnn;
 mod material;
 
 pub use material::{Material, THICKNESS};

@@ -1,0 +1,111 @@
+//! `[model]` of `configs/gnn.toml`: the cloth GNN's sizes, schedule and graph settings.
+//!
+//! Defaults are HOOD postcvpr's (`models/postcvpr.py::Config`, `configs/postcvpr.yaml`):
+//! width 128, 2 hidden layers, the 15-block hierarchical schedule, 3 coarse levels, body edges
+//! within 3 cm. [`GnnConfig::hood_postcvpr`] is that preset; [`GnnConfig::cpu`] sizes it down.
+
+use super::schedule::{HOOD_POSTCVPR_ARCHITECTURE, Schedule};
+use crate::config::{Checker, ConfigError, Validate};
+use serde::{Deserialize, Serialize};
+
+/// The network and graph settings of a [`super::ClothGnn`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GnnConfig {
+    /// Latent width of every MLP (HOOD `latent_size`: 128).
+    pub latent_size: usize,
+    /// Hidden layers per MLP (HOOD `num_layers`: 2, i.e. three Linear layers).
+    pub mlp_hidden_layers: usize,
+    /// The processor schedule (see [`Schedule::parse`]).
+    pub architecture: String,
+    /// Coarse levels of the graph (HOOD `n_coarse_levels`: 3). Every level has an encoder, even
+    /// one the schedule never reads (HOOD's c2).
+    pub coarse_levels: usize,
+    /// Largest cloth–body distance of a body edge, m (HOOD: 3e-2).
+    pub collision_radius: f64,
+    /// Body vertices of type OBSTACLE_OMIT (HOOD: the SMPL hands); they get no body edges.
+    pub omitted_body_vertices: Vec<usize>,
+    /// Δt of the first (warm-start) step of a rollout, s (HOOD `initial_ts`: 1/3).
+    pub initial_timestep: f64,
+    /// Δt of every other step, s (HOOD `regular_ts`: 1/30); the rollout's frame rate is its inverse.
+    pub regular_timestep: f64,
+    /// Seed of the initial weights.
+    pub seed: u64,
+}
+
+impl Default for GnnConfig {
+    fn default() -> Self {
+        Self::hood_postcvpr()
+    }
+}
+
+impl GnnConfig {
+    /// HOOD postcvpr exactly, so a HOOD checkpoint maps one to one.
+    pub fn hood_postcvpr() -> Self {
+        Self {
+            latent_size: 128,
+            mlp_hidden_layers: 2,
+            architecture: HOOD_POSTCVPR_ARCHITECTURE.into(),
+            coarse_levels: 3,
+            collision_radius: 3e-2,
+            omitted_body_vertices: Vec::new(),
+            initial_timestep: 1.0 / 3.0,
+            regular_timestep: 1.0 / 30.0,
+            seed: 0,
+        }
+    }
+
+    /// HOOD's graph and schedule at another width (32 or 64 for CPU training and rollouts).
+    pub fn cpu(latent_size: usize) -> Self {
+        Self {
+            latent_size,
+            ..Self::hood_postcvpr()
+        }
+    }
+
+    /// The parsed schedule.
+    pub fn schedule(&self) -> crate::Result<Schedule> {
+        Schedule::parse(&self.architecture, self.coarse_levels)
+    }
+
+    /// Validates an in-memory config (errors name the key as in a `[model]` table).
+    pub fn check(&self) -> crate::Result<()> {
+        let mut c = Checker::new("<gnn config>");
+        c.nested("model", self)?;
+        Ok(())
+    }
+}
+
+impl Validate for GnnConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.range("latent_size", self.latent_size, 1, 4096)?;
+        check.range("mlp_hidden_layers", self.mlp_hidden_layers, 0, 16)?;
+        check.range("coarse_levels", self.coarse_levels, 0, 16)?;
+        check.positive("collision_radius", self.collision_radius)?;
+        check.positive("initial_timestep", self.initial_timestep)?;
+        check.positive("regular_timestep", self.regular_timestep)?;
+        if let Err(e) = Schedule::parse(&self.architecture, self.coarse_levels) {
+            return Err(check.error(
+                "architecture",
+                format!("a valid schedule ({e})"),
+                format!("{:?}", self.architecture),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A `configs/gnn.toml` file: `[runtime]` and `[model]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct GnnFileConfig {
+    pub runtime: crate::config::RuntimeConfig,
+    pub model: GnnConfig,
+}
+
+impl Validate for GnnFileConfig {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.nested("runtime", &self.runtime)?;
+        check.nested("model", &self.model)
+    }
+}
