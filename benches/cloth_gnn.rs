@@ -11,6 +11,8 @@
 //! Options after `--`: `--frames N` (default 3), `--sizes 0,1,2`, `--widths 32,64`,
 //! `--no-solver`.
 
+#![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
+
 use glam::Vec3;
 use pica::cloth::Material;
 use pica::cloth::driver::{BodyFrame, ClothDriver};
@@ -162,11 +164,7 @@ fn main() {
             .collect(),
         None => all,
     };
-    let widths = list(&args, "--widths").unwrap_or(if full {
-        vec![32, 64, 128]
-    } else {
-        vec![16]
-    });
+    let widths = list(&args, "--widths").unwrap_or(if full { vec![32, 64, 128] } else { vec![16] });
     let with_solver = !args.iter().any(|a| a == "--no-solver");
     println!(
         "{:>8} {:>10} {:>6} {:>12} {:>12} {:>11} {:>12}",

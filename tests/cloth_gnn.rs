@@ -1,6 +1,8 @@
 //! The cloth GNN (HOOD postcvpr): graph invariants, feature values, normalisers, schedule
 //! parsing, gradients, weight round trips and a short rollout through the CLI. Tiny sizes.
 
+#![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
+
 use glam::{DVec3, Vec3};
 use pica::cloth::Material;
 use pica::cloth::garment::Garment;
@@ -77,7 +79,11 @@ fn graph_edges_are_symmetric_and_levels_consistent() {
     let c = 8;
     assert_eq!(graph.mesh_edges.len(), 2 * (2 * c * (c + 1) + c * c));
     let directed = |e: &pica::cloth::gnn::EdgeSet| -> BTreeSet<(u32, u32)> {
-        e.senders.iter().copied().zip(e.receivers.iter().copied()).collect()
+        e.senders
+            .iter()
+            .copied()
+            .zip(e.receivers.iter().copied())
+            .collect()
     };
     for set in std::iter::once(&graph.mesh_edges).chain(&graph.coarse_edges) {
         let d = directed(set);
@@ -85,9 +91,23 @@ fn graph_edges_are_symmetric_and_levels_consistent() {
         assert!(d.iter().all(|&(a, b)| a != b && d.contains(&(b, a))));
     }
     assert_eq!(graph.coarse_edges.len(), 3);
-    // Each level keeps fewer nodes.
-    let nodes = |k: usize| graph.coarse_edges[k].node_mask(n).iter().filter(|&&m| m).count();
-    assert!(nodes(0) < n && nodes(1) < nodes(0) && nodes(2) <= nodes(1) && nodes(2) > 0);
+    // Level 0 keeps the even-BFS-distance nodes (fewer than all); each deeper level's nodes
+    // are among the previous level's.
+    let mask = |k: usize| graph.coarse_edges[k].node_mask(n);
+    let count = |k: usize| mask(k).iter().filter(|&&m| m).count();
+    assert!(
+        count(0) > 0 && count(0) < n,
+        "level 0 touches {} of {n}",
+        count(0)
+    );
+    for k in 1..3 {
+        let (a, b) = (mask(k - 1), mask(k));
+        assert!(
+            (0..n).all(|v| !b[v] || a[v]),
+            "level {k} leaves level {}",
+            k - 1
+        );
+    }
     for v in 0..n {
         let deepest = (0..3)
             .filter(|&k| graph.coarse_edges[k].node_mask(n)[v])
@@ -128,7 +148,11 @@ fn body_edges_are_nearest_within_radius_and_follow_the_body() {
     let cloth: Vec<Vec3> = (0..40)
         .map(|i| {
             let t = i as f32 * 0.37;
-            Vec3::new(0.15 * t.sin(), 0.002 + 0.001 * i as f32, 0.15 * (1.3 * t).cos())
+            Vec3::new(
+                0.15 * t.sin(),
+                0.002 + 0.001 * i as f32,
+                0.15 * (1.3 * t).cos(),
+            )
         })
         .collect();
     let types = vec![NodeType::Obstacle; body.len()];
@@ -143,7 +167,10 @@ fn body_edges_are_nearest_within_radius_and_follow_the_body() {
                 .iter()
                 .map(|p| p.distance(cloth[c as usize]))
                 .fold(f32::INFINITY, f32::min);
-            assert!((d - best).abs() < 1e-7, "edge {c}→{b} is not to the nearest vertex");
+            assert!(
+                (d - best).abs() < 1e-7,
+                "edge {c}→{b} is not to the nearest vertex"
+            );
             assert_ne!(types[b as usize], NodeType::ObstacleOmit);
         }
         for (c, h) in has.iter().enumerate() {
@@ -166,7 +193,10 @@ fn body_edges_are_nearest_within_radius_and_follow_the_body() {
     assert!(e0.len() > 3 && e0.len() < cloth.len(), "{} edges", e0.len());
     check(&body, &types, &e0);
     // The body moves: the edges are recomputed from its new positions.
-    let moved: Vec<Vec3> = body.iter().map(|p| *p + Vec3::new(0.03, 0.0, 0.0)).collect();
+    let moved: Vec<Vec3> = body
+        .iter()
+        .map(|p| *p + Vec3::new(0.03, 0.0, 0.0))
+        .collect();
     let e1 = BodyEdges::nearest(&cloth, &moved, &types, r).unwrap();
     check(&moved, &types, &e1);
     assert_ne!(e0, e1);
@@ -194,10 +224,15 @@ fn features_match_hand_computed_values() {
     let graph = ClothGraph::new(&g, &[0], 1).unwrap();
     let lift = Vec3::new(0.0, 0.01, 0.0);
     let pos: Vec<Vec3> = rest.iter().map(|p| p.as_vec3() + lift).collect();
-    let prev: Vec<Vec3> = pos.iter().map(|p| *p - Vec3::new(0.001, 0.0, 0.0)).collect();
+    let prev: Vec<Vec3> = pos
+        .iter()
+        .map(|p| *p - Vec3::new(0.001, 0.0, 0.0))
+        .collect();
     let mut target = pos.clone();
     target[0] += Vec3::new(0.0, 0.005, 0.0);
-    let velocity: Vec<Vec3> = (0..4).map(|i| Vec3::new(0.0, -0.001 * i as f32, 0.0)).collect();
+    let velocity: Vec<Vec3> = (0..4)
+        .map(|i| Vec3::new(0.0, -0.001 * i as f32, 0.0))
+        .collect();
     let body_pos = vec![
         Vec3::new(0.1, -0.005, 0.1),
         Vec3::new(0.5, 0.0, 0.5),
@@ -244,14 +279,21 @@ fn features_match_hand_computed_values() {
     for (v, faces_at) in [(0, 2.0), (1, 1.0), (2, 2.0), (3, 1.0)] {
         let m = material.density as f64 * faces_at * tri / 3.0;
         let got = f.node_time_mass[2 * v + 1] as f64;
-        assert!((got - m.ln()).abs() < 1e-5, "vertex {v}: log m {got} vs {}", m.ln());
+        assert!(
+            (got - m.ln()).abs() < 1e-5,
+            "vertex {v}: log m {got} vs {}",
+            m.ln()
+        );
         assert_eq!(f.node_time_mass[2 * v], dt);
     }
     // Normals of the (lifted, pinned vertex raised) quad: HOOD's normal of face [0,1,2] wound
     // this way points to −y; vertex 3 only touches face [0,2,3].
     for v in 1..4 {
         let n = Vec3::from_slice(&f.node_normals[3 * v..3 * v + 3]);
-        assert!((n.length() - 1.0).abs() < 1e-5 && n.y < -0.9, "vertex {v}: {n:?}");
+        assert!(
+            (n.length() - 1.0).abs() < 1e-5 && n.y < -0.9,
+            "vertex {v}: {n:?}"
+        );
     }
     // Mesh edge features: [x_s − x_r, |·|, X_s − X_r, |·|, Δt, bend, mu, lambda] per edge.
     let mat = MaterialInputs::new(&material).columns();
@@ -404,7 +446,10 @@ fn config_errors_name_the_key() {
     )
     .unwrap_err()
     .to_string();
-    assert!(e.contains("gnn.toml") && e.contains("model.architecture"), "{e}");
+    assert!(
+        e.contains("gnn.toml") && e.contains("model.architecture"),
+        "{e}"
+    );
     let e = pica::config::parse_config::<pica::cloth::gnn::GnnFileConfig>(
         Path::new("gnn.toml"),
         "[model]\nwidth = 3\n",
@@ -440,7 +485,12 @@ fn tiny() -> Tiny {
     let graph = ClothGraph::new(&g, &s.pinned, 3).unwrap();
     let (plate_p, plate_f) = plate(7, 0.24, 0.0);
     let body = (0..4)
-        .map(|t| plate_p.iter().map(|p| *p + Vec3::Y * (0.001 * t as f32)).collect())
+        .map(|t| {
+            plate_p
+                .iter()
+                .map(|p| *p + Vec3::Y * (0.001 * t as f32))
+                .collect()
+        })
         .collect();
     Tiny {
         graph,
@@ -544,7 +594,9 @@ fn weights_round_trip_through_hood_state_dict_and_bpk() {
     assert!(a.iter().all(|v| v.is_finite()) && a.iter().any(|v| *v != 0.0));
 
     let sd = to_hood_state_dict(&gnn).unwrap();
-    assert!(sd.contains_key("model._learned_model.levels.4.2.edge_processor_dict.mesh_edge.0.layers.4.weight"));
+    assert!(sd.contains_key(
+        "model._learned_model.levels.4.2.edge_processor_dict.mesh_edge.0.layers.4.weight"
+    ));
     assert_eq!(
         sd["model._learned_model.levels.2.0.node_processor_dict.node.0.layers.0.weight"].shape,
         vec![8, 24]
@@ -555,7 +607,11 @@ fn weights_round_trip_through_hood_state_dict_and_bpk() {
     );
     let inferred = infer_hood_config(&sd, Path::new("<sd>")).unwrap();
     assert_eq!(
-        (inferred.latent_size, inferred.mlp_hidden_layers, inferred.coarse_levels),
+        (
+            inferred.latent_size,
+            inferred.mlp_hidden_layers,
+            inferred.coarse_levels
+        ),
         (8, 2, 3)
     );
     let back = from_hood_state_dict(&sd, tiny_config(8), Path::new("<sd>"), &device).unwrap();
@@ -579,14 +635,20 @@ fn weights_round_trip_through_hood_state_dict_and_bpk() {
     let e = from_hood_state_dict(&missing, tiny_config(8), Path::new("w.pth"), &device)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("w.pth") && e.contains(key) && e.contains("[8]"), "{e}");
+    assert!(
+        e.contains("w.pth") && e.contains(key) && e.contains("[8]"),
+        "{e}"
+    );
     let mut bad = sd.clone();
     let k = "model._learned_model.decoder.layers.4.weight";
     bad.get_mut(k).unwrap().shape = vec![4, 6];
     let e = from_hood_state_dict(&bad, tiny_config(8), Path::new("w.pth"), &device)
         .unwrap_err()
         .to_string();
-    assert!(e.contains(k) && e.contains("[3, 8]") && e.contains("[4, 6]"), "{e}");
+    assert!(
+        e.contains(k) && e.contains("[3, 8]") && e.contains("[4, 6]"),
+        "{e}"
+    );
     // A checkpoint of another width does not load into this config.
     let e = from_hood_state_dict(&sd, tiny_config(16), Path::new("w.pth"), &device)
         .unwrap_err()
@@ -604,7 +666,9 @@ fn gradient_matches_finite_differences() {
     let vel = vec![Vec3::new(0.0005, -0.001, 0.0); t.cloth.len()];
     let state = step_state(&t, &t.cloth, &vel, &types, 0);
     let n = t.cloth.len();
-    let weights: Vec<f32> = (0..3 * n).map(|i| ((i * 37 % 11) as f32 - 5.0) / 5.0).collect();
+    let weights: Vec<f32> = (0..3 * n)
+        .map(|i| ((i * 37 % 11) as f32 - 5.0) / 5.0)
+        .collect();
     let ad = burn::tensor::Device::ndarray().autodiff();
     let loss_of = |g: &ClothGnn, device: &burn::tensor::Device| {
         let out = g.step(&t.graph, &state).unwrap();
@@ -639,12 +703,15 @@ fn gradient_matches_finite_differences() {
         let mut s = sd.clone();
         s.get_mut(key).unwrap().data[c * 24 + r] += h;
         let m = from_hood_state_dict(&s, tiny_config(6), Path::new("<sd>"), &plain).unwrap();
-        loss_of(&m, &plain).into_scalar() as f64
+        loss_of(&m, &plain).into_scalar::<f32>() as f64
     };
     let h = 2e-3;
     let fd = (at(h) - at(-h)) / (2.0 * h as f64);
     let rel = (fd - gi as f64).abs() / (gi.abs() as f64);
-    assert!(rel < 2e-2, "autodiff {gi} vs finite differences {fd} (rel {rel})");
+    assert!(
+        rel < 2e-2,
+        "autodiff {gi} vs finite differences {fd} (rel {rel})"
+    );
 }
 
 #[test]
@@ -687,12 +754,21 @@ fn rollout_through_the_cli_stays_finite() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let seq = ClothSequence::load_npz(&out.join("sequence.npz")).unwrap();
     assert_eq!(seq.frame_count(), 4);
     assert!(seq.frames.iter().flatten().all(|p| p.is_finite()));
     // The cloth moved (the warm start and three steps), pinned vertices followed their pins.
-    assert!(seq.frames[3].iter().zip(&s.rest).any(|(a, b)| a.distance(*b) > 1e-6));
+    assert!(
+        seq.frames[3]
+            .iter()
+            .zip(&s.rest)
+            .any(|(a, b)| a.distance(*b) > 1e-6)
+    );
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["driver"], "gnn");
@@ -704,11 +780,17 @@ fn rollout_through_the_cli_stays_finite() {
         .arg(out.join("sequence.npz"))
         .output()
         .unwrap();
-    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
 
     // Bad inputs: a missing model, a non-manifold garment.
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
-        .args(["cloth", "simulate", "--scene", "square", "--driver", "gnn", "--out"])
+        .args([
+            "cloth", "simulate", "--scene", "square", "--driver", "gnn", "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
@@ -740,7 +822,9 @@ fn gnn_step_integrates_like_hood() {
     let device = burn::tensor::Device::ndarray();
     let gnn = warmed(&t, 8, &device);
     let types = vec![NodeType::Obstacle; t.body[0].len()];
-    let vel: Vec<Vec3> = (0..t.cloth.len()).map(|i| Vec3::new(0.0, -0.001 * (i % 3) as f32, 0.0)).collect();
+    let vel: Vec<Vec3> = (0..t.cloth.len())
+        .map(|i| Vec3::new(0.0, -0.001 * (i % 3) as f32, 0.0))
+        .collect();
     let mut target = t.cloth.clone();
     for v in 0..t.cloth.len() {
         if t.graph.is_pinned(v) {

@@ -6,13 +6,13 @@ use clap::{Args, Subcommand, ValueEnum};
 use glam::DVec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use pica::cloth::Material;
+use pica::cloth::driver::{BodyFrame, ClothDriver, DriverReport};
 use pica::cloth::energy::BendingRest;
 use pica::cloth::eval::{EvalConfig, EvalSequence, evaluate};
+use pica::cloth::gnn::{GnnDriver, GnnFileConfig};
 use pica::cloth::scene::{self, Scene};
 use pica::cloth::sequence::{BodyMotion, ClothSequence, read_obj};
 use pica::cloth::solver::closest::{BodySurface, face_normal};
-use pica::cloth::driver::{BodyFrame, ClothDriver, DriverReport};
-use pica::cloth::gnn::{GnnDriver, GnnFileConfig};
 use pica::cloth::solver::{BodyStep, ClothModel, ClothSimConfig, ClothSimulator};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -293,7 +293,10 @@ fn make_driver(
             )?))
         }
         DriverKind::Gnn => {
-            let path = args.gnn.as_ref().context("--driver gnn needs --gnn MODEL")?;
+            let path = args
+                .gnn
+                .as_ref()
+                .context("--driver gnn needs --gnn MODEL")?;
             let model_config = match &args.gnn_config {
                 Some(p) => {
                     let c: GnnFileConfig = pica::config::load_config(p, &[])?;

@@ -26,7 +26,11 @@ pub const NORMALIZERS_KEY: &str = "normalizers";
 /// Splits `n` bytes off the front of `rest` after a u32 length.
 fn section<'a>(rest: &mut &'a [u8], source: &Path, what: &str) -> Result<&'a [u8]> {
     if rest.len() < 4 {
-        return Err(Error::format(source, what, "a length-prefixed section (file truncated)"));
+        return Err(Error::format(
+            source,
+            what,
+            "a length-prefixed section (file truncated)",
+        ));
     }
     let n = u32::from_le_bytes([rest[0], rest[1], rest[2], rest[3]]) as usize;
     if rest.len() < 4 + n {
@@ -83,9 +87,13 @@ impl ClothGnn {
         let text = std::str::from_utf8(section(&mut rest, source, CONFIG_KEY)?)
             .map_err(|_| Error::format(source, CONFIG_KEY, "UTF-8 TOML"))?;
         let config: GnnConfig = crate::config::parse_config(source, text, &[])?;
-        let norms: Normalizers = serde_json::from_slice(section(&mut rest, source, NORMALIZERS_KEY)?)
-            .map_err(|e| {
-                Error::format(source, NORMALIZERS_KEY, format!("normaliser statistics ({e})"))
+        let norms: Normalizers =
+            serde_json::from_slice(section(&mut rest, source, NORMALIZERS_KEY)?).map_err(|e| {
+                Error::format(
+                    source,
+                    NORMALIZERS_KEY,
+                    format!("normaliser statistics ({e})"),
+                )
             })?;
         let record_bytes = rest.to_vec();
         for (name, n) in norms.named() {
@@ -114,8 +122,8 @@ impl ClothGnn {
         );
         let record = burn::store::ModuleRecord::from_bytes(Bytes::from_bytes_vec(record_bytes))
             .map_err(|e| {
-            Error::format(source, "record", format!("a burnpack GNN record ({e:?})"))
-        })?;
+                Error::format(source, "record", format!("a burnpack GNN record ({e:?})"))
+            })?;
         let network = fresh.try_load_record(record).map_err(|e| {
             Error::format(
                 source,

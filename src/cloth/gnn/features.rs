@@ -237,8 +237,12 @@ pub fn build_features(
         }
     }
 
-    let body_edges =
-        BodyEdges::nearest(&cloth_pos, state.body_pos, state.body_type, collision_radius)?;
+    let body_edges = BodyEdges::nearest(
+        &cloth_pos,
+        state.body_pos,
+        state.body_type,
+        collision_radius,
+    )?;
     let active_body = body_edges.active_body_nodes();
     let mut local = vec![u32::MAX; nb];
     for (k, &b) in active_body.iter().enumerate() {

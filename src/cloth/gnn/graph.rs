@@ -330,7 +330,5 @@ pub fn hood_vertex_normals(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<Vec3> 
             acc[v as usize] += n;
         }
     }
-    acc.into_iter()
-        .map(|n| n / n.length().max(1e-12))
-        .collect()
+    acc.into_iter().map(|n| n / n.length().max(1e-12)).collect()
 }

@@ -151,7 +151,10 @@ impl<'a> Reader<'a> {
 /// MLP widths `[in, w × hidden, out]`.
 fn widths(d_in: usize, config: &GnnConfig, d_out: usize) -> Vec<usize> {
     let mut w = vec![d_in];
-    w.extend(std::iter::repeat_n(config.latent_size, config.mlp_hidden_layers));
+    w.extend(std::iter::repeat_n(
+        config.latent_size,
+        config.mlp_hidden_layers,
+    ));
     w.push(d_out);
     w
 }
@@ -419,10 +422,7 @@ pub fn to_hood_state_dict(gnn: &ClothGnn) -> Result<StateDict> {
     for (spec, block) in gnn.schedule().blocks.iter().zip(&net.blocks) {
         let key = block_key(spec.level, spec.step);
         for (k, m) in spec.sorted_keys().iter().zip(&block.edge_mlps) {
-            w.mlp_ln(
-                &format!("{key}.edge_processor_dict.{}", k.hood_name()),
-                m,
-            )?;
+            w.mlp_ln(&format!("{key}.edge_processor_dict.{}", k.hood_name()), m)?;
         }
         w.mlp_ln(&format!("{key}.node_processor_dict.node"), &block.node_mlp)?;
     }

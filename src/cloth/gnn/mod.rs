@@ -193,8 +193,8 @@ impl ClothGnn {
             .network
             .node_features(&f, &norms.node.mean(), &norms.node.std(), device);
         let out = self.network.forward(&self.schedule, &f, nodes, device)?;
-        let acceleration =
-            out * row_tensor(&norms.output.std(), device) + row_tensor(&norms.output.mean(), device);
+        let acceleration = out * row_tensor(&norms.output.std(), device)
+            + row_tensor(&norms.output.mean(), device);
 
         let nc = graph.vertex_count();
         let pinned: Vec<f32> = (0..nc)

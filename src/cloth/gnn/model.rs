@@ -210,7 +210,13 @@ struct EdgeState {
 }
 
 impl EdgeState {
-    fn new(senders: &[u32], receivers: &[u32], ids: Vec<u32>, latents: Option<Tensor<2>>, device: &Device) -> Self {
+    fn new(
+        senders: &[u32],
+        receivers: &[u32],
+        ids: Vec<u32>,
+        latents: Option<Tensor<2>>,
+        device: &Device,
+    ) -> Self {
         let edges = (!ids.is_empty()).then(|| {
             let s: Vec<u32> = ids.iter().map(|&k| senders[k as usize]).collect();
             let r: Vec<u32> = ids.iter().map(|&k| receivers[k as usize]).collect();
@@ -320,7 +326,10 @@ impl GnnNetwork {
         let mean = float_tensor(mean, NODE_NORMALIZED, device);
         let std = float_tensor(std, NODE_NORMALIZED, device);
         Tensor::cat(
-            vec![(raw - mean) / std, float_tensor(&f.node_material, 3, device)],
+            vec![
+                (raw - mean) / std,
+                float_tensor(&f.node_material, 3, device),
+            ],
             1,
         )
     }
@@ -361,7 +370,8 @@ impl GnnNetwork {
 
         let encode = |ef: &super::features::EdgeFeatures, mlp: &Mlp| -> EdgeState {
             let ids: Vec<u32> = (0..ef.edges.len() as u32).collect();
-            let latents = (!ids.is_empty()).then(|| mlp.forward(float_tensor(&ef.features, ef.width, device)));
+            let latents = (!ids.is_empty())
+                .then(|| mlp.forward(float_tensor(&ef.features, ef.width, device)));
             EdgeState::new(&ef.edges.senders, &ef.edges.receivers, ids, latents, device)
         };
         let mut mesh = encode(&f.mesh, &self.mesh_encoder);
