@@ -19,11 +19,14 @@
 //!    β, the avatar's canonical space), pushed out along the full body's area-weighted vertex
 //!    normals by `margin` metres so the layer starts outside the body.
 //!
-//! Only the capture's training cameras vote, so held-out views stay unseen. The z-buffer holds
-//! the body alone: a body part hidden in the image by loose cloth (the shins under a flared hem,
+//! Steps 1–2 run over any mesh and its posed positions ([`vote_views`]); the clothed template of
+//! loose garments ([`crate::avatar::template`]) votes on the template itself, whose z-buffer
+//! holds the cloth. Only the capture's training cameras vote, so held-out views stay unseen.
+//! Here ([`cut_clothing`]) the z-buffer holds the body alone: a body part hidden in the image by loose cloth (the shins under a flared hem,
 //! seen from above) is "visible" and reads cloth there. On the tiny synthetic capture this
 //! extends the cut up to 14 cm below the skirt's hem (`tests/clothing_cut.rs`); a cut from the
-//! body is as tight as the body, so loose garments are better given as a template OBJ.
+//! body is as tight as the body, so loose garments take the template's cut
+//! (`clothing = "template"`).
 
 use crate::body::lbs::{BodyTensors, PoseBatch, lbs, tensor_points};
 use crate::body::{BodyModel, BodyParams, BodySequence};
@@ -374,23 +377,7 @@ pub fn cut_clothing_with_progress(
     options: &CutOptions,
     progress: &ProgressBar,
 ) -> Result<ClothingCut> {
-    if !capture.has_cloth_masks() {
-        return Err(Error::format(
-            capture.root().join("cloth_masks"),
-            "cloth_masks/",
-            "per-camera clothing masks (the cut votes them over views)",
-        ));
-    }
-    let cameras = &capture.split().train;
-    if cameras.is_empty() {
-        return Err(Error::invalid(
-            "clothing cut",
-            format!(
-                "the capture {} has no training cameras to vote",
-                capture.root().display()
-            ),
-        ));
-    }
+    let cameras = voting_cameras(capture)?;
     let frames = voting_frames(capture, options)?;
     if poses.frame_count() != capture.frames().len() {
         return Err(Error::format(
@@ -411,30 +398,24 @@ pub fn cut_clothing_with_progress(
         .map(|&t| poses.frame(t))
         .collect::<Result<Vec<_>>>()?;
     let posed = lbs(&tensors, &PoseBatch::from_params(&params, &tensors)?)?;
-    let mut votes = vec![VertexVotes::default(); body.vertex_count()];
-    progress.set_length((frames.len() * cameras.len()) as u64);
-    let mut views = 0;
-    for (b, &t) in frames.iter().enumerate() {
-        let mesh = Mesh::new(tensor_points(&posed.vertices, b)?, body.faces.clone())?;
-        let normals = vertex_normals(&mesh);
-        for &c in cameras {
-            let cam = &capture.cameras()[c];
-            let path = capture.cloth_mask_path(c, capture.frames()[t]);
-            let mask =
-                crate::capture::image_io::read_mask(&path, (cam.camera.width, cam.camera.height))?;
-            let observed = observe(
-                &mesh,
-                &normals,
-                &cam.camera,
-                &mask,
-                options.depth_tolerance as f32,
-            )?;
-            tally(&mut votes, &observed);
-            views += 1;
-            progress.inc(1);
-        }
-    }
-    progress.finish_and_clear();
+    let posed = frames
+        .iter()
+        .enumerate()
+        .map(|(b, &frame)| {
+            Ok(PosedFrame {
+                frame,
+                positions: tensor_points(&posed.vertices, b)?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let (votes, views) = vote_views(
+        &body.faces,
+        &posed,
+        capture,
+        cameras,
+        options.depth_tolerance,
+        progress,
+    )?;
     let rest = shaped_rest(body, poses, &tensors)?;
     let mut cut = cut_from_votes(&rest, votes, options)?;
     cut.stats.frames = frames.iter().map(|&t| capture.frames()[t]).collect();
@@ -442,9 +423,95 @@ pub fn cut_clothing_with_progress(
     Ok(cut)
 }
 
+/// One surface to vote on: the world-space positions of a mesh's vertices at the capture frame
+/// at position `frame` of `capture.frames()`.
+#[derive(Debug, Clone)]
+pub struct PosedFrame {
+    pub frame: usize,
+    pub positions: Vec<Vec3>,
+}
+
+/// The capture's training cameras, which vote; errors when the capture has no cloth masks or no
+/// training camera.
+pub fn voting_cameras(capture: &Capture) -> Result<&[usize]> {
+    if !capture.has_cloth_masks() {
+        return Err(Error::format(
+            capture.root().join("cloth_masks"),
+            "cloth_masks/",
+            "per-camera clothing masks (the cut votes them over views)",
+        ));
+    }
+    let cameras = &capture.split().train;
+    if cameras.is_empty() {
+        return Err(Error::invalid(
+            "clothing cut",
+            format!(
+                "the capture {} has no training cameras to vote",
+                capture.root().display()
+            ),
+        ));
+    }
+    Ok(cameras)
+}
+
+/// Steps 1 and the tally of step 2 of the module doc for any mesh: the triangles `faces` posed
+/// at each of `posed` (the body by LBS, or a clothed template at its frame) are z-buffered and
+/// observed from each camera of `cameras` (indices into `capture.cameras()`), reading that
+/// frame's cloth masks. Returns the votes per vertex and the number of views that voted;
+/// advances `progress` by one per view (its length is set here) and clears it at the end.
+pub fn vote_views(
+    faces: &[[u32; 3]],
+    posed: &[PosedFrame],
+    capture: &Capture,
+    cameras: &[usize],
+    depth_tolerance: f64,
+    progress: &ProgressBar,
+) -> Result<(Vec<VertexVotes>, usize)> {
+    let vertex_count = posed.first().map_or(0, |p| p.positions.len());
+    let mut votes = vec![VertexVotes::default(); vertex_count];
+    progress.set_length((posed.len() * cameras.len()) as u64);
+    let mut views = 0;
+    for surface in posed {
+        let mesh = Mesh::new(surface.positions.clone(), faces.to_vec())?;
+        if mesh.vertex_count() != vertex_count {
+            return Err(Error::invalid(
+                "posed surfaces",
+                format!(
+                    "one vertex count for every frame: {} and {}",
+                    vertex_count,
+                    mesh.vertex_count()
+                ),
+            ));
+        }
+        let normals = vertex_normals(&mesh);
+        let frame = *capture.frames().get(surface.frame).ok_or_else(|| {
+            Error::invalid(
+                "posed surfaces",
+                format!(
+                    "frame position {} of a capture with {} selected frames",
+                    surface.frame,
+                    capture.frames().len()
+                ),
+            )
+        })?;
+        for &c in cameras {
+            let cam = &capture.cameras()[c];
+            let path = capture.cloth_mask_path(c, frame);
+            let mask =
+                crate::capture::image_io::read_mask(&path, (cam.camera.width, cam.camera.height))?;
+            let observed = observe(&mesh, &normals, &cam.camera, &mask, depth_tolerance as f32)?;
+            tally(&mut votes, &observed);
+            views += 1;
+            progress.inc(1);
+        }
+    }
+    progress.finish_and_clear();
+    Ok((votes, views))
+}
+
 /// The body at the rest pose with the sequence's shape (no translation): the avatar's canonical
 /// space.
-fn shaped_rest(body: &BodyModel, poses: &BodySequence, tensors: &BodyTensors) -> Result<Mesh> {
+pub fn shaped_rest(body: &BodyModel, poses: &BodySequence, tensors: &BodyTensors) -> Result<Mesh> {
     let params = BodyParams {
         betas: poses.betas().to_vec(),
         ..BodyParams::rest(body.joint_count())

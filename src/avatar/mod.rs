@@ -47,6 +47,7 @@ mod pose_code;
 pub mod quaternion;
 pub mod regularizers;
 mod skinning;
+pub mod template;
 
 pub use color::{ColorNet, sh_colors, sh_feature_dims};
 pub use config::{AvatarConfig, ColorMode, LaplacianKind};

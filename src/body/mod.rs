@@ -20,6 +20,7 @@ pub mod params;
 pub mod retarget;
 pub mod rotation;
 mod sequence_file;
+pub mod skinning_transfer;
 pub mod smpl_params;
 
 pub use amass::{AmassMotion, TARGET_FPS};
@@ -31,4 +32,5 @@ pub use motion_file::{MotionFormat, detect_format, load_motion};
 pub use params::{BodyParams, BodySequence, JointLayout, Pose};
 pub use retarget::Retarget;
 pub use rotation::rodrigues;
+pub use skinning_transfer::{nearest_skinning_weights, smoothed_skinning_weights};
 pub use smpl_params::load_smpl_params;

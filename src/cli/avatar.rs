@@ -3,6 +3,7 @@
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use pica::avatar::clothing_cut::{ClothingCut, cut_clothing_with_progress};
+use pica::avatar::template::{compare_with_ground_truth, reconstruct_template_with_progress};
 use pica::body::BodyModel;
 use pica::train::config::TrainConfig;
 use pica::train::data::{body_model_path, fit_sequence, open_capture, select_frames};
@@ -13,6 +14,34 @@ pub enum AvatarCommand {
     /// Cut the clothing template from the full-body mesh by voting the capture's cloth masks
     /// over views (PICA §3.1); writes the OBJ (canonical space) and prints the vote statistics.
     Cut(CutArgs),
+    /// Reconstruct the clothed template of one frame (visual hull of the masks, PICA §3.1 for
+    /// loose garments), bring it to canonical space and cut the clothing on it; writes
+    /// template.obj, template_posed.obj, clothing.obj and report.json into --out.
+    Template(TemplateArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TemplateArgs {
+    /// Capture folder with masks/, cloth_masks/ and smpl_params.npz (e.g. from `pica synth`).
+    #[arg(long)]
+    pub capture: PathBuf,
+    /// Frame to reconstruct (capture numbering); default `data.template.frame`, else the first.
+    #[arg(long)]
+    pub frame: Option<u32>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Training config whose `[data]` (frames, scale, body_model, `[data.template]`) is used;
+    /// default: the built-in defaults.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Also measure against the synthetic capture's ground truth (`ground_truth/cloth.npz`,
+    /// `garment_rest.obj`) and add the figures to report.json as `ground_truth`.
+    #[arg(long)]
+    pub compare_ground_truth: bool,
+    /// Config overrides `key.path=value`, e.g. `data.template.voxel_size=0.008`.
+    #[arg(long = "set")]
+    pub set: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -39,6 +68,7 @@ pub struct CutArgs {
 pub fn run(cmd: AvatarCommand) -> anyhow::Result<()> {
     match cmd {
         AvatarCommand::Cut(args) => cut(args),
+        AvatarCommand::Template(args) => template(args),
     }
 }
 
@@ -63,6 +93,81 @@ fn cut(args: CutArgs) -> anyhow::Result<()> {
         println!("wrote {}", path.display());
     }
     print_stats(&cut, body.vertex_count(), &args.out);
+    Ok(())
+}
+
+fn template(args: TemplateArgs) -> anyhow::Result<()> {
+    let mut config: TrainConfig = match &args.config {
+        Some(path) => pica::config::load_config(path, &args.set)?,
+        None => pica::config::parse_config(Path::new("--set"), "", &args.set)?,
+    };
+    // Every camera carves and votes (no held-out split outside training).
+    config.data.train_views = 0;
+    if args.frame.is_some() {
+        config.data.template.frame = args.frame;
+    }
+    let capture = open_capture(&args.capture, &config.data)?;
+    let body = BodyModel::load_npz(body_model_path(&capture, &config.data))?;
+    let seq = capture
+        .body()
+        .context("the capture has no smpl_params.npz")?;
+    let poses = fit_sequence(&select_frames(seq, capture.frames())?, &body)?;
+    let progress = indicatif::ProgressBar::new(0).with_style(
+        indicatif::ProgressStyle::with_template("{msg:40} {bar:30} {pos}/{len} {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let template = reconstruct_template_with_progress(
+        &body,
+        &poses,
+        &capture,
+        &config.data.template,
+        &progress,
+    )?;
+    pica::io::create_dir(&args.out)?;
+    pica::geometry::write_mesh_obj(&args.out.join("template.obj"), &template.canonical)?;
+    pica::geometry::write_mesh_obj(&args.out.join("template_posed.obj"), &template.posed)?;
+    pica::geometry::write_mesh_obj(&args.out.join("clothing.obj"), &template.clothing.mesh)?;
+    let mut report = serde_json::to_value(&template.report)?;
+    if args.compare_ground_truth {
+        let gt = compare_with_ground_truth(&capture, &template)?;
+        println!(
+            "ground truth (frame {}): template -> body+garment {:.2} cm, seen body+garment ->              template {:.2} cm; clothing.obj <-> garment_rest.obj {:.2} / {:.2} cm; posed cut              <-> draped garment {:.2} / {:.2} cm (drape vs rest {:.2} / {:.2} cm)",
+            gt.frame,
+            gt.template_to_truth_mean * 100.0,
+            gt.visible_truth_to_template_mean * 100.0,
+            gt.clothing_vs_garment_rest.a_to_b_mean * 100.0,
+            gt.clothing_vs_garment_rest.b_to_a_mean * 100.0,
+            gt.posed_clothing_vs_draped_garment.a_to_b_mean * 100.0,
+            gt.posed_clothing_vs_draped_garment.b_to_a_mean * 100.0,
+            gt.draped_vs_rest.a_to_b_mean * 100.0,
+            gt.draped_vs_rest.b_to_a_mean * 100.0,
+        );
+        report["ground_truth"] = serde_json::to_value(&gt)?;
+    }
+    let text = serde_json::to_string_pretty(&report)?;
+    pica::io::write_atomic(&args.out.join("report.json"), text.as_bytes())?;
+    pica::config::save_resolved(&config, &args.out)?;
+    let r = &template.report;
+    for warning in &r.warnings {
+        eprintln!("warning: {warning}");
+    }
+    println!(
+        "frame {}: visual hull of {} views at {} m voxels ({:?} grid): {} marching faces, \
+         template {} vertices / {} faces; clothing {} vertices / {} faces (voted by {} views); \
+         {:.1} s",
+        r.frame,
+        r.views.len(),
+        r.voxel_size,
+        r.grid_dims,
+        r.marching_faces,
+        r.template_vertices,
+        r.template_faces,
+        r.clothing_vertices,
+        r.clothing_faces,
+        r.cut_views,
+        r.timings.total
+    );
+    println!("wrote {}", args.out.display());
     Ok(())
 }
 

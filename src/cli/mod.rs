@@ -25,7 +25,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Avatar pieces outside training: `pica avatar cut` (clothing template from cloth masks).
+    /// Avatar pieces outside training: `pica avatar cut` (clothing template from cloth masks),
+    /// `pica avatar template` (clothed template of one frame for loose garments, and its cut).
     #[command(subcommand)]
     Avatar(avatar::AvatarCommand),
     /// Body models: inspect, pose, import the CC0 MakeHuman body.

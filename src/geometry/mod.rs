@@ -10,6 +10,8 @@
 //!   [`boundary_loops`], [`connected_components`].
 //! * Operators: [`uniform_laplacian`], [`cotangent_laplacian`], [`graph_laplacian`] as
 //!   [`CsrMatrix`], with [`vertex_areas`] / [`vertex_areas_mixed`].
+//! * Reconstruction: [`extract_isosurface`] (marching tetrahedra on a [`ScalarGrid`]),
+//!   [`taubin_smooth`], [`largest_component`].
 //! * Sampling: [`spread_layout`] (k = 1..=16 fixed points per face), [`sample_faces`].
 //! * Queries: [`PointTree`] (kd-tree nearest vertex), [`TriangleBvh`] (exact closest point on a
 //!   mesh, batch + refit).
@@ -21,6 +23,7 @@ mod coarsen;
 mod csr;
 pub mod decimate;
 mod frames;
+mod isosurface;
 mod laplacian;
 mod mesh;
 mod nearest;
@@ -28,6 +31,7 @@ mod normals;
 mod obj;
 mod primitives;
 mod sampling;
+mod smoothing;
 mod tensor;
 mod topology;
 
@@ -40,6 +44,7 @@ pub use coarsen::{
 };
 pub use csr::{Csr, CsrMatrix};
 pub use frames::{FaceFrame, face_frame, face_frames};
+pub use isosurface::{ScalarGrid, extract_isosurface};
 pub use laplacian::{
     cotangent_laplacian, graph_laplacian, uniform_laplacian, vertex_areas, vertex_areas_mixed,
 };
@@ -55,6 +60,7 @@ pub use sampling::{
     BaryLayout, DEFAULT_POINTS_PER_FACE, FaceSamples, MAX_LAYOUT_POINTS, sample_faces,
     spread_layout, uniform_barycentric,
 };
+pub use smoothing::{largest_component, taubin_smooth};
 pub use tensor::{
     FaceIndex, FrameTensors, anchored_points_tensor, face_frames_tensor, face_normals_tensor,
     points_tensor, tensor_points,

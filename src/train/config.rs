@@ -33,6 +33,9 @@ pub enum ClothingSource {
     File(PathBuf),
     /// Cut from the full body by voting the capture's cloth masks (`[data.cut]`).
     Cut,
+    /// Cut from a clothed template reconstructed from one frame's masks (loose garments,
+    /// `[data.template]`, [`crate::avatar::template`]).
+    Template,
 }
 
 /// `[data]`: what to read from the capture.
@@ -51,6 +54,8 @@ pub struct DataConfig {
     pub clothing: ClothingSource,
     /// `[data.cut]`: the mask-voting cut used when `clothing = "cut"`.
     pub cut: crate::avatar::clothing_cut::CutOptions,
+    /// `[data.template]`: the clothed template used when `clothing = "template"`.
+    pub template: crate::avatar::template::TemplateOptions,
     /// Background colour composited behind the avatar (the captures' background is removed: 0).
     pub background: [f32; 3],
 }
@@ -64,6 +69,7 @@ impl Default for DataConfig {
             body_model: None,
             clothing: ClothingSource::Capture,
             cut: Default::default(),
+            template: Default::default(),
             background: [0.0; 3],
         }
     }
@@ -280,6 +286,7 @@ impl Validate for DataConfig {
             check.range(&format!("background[{i}]"), *c, 0.0, 1.0)?;
         }
         check.nested("cut", &self.cut)?;
+        check.nested("template", &self.template)?;
         Ok(())
     }
 }

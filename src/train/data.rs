@@ -4,6 +4,7 @@
 use super::config::{ClothingSource, DataConfig};
 use crate::avatar::AvatarInit;
 use crate::avatar::clothing_cut::cut_clothing;
+use crate::avatar::template::reconstruct_template;
 use crate::body::{BodyModel, BodySequence};
 use crate::capture::{Capture, CaptureOptions, FrameRange, SplitSpec};
 use crate::geometry::Mesh;
@@ -93,6 +94,13 @@ pub fn avatar_init(capture: &Capture, data: &DataConfig) -> Result<AvatarInit> {
         ClothingSource::Capture => Some(read_mesh(&capture.root().join(CLOTHING_FILE))?),
         ClothingSource::File(p) => Some(read_mesh(p)?),
         ClothingSource::Cut => Some(cut_clothing(&body, &poses, capture, &data.cut)?.mesh),
+        ClothingSource::Template => {
+            let template = reconstruct_template(&body, &poses, capture, &data.template)?;
+            for warning in &template.report.warnings {
+                tracing::warn!("clothed template: {warning}");
+            }
+            Some(template.clothing.mesh)
+        }
     };
     Ok(AvatarInit {
         body,
