@@ -6,7 +6,7 @@
 
 mod common;
 
-use glam::{Mat3, Vec3};
+use glam::Vec3;
 use ndarray::Array2;
 use pica::avatar::template::{
     HullSettings, SilhouetteView, TemplateOptions, limb_contacts, reconstruct_template,
@@ -209,14 +209,14 @@ fn visual_hull_of_a_sphere_lies_on_the_silhouette_cones() {
 #[test]
 fn a_view_that_disagrees_empties_the_hull_unless_it_may_miss() {
     let mut views = sphere_views();
-    // The last camera's mask shows the sphere shifted far to the side: its cone misses the
-    // others' intersection.
+    // The last camera's mask shows the sphere shifted 48 px to the side (its silhouette is
+    // 40 px wide): its cone misses the others' intersection.
     let shifted = {
         let m = &views[17].mask;
         let mut out = Array2::zeros(m.dim());
         for ((y, x), v) in m.indexed_iter() {
-            if x >= 40 {
-                out[[y, x - 40]] = *v;
+            if x >= 48 {
+                out[[y, x - 48]] = *v;
             }
         }
         out
@@ -550,7 +550,6 @@ fn bad_captures_give_clear_errors() {
         .to_string();
     assert!(err.contains("empty") && err.contains("calibration.csv"), "{err}");
     let _ = std::fs::remove_dir_all(&copy);
-    let _ = Mat3::IDENTITY;
 }
 
 fn copy_dir(from: &Path, to: &Path) {
