@@ -13,9 +13,7 @@ use pica::avatar::template::{
     unpose_points, visual_hull::visual_hull,
 };
 use pica::body::lbs::{BodyTensors, PoseBatch, lbs, tensor_points};
-use pica::body::{
-    BodyModel, BodySequence, nearest_skinning_weights, smoothed_skinning_weights,
-};
+use pica::body::{BodyModel, BodySequence, nearest_skinning_weights, smoothed_skinning_weights};
 use pica::capture::{Camera, Capture};
 use pica::geometry::decimate::enclosed_volume;
 use pica::geometry::{Mesh, ScalarGrid, extract_isosurface, icosphere, read_obj};
@@ -103,7 +101,8 @@ fn sphere_cameras() -> Vec<Camera> {
         for i in 0..6 {
             let az = (i as f32 * 60.0 + ring as f32 * 30.0).to_radians();
             let el = elev.to_radians();
-            let eye = SPHERE_C + 1.6 * Vec3::new(el.cos() * az.cos(), el.sin(), el.cos() * az.sin());
+            let eye =
+                SPHERE_C + 1.6 * Vec3::new(el.cos() * az.cos(), el.sin(), el.cos() * az.sin());
             cams.push(Camera::look_at(eye, SPHERE_C, Vec3::Y, 0.6, 64, 64).unwrap());
         }
     }
@@ -123,7 +122,11 @@ fn sphere_mask(camera: &Camera) -> Array2<f32> {
                 let sx = x as f32 + (a as f32 + 0.5) / 4.0;
                 let sy = y as f32 + (b as f32 + 0.5) / 4.0;
                 let d = to_world
-                    * Vec3::new((sx - camera.cx) / camera.fx, (sy - camera.cy) / camera.fy, 1.0);
+                    * Vec3::new(
+                        (sx - camera.cx) / camera.fx,
+                        (sy - camera.cy) / camera.fy,
+                        1.0,
+                    );
                 let d = d.normalize();
                 if (SPHERE_C - eye).cross(d).length() < SPHERE_R {
                     hits += 1;
@@ -180,7 +183,11 @@ fn visual_hull_of_a_sphere_lies_on_the_silhouette_cones() {
     let mesh = &hull.mesh;
     assert!(!hull.touches_bounds);
     assert_eq!(assert_watertight(mesh), 2, "closed genus-0 surface");
-    assert!(mesh.face_count() <= 3000 && mesh.face_count() > 1000, "{}", mesh.face_count());
+    assert!(
+        mesh.face_count() <= 3000 && mesh.face_count() > 1000,
+        "{}",
+        mesh.face_count()
+    );
     let eyes: Vec<Vec3> = views.iter().map(|v| v.camera.center()).collect();
     let (mut worst_outside, mut worst_off, mut excess_sum) = (0.0f32, 0.0f32, 0.0f32);
     for &p in &mesh.positions {
@@ -190,7 +197,10 @@ fn visual_hull_of_a_sphere_lies_on_the_silhouette_cones() {
         // ... and on the boundary of at least one.
         worst_off = worst_off.max(excess.iter().map(|x| x.abs()).fold(f32::MAX, f32::min));
         // The hull contains the sphere.
-        assert!((p - SPHERE_C).length() > SPHERE_R - voxel, "{p} inside the sphere");
+        assert!(
+            (p - SPHERE_C).length() > SPHERE_R - voxel,
+            "{p} inside the sphere"
+        );
         excess_sum += (p - SPHERE_C).length() - SPHERE_R;
     }
     let mean_excess = excess_sum / mesh.vertex_count() as f32;
@@ -228,7 +238,10 @@ fn a_view_that_disagrees_empties_the_hull_unless_it_may_miss() {
     let err = visual_hull(&views, lo, hi, &hull_settings(0.03), &progress)
         .unwrap_err()
         .to_string();
-    assert!(err.contains("empty") && err.contains("calibration"), "{err}");
+    assert!(
+        err.contains("empty") && err.contains("calibration"),
+        "{err}"
+    );
     let tolerant = HullSettings {
         max_misses: 1,
         ..hull_settings(0.03)
@@ -276,7 +289,11 @@ fn smoothed_weights_blend_the_legs_where_nearest_weights_split() {
     }
     // Points just left of the middle: nearest says "left leg only", smoothed blends.
     assert_eq!(nearest[[3, 0]], 1.0);
-    assert!(smooth[[3, 0]] > 0.5 && smooth[[3, 0]] < 0.8, "{}", smooth[[3, 0]]);
+    assert!(
+        smooth[[3, 0]] > 0.5 && smooth[[3, 0]] < 0.8,
+        "{}",
+        smooth[[3, 0]]
+    );
     // σ → 0 recovers the nearest vertex.
     let sharp = smoothed_skinning_weights(&body, &weights, &points, 1e-4).unwrap();
     for i in [0, 2, 6, 8] {
@@ -301,7 +318,10 @@ fn capture_dir() -> &'static Path {
         std::env::set_current_dir(&root).unwrap();
         let cfg = pica::synth::capture::SynthConfig::load(
             Some(&root.join("configs/synth-tiny.toml")),
-            &["garment.flare=0.18".to_string(), "garment.hem=1.1".to_string()],
+            &[
+                "garment.flare=0.18".to_string(),
+                "garment.hem=1.1".to_string(),
+            ],
         )
         .unwrap();
         pica::synth::capture::generate(&cfg, &dir, false).unwrap();
@@ -340,8 +360,11 @@ fn inverse_lbs_returns_the_body_to_its_rest_shape() {
     let device = burn::tensor::Device::ndarray();
     let tensors = BodyTensors::new(&body, &device);
     let t = poses.frame_count() - 1;
-    let out = lbs(&tensors, &PoseBatch::from_params(&[poses.frame(t).unwrap()], &tensors).unwrap())
-        .unwrap();
+    let out = lbs(
+        &tensors,
+        &PoseBatch::from_params(&[poses.frame(t).unwrap()], &tensors).unwrap(),
+    )
+    .unwrap();
     let posed = tensor_points(&out.vertices, 0).unwrap();
     let rest = tensor_points(&out.v_posed, 0).unwrap();
     let back = unpose_points(&posed, &body.weights, &out, 0).unwrap();
@@ -376,7 +399,9 @@ fn limb_contacts_find_surfaces_the_pose_brought_together() {
     // a contact between a hand joint and a leg joint.
     let dominant = |v: usize| {
         let row = body.weights.row(v);
-        (0..row.len()).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap()
+        (0..row.len())
+            .max_by(|&a, &b| row[a].total_cmp(&row[b]))
+            .unwrap()
     };
     let hand = (0..rest.vertex_count())
         .find(|&v| names[dominant(v)].to_lowercase().contains("hand"))
@@ -421,15 +446,21 @@ fn the_template_cut_of_an_a_line_skirt_is_a_flared_tube() {
     assert_eq!(r.views.len(), 6);
     assert!(r.warnings.is_empty(), "{:?}", r.warnings);
     assert!(r.body_inside_hull > 0.95, "{}", r.body_inside_hull);
-    assert_eq!(assert_watertight(&template.posed), assert_watertight(&template.canonical));
+    assert_eq!(
+        assert_watertight(&template.posed),
+        assert_watertight(&template.canonical)
+    );
     assert!(template.posed.face_count() <= 2000);
     // The canonical template poses back to the posed one with its weights (frame 0 is the rest
     // pose with the capture's translation, so canonical = posed − translation up to the LBS).
     #[allow(deprecated)]
     let device = burn::tensor::Device::ndarray();
     let tensors = BodyTensors::new(&body, &device);
-    let out = lbs(&tensors, &PoseBatch::from_params(&[poses.frame(0).unwrap()], &tensors).unwrap())
-        .unwrap();
+    let out = lbs(
+        &tensors,
+        &PoseBatch::from_params(&[poses.frame(0).unwrap()], &tensors).unwrap(),
+    )
+    .unwrap();
     let again = unpose_points(&template.posed.positions, &template.weights, &out, 0).unwrap();
     for (a, b) in again.iter().zip(&template.canonical.positions) {
         assert!(a.distance(*b) < 1e-5);
@@ -442,9 +473,22 @@ fn the_template_cut_of_an_a_line_skirt_is_a_flared_tube() {
         .mesh;
     let (glo, ghi) = garment.bounds().unwrap();
     let (clo, chi) = clothing.bounds().unwrap();
-    eprintln!("cut heights {:.3}..{:.3}, garment {:.3}..{:.3}", clo.y, chi.y, glo.y, ghi.y);
-    assert!((clo.y - glo.y).abs() < 0.08, "hem at {} vs {}", clo.y, glo.y);
-    assert!((chi.y - ghi.y).abs() < 0.1, "waist at {} vs {}", chi.y, ghi.y);
+    eprintln!(
+        "cut heights {:.3}..{:.3}, garment {:.3}..{:.3}",
+        clo.y, chi.y, glo.y, ghi.y
+    );
+    assert!(
+        (clo.y - glo.y).abs() < 0.08,
+        "hem at {} vs {}",
+        clo.y,
+        glo.y
+    );
+    assert!(
+        (chi.y - ghi.y).abs() < 0.1,
+        "waist at {} vs {}",
+        chi.y,
+        ghi.y
+    );
     let axis = glam::Vec2::new((glo.x + ghi.x) / 2.0, (glo.z + ghi.z) / 2.0);
     let band = |y: f32, m: &Mesh| -> Vec<f32> {
         m.positions
@@ -457,12 +501,25 @@ fn the_template_cut_of_an_a_line_skirt_is_a_flared_tube() {
     let cut_hem = band(hem_y, clothing).into_iter().fold(0.0f32, f32::max);
     let body_hem = band(hem_y, &rest).into_iter().fold(0.0f32, f32::max);
     let true_hem = band(hem_y, &garment).into_iter().fold(0.0f32, f32::max);
-    eprintln!("radius at the hem: cut {cut_hem:.3} m, body {body_hem:.3} m, garment {true_hem:.3} m");
-    assert!(cut_hem > body_hem + 0.05, "cut {cut_hem} vs body {body_hem}");
-    assert!((cut_hem - true_hem).abs() < 0.05, "cut {cut_hem} vs garment {true_hem}");
+    eprintln!(
+        "radius at the hem: cut {cut_hem:.3} m, body {body_hem:.3} m, garment {true_hem:.3} m"
+    );
+    assert!(
+        cut_hem > body_hem + 0.05,
+        "cut {cut_hem} vs body {body_hem}"
+    );
+    assert!(
+        (cut_hem - true_hem).abs() < 0.05,
+        "cut {cut_hem} vs garment {true_hem}"
+    );
     // Flared: wider at the hem than at the waist.
-    let cut_waist = band(chi.y - 0.04, clothing).into_iter().fold(0.0f32, f32::max);
-    assert!(cut_hem > cut_waist + 0.05, "hem {cut_hem} vs waist {cut_waist}");
+    let cut_waist = band(chi.y - 0.04, clothing)
+        .into_iter()
+        .fold(0.0f32, f32::max);
+    assert!(
+        cut_hem > cut_waist + 0.05,
+        "hem {cut_hem} vs waist {cut_waist}"
+    );
     // No head, arms or hands in the cut.
     assert!(chi.y < ghi.y + 0.1);
     // Against the ground truth, as `--compare-ground-truth` reports it.
@@ -490,7 +547,11 @@ fn training_can_take_the_clothing_from_the_template() {
     let capture = open_capture(capture_dir(), &cfg.data).unwrap();
     let init = avatar_init(&capture, &cfg.data).unwrap();
     let clothing = init.clothing.unwrap();
-    assert!(clothing.face_count() > 100 && clothing.face_count() < 1500, "{}", clothing.face_count());
+    assert!(
+        clothing.face_count() > 100 && clothing.face_count() < 1500,
+        "{}",
+        clothing.face_count()
+    );
     // Bad keys name themselves.
     for (set, key) in [
         ("data.template.voxel_size=0", "data.template.voxel_size"),
@@ -514,7 +575,10 @@ fn bad_captures_give_clear_errors() {
     let err = reconstruct_template(&body, &poses, &capture, &tiny_options())
         .unwrap_err()
         .to_string();
-    assert!(err.contains("3 training views") && err.contains("min_views"), "{err}");
+    assert!(
+        err.contains("3 training views") && err.contains("min_views"),
+        "{err}"
+    );
     // A frame outside the capture.
     let (capture, body, poses) = inputs(capture_dir(), 0);
     let err = reconstruct_template(
@@ -528,7 +592,10 @@ fn bad_captures_give_clear_errors() {
     )
     .unwrap_err()
     .to_string();
-    assert!(err.contains("data.template.frame") && err.contains("999"), "{err}");
+    assert!(
+        err.contains("data.template.frame") && err.contains("999"),
+        "{err}"
+    );
     // Masks that disagree with the calibration: every camera moved 2 m sideways, so the
     // silhouette cones meet 2 m from the body.
     let copy = tmp("moved-cameras");
@@ -548,7 +615,10 @@ fn bad_captures_give_clear_errors() {
     let err = reconstruct_template(&body, &poses, &capture, &tiny_options())
         .unwrap_err()
         .to_string();
-    assert!(err.contains("empty") && err.contains("calibration.csv"), "{err}");
+    assert!(
+        err.contains("empty") && err.contains("calibration.csv"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&copy);
 }
 
@@ -604,7 +674,12 @@ fn cli_writes_the_template_the_cut_and_the_report() {
     assert_eq!(report["template_faces"], template.face_count());
     assert_eq!(report["clothing_faces"], clothing.face_count());
     assert!(report["timings"]["total"].as_f64().unwrap() > 0.0);
-    assert!(report["ground_truth"]["clothing_vs_garment_rest"]["a_to_b_mean"].as_f64().unwrap() < 0.05);
+    assert!(
+        report["ground_truth"]["clothing_vs_garment_rest"]["a_to_b_mean"]
+            .as_f64()
+            .unwrap()
+            < 0.05
+    );
     assert!(out.join("config.resolved.toml").is_file());
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -116,7 +116,8 @@ pub fn extract_isosurface(grid: &ScalarGrid, level: f32) -> Result<Mesh> {
     for k in 0..nz {
         for j in 0..ny {
             for i in 0..nx {
-                let border = i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == nz - 1;
+                let border =
+                    i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == nz - 1;
                 if border && grid.values[grid.index(i, j, k)] > level {
                     return Err(Error::invalid(
                         "iso-surface",

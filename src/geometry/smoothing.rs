@@ -49,7 +49,9 @@ pub fn largest_component(mesh: &Mesh) -> Result<Mesh> {
     for f in &mesh.faces {
         faces_in[component[f[0] as usize] as usize] += 1;
     }
-    let best = (0..count).max_by_key(|&c| (faces_in[c], usize::MAX - c)).unwrap_or(0) as u32;
+    let best = (0..count)
+        .max_by_key(|&c| (faces_in[c], usize::MAX - c))
+        .unwrap_or(0) as u32;
     let mut new_index = vec![u32::MAX; mesh.vertex_count()];
     let mut positions = Vec::new();
     for v in 0..mesh.vertex_count() {

@@ -106,7 +106,12 @@ impl Validate for TemplateOptions {
         check.range("target_faces", self.target_faces, 0, 10_000_000)?;
         check.range("weight_sigma", self.weight_sigma, 1e-4, 1.0)?;
         check.range("contact_distance", self.contact_distance, 0.0, 1.0)?;
-        check.range("contact_rest_distance", self.contact_rest_distance, 0.0, 10.0)?;
+        check.range(
+            "contact_rest_distance",
+            self.contact_rest_distance,
+            0.0,
+            10.0,
+        )?;
         check.nested("cut", &self.cut)?;
         if !self.cut.frames.is_empty() {
             return Err(check.error(
@@ -248,7 +253,10 @@ pub fn reconstruct_template_with_progress(
     #[allow(deprecated)]
     let device = burn::tensor::Device::ndarray();
     let tensors = BodyTensors::new(body, &device);
-    let out = lbs(&tensors, &PoseBatch::from_params(&[poses.frame(t)?], &tensors)?)?;
+    let out = lbs(
+        &tensors,
+        &PoseBatch::from_params(&[poses.frame(t)?], &tensors)?,
+    )?;
     let posed_body = Mesh::new(tensor_points(&out.vertices, 0)?, body.faces.clone())?;
     let rest_body = shaped_rest(body, poses, &tensors)?;
 
@@ -356,7 +364,14 @@ pub fn reconstruct_template_with_progress(
         let list: Vec<String> = contacts
             .iter()
             .take(5)
-            .map(|c| format!("{} – {} ({:.1} cm)", c.joints[0], c.joints[1], c.min_distance * 100.0))
+            .map(|c| {
+                format!(
+                    "{} – {} ({:.1} cm)",
+                    c.joints[0],
+                    c.joints[1],
+                    c.min_distance * 100.0
+                )
+            })
             .collect();
         warnings.push(format!(
             "limbs touch in frame {frame}: {}; the visual hull fuses them there (choose a frame \

@@ -24,8 +24,8 @@
 //! faceted (polyhedral between the cones). Loose garments are convex enough that the hull is a
 //! good template; the cut ([`super`]) keeps only the faces the cloth masks vote for.
 
-use crate::capture::Camera;
 use crate::avatar::clothing_cut::sample_mask;
+use crate::capture::Camera;
 use crate::geometry::{
     Mesh, ScalarGrid, decimate::decimate, extract_isosurface, largest_component, taubin_smooth,
 };
