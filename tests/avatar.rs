@@ -13,7 +13,7 @@ use ndarray::{Array2, Array3};
 use pica::avatar::regularizers::{HingePairs, LaplacianOperator, VertexNormals, collision_loss};
 use pica::avatar::{
     Avatar, AvatarConfig, AvatarInit, ColorMode, GaussianInit, Layer, MeshGaussians, ParamGroup,
-    param_ids,
+    SkinningTransfer, param_ids, transfer_weights,
 };
 use pica::body::{BodyModel, BodyParams, BodySequence, BodyTensors, PoseBatch, lbs, posed_mesh};
 use pica::capture::Camera;
@@ -178,6 +178,13 @@ fn small_config() -> AvatarConfig {
     }
 }
 
+/// [`small_config`] with PICA's nearest-vertex skinning initialisation of the clothing.
+fn nearest_skinning_config() -> AvatarConfig {
+    let mut c = small_config();
+    c.skinning.transfer = SkinningTransfer::Nearest;
+    c
+}
+
 fn camera(eye: Vec3, size: u32) -> Camera {
     Camera::look_at(eye, Vec3::ZERO, Vec3::Y, 0.75, size, size).expect("camera")
 }
@@ -324,7 +331,7 @@ fn rest_pose_reproduces_the_templates_and_poses_match_body_lbs() {
 
     // Posed training frames against body::lbs and the nearest-vertex skinning of the garment.
     let init = init(true);
-    let av = Avatar::new(&init, &small_config(), &device()).unwrap();
+    let av = Avatar::new(&init, &nearest_skinning_config(), &device()).unwrap();
     let body = BodyTensors::new(&init.body, &device());
     let cloth = test_clothing();
     let tree = PointTree::new(&init.body.template_mesh().positions).unwrap();
@@ -362,7 +369,21 @@ fn rest_pose_reproduces_the_templates_and_poses_match_body_lbs() {
 #[test]
 fn clothing_weights_are_a_partition_of_unity_equal_to_the_nearest_body_vertex() {
     let init = init(true);
-    let av = Avatar::new(&init, &small_config(), &device()).unwrap();
+    // The default (smoothed) initialisation is `transfer_weights` of the config.
+    let smoothed = Avatar::new(&init, &small_config(), &device()).unwrap();
+    let want = transfer_weights(
+        &init.body,
+        &test_clothing().positions,
+        &small_config().skinning,
+    )
+    .unwrap();
+    assert_close(
+        &host(smoothed.skinning.as_ref().unwrap().weights()),
+        &want.iter().copied().collect::<Vec<_>>(),
+        1e-6,
+        "smoothed weights",
+    );
+    let av = Avatar::new(&init, &nearest_skinning_config(), &device()).unwrap();
     let skin = av.skinning.as_ref().unwrap();
     let w = host(skin.weights());
     let cloth = test_clothing();

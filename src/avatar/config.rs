@@ -1,6 +1,7 @@
 //! `[avatar]`: the double-layer avatar's representation, deformation and appearance settings.
 
 use crate::config::{Checker, ConfigError, Validate};
+use super::skinning::SkinningConfig;
 use crate::splat::CpuSimd;
 use serde::{Deserialize, Serialize};
 
@@ -66,6 +67,9 @@ pub struct AvatarConfig {
     pub deform_layers: usize,
     pub deform_frequencies: usize,
     pub laplacian: LaplacianKind,
+    /// `[avatar.skinning]`: how the clothing layer's skinning weights are initialised from the
+    /// body's (nearest vertex, or smoothed over a neighbourhood for loose garments).
+    pub skinning: SkinningConfig,
     /// ε of the collision penalty `max(ε − (v_i − v_j)·n_j, 0)³`, metres.
     pub collision_margin: f32,
     /// Seed of the random initialisation (MLP weights, features, latents).
@@ -96,6 +100,7 @@ impl Default for AvatarConfig {
             deform_layers: 2,
             deform_frequencies: 4,
             laplacian: LaplacianKind::Uniform,
+            skinning: SkinningConfig::default(),
             collision_margin: 0.002,
             init_seed: 0,
             cpu_simd: CpuSimd::Auto,
@@ -143,6 +148,7 @@ impl Validate for AvatarConfig {
         check.range("deform_hidden", self.deform_hidden, 1, 4096)?;
         check.range("deform_layers", self.deform_layers, 0, 16)?;
         check.range("deform_frequencies", self.deform_frequencies, 0, 16)?;
+        check.nested("skinning", &self.skinning)?;
         if !(self.collision_margin.is_finite() && self.collision_margin >= 0.0) {
             return Err(check.error(
                 "collision_margin",

@@ -46,7 +46,7 @@ mod model;
 mod pose_code;
 pub mod quaternion;
 pub mod regularizers;
-mod skinning;
+pub mod skinning;
 
 pub use color::{ColorNet, sh_colors, sh_feature_dims};
 pub use config::{AvatarConfig, ColorMode, LaplacianKind};
@@ -59,4 +59,4 @@ pub use model::{
 };
 pub use pose_code::{PoseProjection, symmetric_eigen};
 pub use regularizers::Regularizers;
-pub use skinning::ClothSkinning;
+pub use skinning::{ClothSkinning, SkinningConfig, SkinningTransfer, transfer_weights};

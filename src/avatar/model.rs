@@ -263,7 +263,7 @@ impl Avatar {
             })
             .transpose()?;
         let skinning = clothing_mesh
-            .map(|m| ClothSkinning::new(m, &init.body, device))
+            .map(|m| ClothSkinning::with_transfer(m, &init.body, &config.skinning, device))
             .transpose()?;
         let shape = NonRigidShape {
             frequencies: config.deform_frequencies,
