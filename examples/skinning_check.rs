@@ -71,7 +71,7 @@ fn main() -> Result<()> {
     if transfers.is_empty() {
         transfers = vec![
             parse_transfer("nearest")?,
-            ("smoothed (default)".into(), SkinningConfig::default()),
+            parse_transfer("smoothed")?,
         ];
     }
     let body = BodyModel::load_npz(capture.join("body_model.npz"))?;

@@ -369,12 +369,14 @@ fn rest_pose_reproduces_the_templates_and_poses_match_body_lbs() {
 #[test]
 fn clothing_weights_are_a_partition_of_unity_equal_to_the_nearest_body_vertex() {
     let init = init(true);
-    // The default (smoothed) initialisation is `transfer_weights` of the config.
-    let smoothed = Avatar::new(&init, &small_config(), &device()).unwrap();
+    // The smoothed initialisation is `transfer_weights` of the config.
+    let mut smoothed_config = small_config();
+    smoothed_config.skinning.transfer = SkinningTransfer::Smoothed;
+    let smoothed = Avatar::new(&init, &smoothed_config, &device()).unwrap();
     let want = transfer_weights(
         &init.body,
         &test_clothing().positions,
-        &small_config().skinning,
+        &smoothed_config.skinning,
     )
     .unwrap();
     assert_close(

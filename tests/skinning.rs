@@ -179,10 +179,10 @@ fn skinning_config_parses_and_rejects_bad_values() {
     let parse = |text: &str| {
         pica::config::parse_config::<AvatarConfig>(std::path::Path::new("avatar.toml"), text, &[])
     };
-    let c = parse("[skinning]\ntransfer = \"nearest\"\n").unwrap();
-    assert_eq!(c.skinning.transfer, SkinningTransfer::Nearest);
-    let c = parse("[skinning]\nradius = 0.05\nsamples = 64\n").unwrap();
+    let c = parse("[skinning]\ntransfer = \"smoothed\"\n").unwrap();
     assert_eq!(c.skinning.transfer, SkinningTransfer::Smoothed);
+    let c = parse("[skinning]\nradius = 0.05\nsamples = 64\n").unwrap();
+    assert_eq!(c.skinning.transfer, SkinningTransfer::Nearest, "PICA's default");
     assert_eq!((c.skinning.radius, c.skinning.samples), (0.05, 64));
     for (text, key) in [
         ("[skinning]\nsamples = 0\n", "skinning.samples"),

@@ -21,7 +21,9 @@
 //! * Body posing: the trained canonical vertices replace the template inside LBS; joints and
 //!   the shape / pose-corrective offsets come from the body model with the trained β, so the
 //!   skeleton does not drift with the vertices. Clothing has no blend shapes.
-//! * Clothing weights: unrestricted softmax of logits `ln max(w_nearest, 1e-8)`.
+//! * Clothing weights: unrestricted softmax of logits `ln max(w⁰, 1e-8)`, `w⁰` the nearest body
+//!   vertex's weights (PICA) or their mean over Gaussian samples around the vertex
+//!   (`[avatar.skinning] transfer = "smoothed"`, for loose garments; [`skinning`]).
 //! * Non-rigid MLPs: input γ(p⁰) of the initial canonical position (NeRF encoding, L = 4) and
 //!   the frame latent `h_t` (shared with the colour MLP); zero-initialised output, so `Δp = 0`
 //!   at the start; 2 hidden layers of 64 by default.

@@ -44,13 +44,14 @@ const SAMPLE_SEED: u64 = 0x5EED_5C1A;
 #[serde(rename_all = "lowercase")]
 pub enum SkinningTransfer {
     /// The nearest template-body vertex's weights (PICA §3.2).
+    #[default]
     Nearest,
     /// The mean of the nearest vertex's weights over Gaussian samples around the point.
-    #[default]
     Smoothed,
 }
 
-/// `[avatar.skinning]`: the clothing layer's skinning initialisation.
+/// `[avatar.skinning]`: the clothing layer's skinning initialisation. The default is PICA's
+/// nearest vertex; `configs/demo.toml` selects `smoothed`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SkinningConfig {
@@ -66,7 +67,7 @@ pub struct SkinningConfig {
 impl Default for SkinningConfig {
     fn default() -> Self {
         Self {
-            transfer: SkinningTransfer::Smoothed,
+            transfer: SkinningTransfer::Nearest,
             radius: 0.02,
             distance_scale: 1.0,
             samples: 256,
