@@ -65,19 +65,22 @@ fn nearest_vertex_inside(cloth: &[Vec3], body: &[Vec3], faces: &[[u32; 3]]) -> R
 
 fn main() -> Result<()> {
     let mut args = std::env::args().skip(1);
-    let capture = PathBuf::from(args.next().context("usage: skinning_check CAPTURE [transfer …]")?);
+    let capture = PathBuf::from(
+        args.next()
+            .context("usage: skinning_check CAPTURE [transfer …]")?,
+    );
     let mut transfers: Vec<(String, SkinningConfig)> =
         args.map(|a| parse_transfer(&a)).collect::<Result<_>>()?;
     if transfers.is_empty() {
-        transfers = vec![
-            parse_transfer("nearest")?,
-            parse_transfer("smoothed")?,
-        ];
+        transfers = vec![parse_transfer("nearest")?, parse_transfer("smoothed")?];
     }
     let body = BodyModel::load_npz(capture.join("body_model.npz"))?;
     let garment = read_obj(capture.join("garment_template.obj"))?.mesh;
     let gt = EvalSequence::load_npz(capture.join("ground_truth/cloth.npz"))?;
-    let gt_body = gt.body.as_ref().context("cloth.npz without body_positions")?;
+    let gt_body = gt
+        .body
+        .as_ref()
+        .context("cloth.npz without body_positions")?;
     if gt.rest.len() != garment.vertex_count() {
         bail!(
             "garment_template.obj has {} vertices, cloth.npz {}",

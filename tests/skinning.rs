@@ -49,7 +49,11 @@ fn two_legs() -> BodyModel {
         .map(|p| *p + Vec3::new(-0.15, 0.0, 0.0))
         .collect();
     let n = positions.len() as u32;
-    positions.extend(left.positions.iter().map(|p| *p + Vec3::new(0.15, 0.0, 0.0)));
+    positions.extend(
+        left.positions
+            .iter()
+            .map(|p| *p + Vec3::new(0.15, 0.0, 0.0)),
+    );
     let mut faces = left.faces.clone();
     faces.extend(left.faces.iter().map(|f| f.map(|v| v + n)));
     let mesh = Mesh::new(positions, faces).unwrap();
@@ -144,8 +148,16 @@ fn a_point_between_two_legs_blends_both_legs() {
     // Midway between the legs, slightly off the symmetry plane so the nearest vertex is one leg.
     let mid = [Vec3::new(0.004, 0.0, 0.0), Vec3::new(-0.004, -0.03, 0.01)];
     let near = transfer_weights(&body, &mid, &nearest()).unwrap();
-    assert_eq!(near.row(0).to_vec(), vec![0.0, 0.0, 1.0], "nearest: right leg");
-    assert_eq!(near.row(1).to_vec(), vec![0.0, 1.0, 0.0], "nearest: left leg");
+    assert_eq!(
+        near.row(0).to_vec(),
+        vec![0.0, 0.0, 1.0],
+        "nearest: right leg"
+    );
+    assert_eq!(
+        near.row(1).to_vec(),
+        vec![0.0, 1.0, 0.0],
+        "nearest: left leg"
+    );
     let smooth = transfer_weights(&body, &mid, &smoothed()).unwrap();
     for i in 0..2 {
         let (a, b) = (smooth[[i, 1]], smooth[[i, 2]]);
@@ -182,16 +194,25 @@ fn skinning_config_parses_and_rejects_bad_values() {
     let c = parse("[skinning]\ntransfer = \"smoothed\"\n").unwrap();
     assert_eq!(c.skinning.transfer, SkinningTransfer::Smoothed);
     let c = parse("[skinning]\nradius = 0.05\nsamples = 64\n").unwrap();
-    assert_eq!(c.skinning.transfer, SkinningTransfer::Nearest, "PICA's default");
+    assert_eq!(
+        c.skinning.transfer,
+        SkinningTransfer::Nearest,
+        "PICA's default"
+    );
     assert_eq!((c.skinning.radius, c.skinning.samples), (0.05, 64));
     for (text, key) in [
         ("[skinning]\nsamples = 0\n", "skinning.samples"),
         ("[skinning]\nradius = 0.0\n", "skinning.radius"),
-        ("[skinning]\ndistance_scale = -1.0\n", "skinning.distance_scale"),
+        (
+            "[skinning]\ndistance_scale = -1.0\n",
+            "skinning.distance_scale",
+        ),
     ] {
         let e = parse(text).unwrap_err().to_string();
         assert!(e.contains(key) && e.contains("avatar.toml"), "{text}: {e}");
     }
-    let e = parse("[skinning]\ntransfer = \"closest\"\n").unwrap_err().to_string();
+    let e = parse("[skinning]\ntransfer = \"closest\"\n")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("nearest") || e.contains("transfer"), "{e}");
 }

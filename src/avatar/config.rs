@@ -1,7 +1,7 @@
 //! `[avatar]`: the double-layer avatar's representation, deformation and appearance settings.
 
-use crate::config::{Checker, ConfigError, Validate};
 use super::skinning::SkinningConfig;
+use crate::config::{Checker, ConfigError, Validate};
 use crate::splat::CpuSimd;
 use serde::{Deserialize, Serialize};
 

@@ -79,11 +79,7 @@ impl Validate for SkinningConfig {
     fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
         check.positive("radius", self.radius as f64)?;
         if !(self.distance_scale.is_finite() && self.distance_scale >= 0.0) {
-            return Err(check.error(
-                "distance_scale",
-                "a finite value ≥ 0",
-                self.distance_scale,
-            ));
+            return Err(check.error("distance_scale", "a finite value ≥ 0", self.distance_scale));
         }
         check.range("samples", self.samples, 1, 100_000)?;
         Ok(())
@@ -193,10 +189,7 @@ impl ClothSkinning {
             .collect();
         let weights = transfer_weights(body, &clothing.positions, config)?;
         let [v, j] = [weights.nrows(), weights.ncols()];
-        let logits: Vec<f32> = weights
-            .iter()
-            .map(|&w| w.max(WEIGHT_FLOOR).ln())
-            .collect();
+        let logits: Vec<f32> = weights.iter().map(|&w| w.max(WEIGHT_FLOOR).ln()).collect();
         Ok(Self {
             logits: Param::from_tensor(Tensor::from_data(TensorData::new(logits, [v, j]), device)),
             nearest,
