@@ -183,11 +183,7 @@ pub fn load_model(path: &Path, config: Option<GnnConfig>, device: &Device) -> Re
     }
 }
 
-/// HOOD's state dict from a `.pth` file.
+/// HOOD's state dict from a `.pth` file (its `training_module` entry).
 fn read_hood_pth(path: &Path) -> Result<crate::io::pth::StateDict> {
-    Err(Error::format(
-        path,
-        "file type",
-        "a pica .bpk model (this build has no PyTorch .pth reader yet)",
-    ))
+    crate::io::pth::read_state_dict(path, Some("training_module"))
 }
