@@ -75,7 +75,7 @@ fn main() -> Result<()> {
         transfers = vec![parse_transfer("nearest")?, parse_transfer("smoothed")?];
     }
     let body = BodyModel::load_npz(capture.join("body_model.npz"))?;
-    let garment = read_obj(capture.join("garment_template.obj"))?.mesh;
+    let garment = read_obj(&capture.join("garment_template.obj"))?.mesh;
     let gt = EvalSequence::load_npz(capture.join("ground_truth/cloth.npz"))?;
     let gt_body = gt
         .body
