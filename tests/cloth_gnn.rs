@@ -344,7 +344,7 @@ fn features_match_hand_computed_values() {
 
 #[test]
 fn material_inputs_span_hood_ranges() {
-    let lo = Material::from_array([0.1, 15909.0, 3535.414_4, 6.370_782e-8]).unwrap();
+    let lo = Material::from_array([0.1, 15909.0, 3_535.414_4, 6.370_782e-8]).unwrap();
     let hi = Material::from_array([0.1, 63636.0, 93333.734, 1.313_974e-3]).unwrap();
     let (a, b) = (MaterialInputs::new(&lo), MaterialInputs::new(&hi));
     for v in [a.bending, a.lame_mu, a.lame_lambda] {
@@ -826,9 +826,9 @@ fn gnn_step_integrates_like_hood() {
         .map(|i| Vec3::new(0.0, -0.001 * (i % 3) as f32, 0.0))
         .collect();
     let mut target = t.cloth.clone();
-    for v in 0..t.cloth.len() {
+    for (v, p) in target.iter_mut().enumerate() {
         if t.graph.is_pinned(v) {
-            target[v] += Vec3::new(0.004, 0.0, 0.0);
+            *p += Vec3::new(0.004, 0.0, 0.0);
         }
     }
     let state = StepState {

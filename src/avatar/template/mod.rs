@@ -482,7 +482,7 @@ pub fn unpose_points(
                 Vec3::new(m[0][2], m[1][2], m[2][2]),
             );
             let det = rot.determinant();
-            if !(det.abs() > 1e-6) {
+            if det.is_nan() || det.abs() <= 1e-6 {
                 return Err(Error::invalid(
                     "inverse LBS",
                     format!("the blended transform of point {i} is singular (det {det})"),

@@ -262,6 +262,8 @@ pub fn build_features(
     let mut node_type = Vec::with_capacity(n);
     let mut node_level = Vec::with_capacity(n);
     let density = state.material.density as f64;
+    // v indexes five per-vertex arrays in lockstep.
+    #[allow(clippy::needless_range_loop)]
     for v in 0..nc {
         node_velocity.extend_from_slice(&state.cloth_velocity[v].to_array());
         node_normals.extend_from_slice(&cloth_normals[v].to_array());
