@@ -3,6 +3,8 @@
 //! capture matches the body region its ground-truth skirt covers, stays off the head and arms,
 //! shrinks monotonically with the threshold, and bad inputs give errors naming what is missing.
 
+mod common;
+
 use glam::{Mat3, Vec3};
 use ndarray::Array2;
 use pica::avatar::clothing_cut::{
@@ -544,7 +546,7 @@ fn bad_inputs_name_what_is_missing() {
     assert!(err.contains("one row per selected capture frame"), "{err}");
     // A capture without cloth masks.
     let copy = tmp("no-masks");
-    copy_dir(capture_dir(), &copy);
+    common::copy_dir(capture_dir(), &copy);
     std::fs::remove_dir_all(copy.join("cloth_masks")).unwrap();
     let (capture, body, poses) = inputs(&copy);
     let err = cut_clothing(&body, &poses, &capture, &CutOptions::default())
@@ -552,19 +554,6 @@ fn bad_inputs_name_what_is_missing() {
         .to_string();
     assert!(err.contains("cloth_masks"), "{err}");
     let _ = std::fs::remove_dir_all(&copy);
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), &target).unwrap();
-        }
-    }
 }
 
 #[test]

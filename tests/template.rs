@@ -610,7 +610,7 @@ fn bad_captures_give_clear_errors() {
     // Masks that disagree with the calibration: every camera moved 2 m sideways, so the
     // silhouette cones meet 2 m from the body.
     let copy = tmp("moved-cameras");
-    copy_dir(capture_dir(), &copy);
+    common::copy_dir(capture_dir(), &copy);
     let csv = std::fs::read_to_string(copy.join("calibration.csv")).unwrap();
     let mut lines = csv.lines();
     let header = lines.next().unwrap();
@@ -631,19 +631,6 @@ fn bad_captures_give_clear_errors() {
         "{err}"
     );
     let _ = std::fs::remove_dir_all(&copy);
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), &target).unwrap();
-        }
-    }
 }
 
 #[test]

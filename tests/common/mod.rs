@@ -83,3 +83,17 @@ pub fn quat_scale_covariance(q: [f64; 4], s: [f64; 3]) -> ([[f64; 3]; 3], [f64; 
     ];
     (r, upper)
 }
+
+/// Copies the directory tree `from` into `to` (for tests that damage a copy of a capture).
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).unwrap();
+        }
+    }
+}
