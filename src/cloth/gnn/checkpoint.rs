@@ -112,14 +112,7 @@ impl ClothGnn {
             }
         }
         let schedule = config.schedule()?;
-        let fresh = GnnNetwork::new(
-            config.latent_size,
-            config.mlp_hidden_layers,
-            config.coarse_levels,
-            &schedule,
-            config.seed,
-            device,
-        );
+        let fresh = GnnNetwork::from_config(&config, &schedule, device);
         let record = burn::store::ModuleRecord::from_bytes(Bytes::from_bytes_vec(record_bytes))
             .map_err(|e| {
                 Error::format(source, "record", format!("a burnpack GNN record ({e:?})"))

@@ -85,14 +85,7 @@ impl ClothGnn {
     pub fn new(config: GnnConfig, device: &Device) -> Result<Self> {
         config.check()?;
         let schedule = config.schedule()?;
-        let network = GnnNetwork::new(
-            config.latent_size,
-            config.mlp_hidden_layers,
-            config.coarse_levels,
-            &schedule,
-            config.seed,
-            device,
-        );
+        let network = GnnNetwork::from_config(&config, &schedule, device);
         Ok(Self {
             config,
             schedule,

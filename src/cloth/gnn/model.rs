@@ -242,6 +242,18 @@ struct Stash {
 }
 
 impl GnnNetwork {
+    /// [`GnnNetwork::new`] with the widths, depth, coarse levels and seed of `config`.
+    pub fn from_config(config: &super::GnnConfig, schedule: &Schedule, device: &Device) -> Self {
+        Self::new(
+            config.latent_size,
+            config.mlp_hidden_layers,
+            config.coarse_levels,
+            schedule,
+            config.seed,
+            device,
+        )
+    }
+
     /// A randomly initialised network (PyTorch's default inits, seeded) for `schedule` at
     /// `width` with `hidden` hidden layers per MLP and `coarse_levels` coarse encoders.
     pub fn new(
