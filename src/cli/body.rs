@@ -27,7 +27,8 @@ pub enum BodyCommand {
         /// Frame of --params to pose (after resampling, for AMASS).
         #[arg(long, default_value_t = 0)]
         frame: usize,
-        /// Output OBJ file.
+        /// Output: an OBJ of --frame, or an .npz body motion of every frame of --params
+        /// (`positions (T, V, 3)`, `faces`; for `pica cloth simulate --body-motion`).
         #[arg(long)]
         out: PathBuf,
     },
@@ -84,6 +85,28 @@ pub fn run(cmd: BodyCommand) -> anyhow::Result<()> {
                 }
             };
             let device = pica::backend::device(BackendKind::Ndarray)?;
+            let is_npz = out
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("npz"));
+            if is_npz {
+                let file = params
+                    .as_ref()
+                    .context("--out X.npz poses every frame of --params; give --params")?;
+                let seq = load_motion(file, &m)
+                    .with_context(|| format!("loading body parameters {}", file.display()))?;
+                let frames = pica::synth::capture::simulate::posed_body_frames(&m, &seq, &device)?;
+                let faces = m.faces.iter().map(|f| f.map(|v| v as usize)).collect();
+                let motion = pica::cloth::sequence::BodyMotion::new(faces, frames)?;
+                motion.save_npz(&out)?;
+                println!(
+                    "wrote {} ({} frames of {} vertices): every frame of {}",
+                    out.display(),
+                    motion.frame_count(),
+                    m.vertex_count(),
+                    file.display()
+                );
+                return Ok(());
+            }
             let mesh = posed_mesh(&m, &p, &device)?;
             pica::geometry::write_mesh_obj(&out, &mesh)?;
             println!(

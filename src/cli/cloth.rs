@@ -24,6 +24,10 @@ pub enum ClothCommand {
     /// HOOD's physics metrics of a cloth sequence: per-frame energy terms, total, gradient norm
     /// of the incremental potential, penetration fraction (ε = 1 mm); prints a table, writes JSON.
     Eval(EvalArgs),
+    /// The cloth GNN: self-supervised training (`train`) and one-step quality against the
+    /// implicit solver (`eval`).
+    #[command(subcommand)]
+    Gnn(super::cloth_gnn::GnnCommand),
 }
 
 /// Built-in scenes.
@@ -133,10 +137,11 @@ pub fn run(cmd: ClothCommand) -> anyhow::Result<()> {
     match cmd {
         ClothCommand::Simulate(args) => simulate(args),
         ClothCommand::Eval(args) => eval(args),
+        ClothCommand::Gnn(cmd) => super::cloth_gnn::run(cmd),
     }
 }
 
-fn parse_material(text: &str) -> anyhow::Result<Material> {
+pub(super) fn parse_material(text: &str) -> anyhow::Result<Material> {
     let v: Vec<f32> = text
         .split(',')
         .map(|t| t.trim().parse::<f32>())

@@ -4,6 +4,7 @@ mod avatar;
 mod body;
 mod capture;
 mod cloth;
+mod cloth_gnn;
 mod demo;
 mod makehuman;
 mod render;
@@ -35,7 +36,8 @@ pub enum Command {
     /// Capture folders (ActorsHQ layout): inspect and validate.
     #[command(subcommand)]
     Capture(capture::CaptureCommand),
-    /// Cloth physics: the implicit solver (simulate) and HOOD's metrics (eval).
+    /// Cloth physics: the implicit solver or the GNN (simulate), HOOD's metrics (eval), the
+    /// cloth GNN's training and one-step evaluation (gnn train|eval).
     #[command(subcommand)]
     Cloth(cloth::ClothCommand),
     /// Render a 3DGS .ply from a calibration.csv camera or a look-at camera to a PNG.

@@ -7,7 +7,7 @@ pub mod garment;
 pub mod gnn;
 mod material;
 
-pub use material::{Material, THICKNESS};
+pub use material::{MATERIAL_RANGES, Material, THICKNESS};
 pub mod scene;
 pub mod sequence;
 pub mod solver;

@@ -54,6 +54,15 @@ impl BodyMotion {
         self.frames.len()
     }
 
+    /// Writes `positions (T, V, 3)` and `faces (F, 3)` atomically (what [`Self::load_npz`]
+    /// and `pica cloth simulate --body-motion` read).
+    pub fn save_npz(&self, path: &Path) -> Result<PathBuf> {
+        let mut out = NpzOut::create(path)?;
+        out.add("positions", &frames_array(&self.frames))?;
+        out.add("faces", &faces_array(&self.faces))?;
+        out.finish()
+    }
+
     /// Reads a body motion `.npz` (`positions`+`faces` or `body_positions`+`body_faces`), or a
     /// body model file (SMPL-X layout `v_template` (V, 3) + `f`) as a single static frame.
     pub fn load_npz(path: &Path) -> Result<Self> {

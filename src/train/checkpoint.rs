@@ -26,7 +26,7 @@ pub struct TrainState {
 #[derive(Debug, Clone)]
 pub struct Checkpoint {
     pub state: TrainState,
-    /// The avatar's Burn record (burnpack bytes).
+    /// The model: the avatar's Burn record (burnpack bytes), or the cloth GNN's `.bpk` file.
     pub avatar: Vec<u8>,
     /// The optimizer's Burn record (burnpack bytes).
     pub optimizer: Vec<u8>,
@@ -48,6 +48,11 @@ fn name_of(iteration: usize) -> String {
 
 /// Saves `ckpt` under `run`, points `latest` at it, keeps the newest `keep` checkpoints.
 pub fn save(run: &Path, ckpt: &Checkpoint, keep: usize) -> Result<PathBuf> {
+    save_as(run, ckpt, keep, AVATAR)
+}
+
+/// [`save`] with the model's record stored as `model_file` (the cloth GNN's `gnn.bpk`).
+pub fn save_as(run: &Path, ckpt: &Checkpoint, keep: usize, model_file: &str) -> Result<PathBuf> {
     let root = checkpoints_dir(run);
     let name = name_of(ckpt.state.iteration);
     let partial = root.join(format!(".{name}.partial"));
@@ -56,7 +61,7 @@ pub fn save(run: &Path, ckpt: &Checkpoint, keep: usize) -> Result<PathBuf> {
         std::fs::remove_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
     }
     crate::io::create_dir(&partial)?;
-    write_atomic(&partial.join(AVATAR), &ckpt.avatar)?;
+    write_atomic(&partial.join(model_file), &ckpt.avatar)?;
     write_atomic(&partial.join(OPTIMIZER), &ckpt.optimizer)?;
     let state = serde_json::to_vec_pretty(&ckpt.state)
         .map_err(|e| Error::invalid("checkpoint state", e.to_string()))?;
@@ -113,6 +118,11 @@ pub fn latest(run: &Path) -> Result<Option<PathBuf>> {
 
 /// Reads the checkpoint in `dir`.
 pub fn load(dir: &Path) -> Result<Checkpoint> {
+    load_as(dir, AVATAR)
+}
+
+/// [`load`] of a checkpoint whose model record is `model_file`.
+pub fn load_as(dir: &Path, model_file: &str) -> Result<Checkpoint> {
     let read = |f: &str| {
         let p = dir.join(f);
         std::fs::read(&p).map_err(|e| Error::io(&p, e))
@@ -127,7 +137,7 @@ pub fn load(dir: &Path) -> Result<Checkpoint> {
     })?;
     Ok(Checkpoint {
         state,
-        avatar: read(AVATAR)?,
+        avatar: read(model_file)?,
         optimizer: read(OPTIMIZER)?,
     })
 }

@@ -18,12 +18,14 @@
 pub mod checkpoint;
 pub mod config;
 pub mod driver;
+pub mod eval;
 pub mod features;
 pub mod graph;
 pub mod hood;
 pub mod model;
 pub mod normalizer;
 pub mod schedule;
+pub mod train;
 
 pub use config::{GnnConfig, GnnFileConfig};
 pub use driver::GnnDriver;

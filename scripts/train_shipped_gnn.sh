@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Trains the shipped CPU cloth GNN, assets/cloth/gnn-cpu.bpk, and evaluates it against the
+# implicit solver (the evaluation table in assets/cloth/README.md).
+#
+#   scripts/train_shipped_gnn.sh [RUN_DIR] [MINUTES]
+#
+# Pinned: configs/gnn-train.toml at its defaults (seed 0, width 32, HOOD postcvpr's 15-block
+# schedule), the CC0 demo body, procedural skirts and tops, motions walk/arms/twist/turn.
+# Resumable: rerun the same command and it continues the newest checkpoint in RUN_DIR
+# (train.max_minutes is the budget of one invocation). A user with a GPU runs the same config
+# longer or wider: --set runtime.backend=wgpu --set model.latent_size=128 (build with
+# --features wgpu).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RUN=${1:-runs/gnn-cpu}
+MINUTES=${2:-60}
+PICA=${PICA:-target/release/pica}
+[ -x "$PICA" ] || { echo "build first: cargo build --release (or set PICA=path/to/pica)"; exit 1; }
+
+resume=()
+[ -f "$RUN/checkpoints/latest" ] && resume=(--resume)
+"$PICA" cloth gnn train --config configs/gnn-train.toml --out "$RUN" "${resume[@]}" \
+  --set train.max_minutes="$MINUTES"
+cp "$RUN/model.bpk" assets/cloth/gnn-cpu.bpk
+
+# Held-out cases: the demo skirt on the demo body in the held-out motion (squat + twist +
+# turn), and a top on the squat; sequences by the implicit solver, 300 frames each.
+EVAL="$RUN/eval"
+mkdir -p "$EVAL"
+for kind in heldout squat; do
+  "$PICA" synth motion --model assets/body/makehuman-demo.npz --kind "$kind" --frames 300 \
+    --out "$EVAL/$kind-motion.npz"
+done

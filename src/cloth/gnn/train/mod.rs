@@ -1,0 +1,16 @@
+//! Self-supervised training of the cloth GNN (HOOD's recipe, research note `anchor-hood.md`
+//! §4–5) with pica's energies as the loss: `pica cloth gnn train`.
+//!
+//! * [`config`]: the `configs/gnn-train.toml` tables.
+//! * [`data`]: bodies, motions and garments without SMPL or AMASS, and per-iteration samples.
+//! * [`loss`]: the incremental potential of a prediction.
+//! * [`trainer`]: the loop, checkpoints, resume.
+
+pub mod config;
+pub mod data;
+pub mod loss;
+pub mod trainer;
+
+pub use config::{GarmentFamily, GnnDataConfig, GnnLossConfig, GnnTrainConfig, GnnTrainSection};
+pub use data::{Sample, StepFrames, TrainingCase, TrainingGarment, TrainingMotion, TrainingSet};
+pub use trainer::{GnnTrainer, IterationStats, StepRecord, StopReason, TrainSummary};

@@ -1,0 +1,388 @@
+//! Self-supervised training of the cloth GNN: the loss is the implicit solver's potential, one
+//! iteration lowers it, a resumed run is bit-identical to an uninterrupted one, a tiny model
+//! trained on a pinned square beats its untrained self, and the training set from the CC0 body
+//! is what it claims. Tiny sizes (CPU, ndarray).
+
+#![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
+
+use glam::{DVec3, Vec3};
+use pica::cloth::MATERIAL_RANGES;
+use pica::cloth::Material;
+use pica::cloth::driver::ClothDriver;
+use pica::cloth::gnn::train::config::sample_material;
+use pica::cloth::gnn::train::{GnnTrainConfig, GnnTrainer, Sample, TrainingSet};
+use pica::cloth::gnn::{ClothGnn, GnnConfig, GnnDriver};
+use pica::cloth::scene::{Scene, pinned_square};
+use pica::cloth::solver::ClothModel;
+use pica::cloth::solver::contact::Penalty;
+use pica::cloth::solver::potential::StepProblem;
+use std::path::PathBuf;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pica-gnn-train-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn square() -> Scene {
+    pinned_square(6, 0.4, 1.0)
+}
+
+/// A small, fast config on the pinned square: width 8, the HOOD schedule, fixed material.
+fn tiny_config() -> GnnTrainConfig {
+    let mut c = GnnTrainConfig {
+        model: GnnConfig {
+            latent_size: 8,
+            seed: 3,
+            ..GnnConfig::hood_postcvpr()
+        },
+        ..GnnTrainConfig::default()
+    };
+    c.train.warmup_iterations = 3;
+    c.train.learning_rate = 1e-3;
+    c.train.checkpoint_every = 1000;
+    c.train.log_every = 1;
+    c.data.material = Some(Material::default());
+    c
+}
+
+fn trainer(config: GnnTrainConfig, run: &std::path::Path, resume: bool) -> GnnTrainer {
+    let set = TrainingSet::from_scene(&square(), config.model.coarse_levels).unwrap();
+    GnnTrainer::with_set(config, set, run, resume).unwrap()
+}
+
+#[test]
+fn loss_is_the_implicit_solvers_potential_at_the_prediction() {
+    let run = tmp("potential");
+    let mut t = trainer(tiny_config(), &run, false);
+    for _ in 0..3 {
+        t.iterate().unwrap(); // the normaliser warm-up
+    }
+    let scene = square();
+    for it in [3, 4] {
+        for rec in t.evaluate_sample(it).unwrap() {
+            let x: Vec<DVec3> = rec.prediction.iter().map(|p| p.as_dvec3()).collect();
+            let x_t: Vec<DVec3> = rec.x_t.iter().map(|p| p.as_dvec3()).collect();
+            let x_prev: Vec<DVec3> = rec.x_prev.iter().map(|p| p.as_dvec3()).collect();
+            let model = ClothModel::new(
+                scene.rest.clone(),
+                scene.faces.clone(),
+                &rec.material,
+                false,
+            )
+            .unwrap();
+            let n = x.len();
+            let problem = StepProblem {
+                model: &model,
+                inertia_target: x_t
+                    .iter()
+                    .zip(&x_prev)
+                    .map(|(a, b)| 2.0 * *a - *b)
+                    .collect(),
+                dt: rec.timestep,
+                gravity: rec.params.gravity,
+                penalty: Penalty {
+                    weight: rec.params.collision.weight,
+                    margin: rec.params.collision.eps,
+                },
+                contacts: vec![None; n],
+                face_contacts: Vec::new(),
+                friction: vec![None; n],
+                free: vec![true; n],
+            };
+            let solver = problem.terms(&x);
+            let ours = rec.energy;
+            // Gravity is absolute height (≈ 1 J here); the rest are small: compare each term.
+            for (name, a, b) in [
+                ("stretching", ours.stretching, solver.stretch),
+                ("bending", ours.bending, solver.bend),
+                ("inertia", ours.inertia, solver.inertia),
+                ("gravity", ours.gravity, solver.gravity),
+            ] {
+                let tol = 2e-4 * b.abs().max(1e-6) + 1e-9;
+                assert!((a - b).abs() <= tol, "{name}: trainer {a:e}, solver {b:e}");
+            }
+            assert!(
+                rec.energy.inertia > 0.0,
+                "a learnt step is not exactly ballistic"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&run);
+}
+
+#[test]
+fn one_iteration_lowers_the_loss_of_its_sample() {
+    let run = tmp("descent");
+    let mut c = tiny_config();
+    c.train.accumulate_after_warmup = false; // frozen normalisers: the same function before and after
+    c.train.noise = 0.0;
+    c.train.learning_rate = 3e-4;
+    let mut t = trainer(c, &run, false);
+    for _ in 0..3 {
+        t.iterate().unwrap();
+    }
+    let it = t.state.iteration;
+    let before: f64 = t
+        .evaluate_sample(it)
+        .unwrap()
+        .iter()
+        .map(|r| r.energy.total())
+        .sum();
+    let stats = t.iterate().unwrap();
+    assert!(stats.optimised && stats.grad_norm > 0.0);
+    assert!(
+        (stats.total - before).abs() <= 1e-9 * before.abs().max(1.0),
+        "{} vs {before}",
+        stats.total
+    );
+    let after: f64 = t
+        .evaluate_sample(it)
+        .unwrap()
+        .iter()
+        .map(|r| r.energy.total())
+        .sum();
+    assert!(
+        after < before,
+        "one Adam step on the sample: {before:e} → {after:e}"
+    );
+    let _ = std::fs::remove_dir_all(&run);
+}
+
+#[test]
+fn resumed_run_is_bit_identical_to_an_uninterrupted_one() {
+    let mut c = tiny_config();
+    c.train.iterations = 8;
+    c.train.increase_roll_every = 3; // 1, then 2 and 3 rollout steps
+    c.train.roll_max = 3;
+    c.train.checkpoint_every = 4;
+    c.data.material = None; // random materials too
+    let a = tmp("straight");
+    let mut ta = trainer(c.clone(), &a, false);
+    ta.run(false).unwrap();
+    let straight = std::fs::read(a.join("model.bpk")).unwrap();
+
+    let b = tmp("resumed");
+    let mut half = c.clone();
+    half.train.iterations = 4;
+    trainer(half, &b, false).run(false).unwrap();
+    // A fresh trainer in the same folder without --resume refuses to overwrite it.
+    let set = TrainingSet::from_scene(&square(), c.model.coarse_levels).unwrap();
+    let e = GnnTrainer::with_set(c.clone(), set, &b, false)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("--resume"), "{e}");
+    let mut tb = trainer(c.clone(), &b, true);
+    assert_eq!(tb.state.iteration, 4);
+    tb.run(false).unwrap();
+    let resumed = std::fs::read(b.join("model.bpk")).unwrap();
+    assert_eq!(straight.len(), resumed.len());
+    assert!(
+        straight == resumed,
+        "the resumed model differs from the uninterrupted one"
+    );
+    let lines = std::fs::read_to_string(b.join("metrics.jsonl")).unwrap();
+    assert_eq!(
+        lines.lines().count(),
+        8,
+        "one record per iteration, none duplicated"
+    );
+    for d in [a, b] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+/// Mean incremental potential per frame of a free rollout of `gnn` on the square, f64.
+fn rollout_energy(gnn: ClothGnn, frames: usize) -> f64 {
+    let scene = square();
+    let material = Material::default();
+    let mut d = GnnDriver::new(
+        gnn,
+        scene.rest.clone(),
+        &scene.faces,
+        scene.pinned.clone(),
+        material,
+    )
+    .unwrap();
+    d.start(None, None).unwrap();
+    let garment = pica::cloth::garment::Garment::from_f64(
+        scene.rest.clone(),
+        scene.faces.iter().map(|f| f.map(|v| v as u32)).collect(),
+    )
+    .unwrap();
+    let params = pica::cloth::energy::PotentialParams::default();
+    let mut prev = d.positions().to_vec();
+    let mut pos = prev.clone();
+    let mut sum = 0.0;
+    for f in 0..frames {
+        d.step(None, None).unwrap();
+        let next = d.positions().to_vec();
+        assert!(next.iter().all(|p| p.is_finite()), "frame {f} not finite");
+        let v: Vec<DVec3> = pos.iter().zip(&prev).map(|(a, b)| *a - *b).collect();
+        let (e, _) = pica::cloth::energy::potential_and_gradient(
+            &garment, &material, &next, &pos, &v, None, &params,
+        )
+        .unwrap();
+        // Relative to the potential of staying put, so gravity's absolute height cancels.
+        let (e0, _) = pica::cloth::energy::potential_and_gradient(
+            &garment, &material, &pos, &pos, &v, None, &params,
+        )
+        .unwrap();
+        sum += e.total() - e0.total();
+        prev = pos;
+        pos = next;
+    }
+    sum / frames as f64
+}
+
+#[test]
+fn a_trained_tiny_model_beats_its_untrained_self_on_a_rollout() {
+    let run = tmp("learn");
+    let mut c = tiny_config();
+    c.train.iterations = 300;
+    c.train.learning_rate = 2e-3;
+    c.train.increase_roll_every = 100;
+    c.train.roll_max = 3;
+    let mut t = trainer(c, &run, false);
+    for _ in 0..3 {
+        t.iterate().unwrap();
+    }
+    let untrained = t.gnn.clone();
+    t.run(false).unwrap();
+    let trained = t.gnn.clone();
+    let (e_untrained, e_trained) = (rollout_energy(untrained, 30), rollout_energy(trained, 30));
+    assert!(
+        e_trained < e_untrained,
+        "mean step potential: trained {e_trained:e} J, untrained {e_untrained:e} J"
+    );
+    let _ = std::fs::remove_dir_all(&run);
+}
+
+#[test]
+fn training_set_from_the_cc0_body_poses_garments_by_lbs() {
+    let mut c = GnnTrainConfig::default();
+    c.data.body = "assets/body/makehuman-test.npz".into();
+    c.data.body_faces = 0;
+    c.data.shapes = 2;
+    c.data.motions = vec!["walk".into()];
+    c.data.motion_frames = 16;
+    c.data.amplitudes = vec![1.0];
+    c.data.variants = 1;
+    c.data.segments = 16;
+    c.data.rows = 5;
+    let set = TrainingSet::build(&c.data, 11, c.model.coarse_levels).unwrap();
+    assert_eq!(set.motions.len(), 2);
+    assert_eq!(set.garments.len(), 4, "2 shapes × (skirt, top)");
+    assert_eq!(set.cases.len(), 4);
+    for case in &set.cases {
+        let g = &set.garments[case.garment];
+        let m = &set.motions[case.motion];
+        assert_eq!(g.shape, m.shape, "a garment is posed on its own body shape");
+        assert_eq!(case.cloth_frames.len(), 16);
+        assert!(!g.pinned.is_empty(), "{}: a pinned waistband", g.name);
+        // The motions start at the rest pose: frame 0 of the LBS garment is its rest shape.
+        let rest = &g.garment.rest;
+        let err = case.cloth_frames[0]
+            .iter()
+            .zip(rest)
+            .map(|(a, b)| (a.as_dvec3() - *b).length())
+            .fold(0.0, f64::max);
+        assert!(
+            err < 1e-4,
+            "{}: LBS at the rest pose moved a vertex by {err} m",
+            g.name
+        );
+        // ... and it moves with the body later on.
+        let moved = case.cloth_frames[15]
+            .iter()
+            .zip(rest)
+            .map(|(a, b)| (a.as_dvec3() - *b).length())
+            .fold(0.0, f64::max);
+        assert!(
+            moved > 5e-3,
+            "{}: the walk moves the garment ({moved} m)",
+            g.name
+        );
+    }
+    // The second shape differs from the first.
+    let d = set.motions[0].frames[0]
+        .iter()
+        .zip(&set.motions[1].frames[0])
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0f32, f32::max);
+    assert!(
+        d > 1e-3,
+        "random shape coefficients change the body ({d} m)"
+    );
+
+    // Samples are reproducible per iteration, within the rollout's frames and HOOD's ranges.
+    let t = &c.train;
+    let steps = (c.model.initial_timestep, c.model.regular_timestep);
+    for it in [0usize, 7, 12_000] {
+        let a = Sample::draw(&set, t, 5, it, steps).unwrap();
+        let b = Sample::draw(&set, t, 5, it, steps).unwrap();
+        assert_eq!(a.pos, b.pos);
+        assert_eq!(a.material, b.material);
+        assert_eq!(a.steps.len(), t.roll_steps(it));
+        let last = a.steps.last().unwrap();
+        assert!(last.body[2] < 16 && last.target.unwrap_or(0) < 16);
+        for (v, (lo, hi)) in a.material.to_array().into_iter().zip(MATERIAL_RANGES) {
+            assert!(
+                v >= lo * 0.999 && v <= hi * 1.001,
+                "{v} outside [{lo}, {hi}]"
+            );
+        }
+        if a.warm_start {
+            assert_eq!(a.prev, a.pos, "the warm start has zero velocity");
+            assert!(a.steps[0].target.is_none() && a.steps[0].body == [a.start; 3]);
+            assert!((a.steps[0].timestep - 1.0 / 3.0).abs() < 1e-12);
+        }
+    }
+    // Noise: σ = 3 mm on the free vertices only.
+    let s = Sample::draw(&set, t, 5, 1, steps).unwrap();
+    let case = &set.cases[s.case];
+    let g = &set.garments[case.garment];
+    let lbs: &Vec<Vec3> = &case.cloth_frames[s.start];
+    let d: Vec<f32> = s
+        .pos
+        .iter()
+        .zip(lbs)
+        .map(|(a, b)| (*a - *b).length())
+        .collect();
+    for &v in &g.pinned {
+        assert_eq!(d[v], 0.0, "pinned vertex {v} got noise");
+    }
+    let free: Vec<f32> = (0..d.len())
+        .filter(|v| !g.pinned.contains(v))
+        .map(|v| d[v])
+        .collect();
+    let rms = (free.iter().map(|x| x * x).sum::<f32>() / free.len() as f32).sqrt();
+    // |n| of a 3-D Gaussian with σ per axis has RMS σ√3.
+    assert!(
+        (rms / (3e-3 * 3f32.sqrt()) - 1.0).abs() < 0.2,
+        "noise RMS {rms}"
+    );
+}
+
+#[test]
+fn hood_material_sampling_covers_the_ranges() {
+    let lo = sample_material([0.0; 4]).to_array();
+    let hi = sample_material([1.0 - 1e-12; 4]).to_array();
+    for k in 0..4 {
+        let (a, b) = MATERIAL_RANGES[k];
+        assert!((lo[k] / a - 1.0).abs() < 1e-5 && (hi[k] / b - 1.0).abs() < 1e-5);
+    }
+    // μ and k are log-uniform: the midpoint is the geometric mean; density and λ uniform.
+    let mid = sample_material([0.5; 4]).to_array();
+    let (d, mu, lam, k) = (
+        MATERIAL_RANGES[0],
+        MATERIAL_RANGES[1],
+        MATERIAL_RANGES[2],
+        MATERIAL_RANGES[3],
+    );
+    assert!((mid[0] / (0.5 * (d.0 + d.1)) - 1.0).abs() < 1e-5);
+    assert!((mid[1] / (mu.0 * mu.1).sqrt() - 1.0).abs() < 1e-4);
+    assert!((mid[2] / (0.5 * (lam.0 + lam.1)) - 1.0).abs() < 1e-5);
+    assert!((mid[3] / (k.0 * k.1).sqrt() - 1.0).abs() < 1e-4);
+}
