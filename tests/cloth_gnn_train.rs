@@ -9,6 +9,7 @@ use glam::{DVec3, Vec3};
 use pica::cloth::MATERIAL_RANGES;
 use pica::cloth::Material;
 use pica::cloth::driver::ClothDriver;
+use pica::cloth::gnn::hood::to_hood_state_dict;
 use pica::cloth::gnn::train::config::sample_material;
 use pica::cloth::gnn::train::{GnnTrainConfig, GnnTrainer, Sample, TrainingSet};
 use pica::cloth::gnn::{ClothGnn, GnnConfig, GnnDriver};
@@ -116,7 +117,6 @@ fn one_iteration_lowers_the_loss_of_its_sample() {
     let run = tmp("descent");
     let mut c = tiny_config();
     c.train.accumulate_after_warmup = false; // frozen normalisers: the same function before and after
-    c.train.noise = 0.0;
     c.train.learning_rate = 3e-4;
     let mut t = trainer(c, &run, false);
     for _ in 0..3 {
@@ -160,7 +160,12 @@ fn resumed_run_is_bit_identical_to_an_uninterrupted_one() {
     let a = tmp("straight");
     let mut ta = trainer(c.clone(), &a, false);
     ta.run(false).unwrap();
-    let straight = std::fs::read(a.join("model.bpk")).unwrap();
+    // Weights and normalisers by name (record bytes also hold per-process parameter ids).
+    let weights = |p: &std::path::Path| {
+        let gnn = ClothGnn::load(&p.join("model.bpk"), &burn::tensor::Device::ndarray()).unwrap();
+        to_hood_state_dict(&gnn).unwrap()
+    };
+    let straight = weights(&a);
 
     let b = tmp("resumed");
     let mut half = c.clone();
@@ -176,11 +181,22 @@ fn resumed_run_is_bit_identical_to_an_uninterrupted_one() {
     let mut tb = trainer(c.clone(), &b, true);
     assert_eq!(tb.state.iteration, 4);
     tb.run(false).unwrap();
-    let resumed = std::fs::read(b.join("model.bpk")).unwrap();
+    let resumed = weights(&b);
     assert_eq!(straight.len(), resumed.len());
+    for (k, v) in &straight {
+        assert!(
+            resumed[k] == *v,
+            "{k}: the resumed model differs from the uninterrupted one"
+        );
+    }
+    // ... and the comparison can fail: a run with another seed differs.
+    let d = tmp("other-seed");
+    let mut other = c.clone();
+    other.runtime.seed = 1;
+    trainer(other, &d, false).run(false).unwrap();
     assert!(
-        straight == resumed,
-        "the resumed model differs from the uninterrupted one"
+        weights(&d) != straight,
+        "a different sample stream gives the same model"
     );
     let lines = std::fs::read_to_string(b.join("metrics.jsonl")).unwrap();
     assert_eq!(
@@ -188,8 +204,8 @@ fn resumed_run_is_bit_identical_to_an_uninterrupted_one() {
         8,
         "one record per iteration, none duplicated"
     );
-    for d in [a, b] {
-        let _ = std::fs::remove_dir_all(d);
+    for r in [a, b, d] {
+        let _ = std::fs::remove_dir_all(r);
     }
 }
 
@@ -240,8 +256,8 @@ fn rollout_energy(gnn: ClothGnn, frames: usize) -> f64 {
 fn a_trained_tiny_model_beats_its_untrained_self_on_a_rollout() {
     let run = tmp("learn");
     let mut c = tiny_config();
-    c.train.iterations = 300;
-    c.train.learning_rate = 2e-3;
+    c.train.iterations = 500;
+    c.train.learning_rate = 1e-3;
     c.train.increase_roll_every = 100;
     c.train.roll_max = 3;
     let mut t = trainer(c, &run, false);
@@ -251,9 +267,10 @@ fn a_trained_tiny_model_beats_its_untrained_self_on_a_rollout() {
     let untrained = t.gnn.clone();
     t.run(false).unwrap();
     let trained = t.gnn.clone();
-    let (e_untrained, e_trained) = (rollout_energy(untrained, 30), rollout_energy(trained, 30));
+    // A rollout of the curriculum's length and then some (the warm start + 6 frames).
+    let (e_untrained, e_trained) = (rollout_energy(untrained, 6), rollout_energy(trained, 6));
     assert!(
-        e_trained < e_untrained,
+        e_trained < 0.8 * e_untrained,
         "mean step potential: trained {e_trained:e} J, untrained {e_untrained:e} J"
     );
     let _ = std::fs::remove_dir_all(&run);
