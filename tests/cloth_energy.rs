@@ -1164,3 +1164,37 @@ fn bending_wraps_through_a_full_fold() {
         assert_close("wrapped bending", energy(rest_phi + dphi), want, 1e-9);
     }
 }
+
+#[test]
+fn sequence_distance_measures_a_known_offset() {
+    // A 3-vertex garment over 4 frames; the other sequence is it shifted by 2 mm (frames 0–1)
+    // and 6 mm (frames 2–3), vertex 0 pinned (left out).
+    let rest = vec![
+        DVec3::ZERO,
+        DVec3::new(0.1, 0.0, 0.0),
+        DVec3::new(0.0, 0.0, 0.1),
+    ];
+    let seq = |shift: &dyn Fn(usize) -> f64| EvalSequence {
+        rest: rest.clone(),
+        cloth_faces: vec![[0, 1, 2]],
+        cloth: (0..4)
+            .map(|t| rest.iter().map(|p| *p + DVec3::Y * shift(t)).collect())
+            .collect(),
+        body: None,
+        material: None,
+        pinned: vec![0],
+    };
+    let a = seq(&|_| 0.0);
+    let b = seq(&|t| if t < 2 { 2e-3 } else { 6e-3 });
+    let d = pica::cloth::eval::sequence_distance(&a, &b).unwrap();
+    assert_eq!(d.frames, 4);
+    assert!((d.mean - 4e-3).abs() < 1e-12, "{}", d.mean);
+    assert!((d.p95 - 6e-3).abs() < 1e-12 && (d.max - 6e-3).abs() < 1e-12);
+    assert!((d.per_frame[0] - 2e-3).abs() < 1e-12 && (d.per_frame[3] - 6e-3).abs() < 1e-12);
+    let mut c = seq(&|_| 0.0);
+    c.rest.pop();
+    let e = pica::cloth::eval::sequence_distance(&a, &c)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("same garment"), "{e}");
+}

@@ -131,6 +131,10 @@ pub struct EvalArgs {
     /// Margin of the penetration fraction, m (default 1e-3).
     #[arg(long)]
     pub penetration_eps: Option<f64>,
+    /// Another sequence of the same garment (e.g. the implicit solver's rollout on the same
+    /// body motion): mean, 95th-percentile and largest vertex distance to it, per frame too.
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
 }
 
 pub fn run(cmd: ClothCommand) -> anyhow::Result<()> {
@@ -489,9 +493,23 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let bar = indicatif::ProgressBar::new(steps).with_style(
         indicatif::ProgressStyle::with_template("eval {bar:40} {pos}/{len} frames {eta}")?,
     );
-    let report = evaluate(&seq, &config, |_| bar.inc(1))?;
+    let mut report = evaluate(&seq, &config, |_| bar.inc(1))?;
     bar.finish_and_clear();
+    if let Some(r) = &args.reference {
+        let reference = EvalSequence::load_npz(r)
+            .with_context(|| format!("loading the reference sequence {}", r.display()))?;
+        report.reference = Some(pica::cloth::eval::sequence_distance(&seq, &reference)?);
+    }
     print!("{}", report.table());
+    if let Some(d) = &report.reference {
+        println!(
+            "distance to the reference over {} frames: mean {:.2} mm, p95 {:.2} mm, max {:.2} mm",
+            d.frames,
+            d.mean * 1e3,
+            d.p95 * 1e3,
+            d.max * 1e3
+        );
+    }
     let json = args
         .json
         .unwrap_or_else(|| args.sequence.with_extension("eval.json"));

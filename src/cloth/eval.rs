@@ -221,6 +221,63 @@ pub struct EvalReport {
     pub params: PotentialParams,
     pub frames: Vec<FrameMetrics>,
     pub mean: MeanMetrics,
+    /// Vertex distances to a reference sequence (`pica cloth eval --reference`), if asked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<SequenceDistance>,
+}
+
+/// Vertex distances between two sequences of one garment (e.g. a GNN rollout and the implicit
+/// solver's on the same body motion), over the free vertices of every common frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceDistance {
+    pub frames: usize,
+    /// Mean and 95th percentile of `|x_v(t) − x_ref,v(t)|` over all (frame, free vertex), m.
+    pub mean: f64,
+    pub p95: f64,
+    pub max: f64,
+    /// Mean distance of each frame, m.
+    pub per_frame: Vec<f64>,
+}
+
+/// [`SequenceDistance`] of `seq` to `reference` over their common frames (`pinned` left out).
+pub fn sequence_distance(seq: &EvalSequence, reference: &EvalSequence) -> Result<SequenceDistance> {
+    let nv = seq.rest.len();
+    if reference.rest.len() != nv {
+        return Err(Error::invalid(
+            "reference sequence",
+            format!(
+                "{} vertices, the sequence has {nv} (the two must be the same garment)",
+                reference.rest.len()
+            ),
+        ));
+    }
+    let frames = seq.cloth.len().min(reference.cloth.len());
+    let mut pinned = vec![false; nv];
+    for &v in seq.pinned.iter().chain(&reference.pinned) {
+        pinned[v as usize] = true;
+    }
+    let mut all = Vec::with_capacity(frames * nv);
+    let mut per_frame = Vec::with_capacity(frames);
+    for t in 0..frames {
+        let d: Vec<f64> = (0..nv)
+            .filter(|&v| !pinned[v])
+            .map(|v| (seq.cloth[t][v] - reference.cloth[t][v]).length())
+            .collect();
+        per_frame.push(d.iter().sum::<f64>() / d.len().max(1) as f64);
+        all.extend(d);
+    }
+    all.sort_by(f64::total_cmp);
+    let n = all.len().max(1);
+    Ok(SequenceDistance {
+        frames,
+        mean: all.iter().sum::<f64>() / n as f64,
+        p95: all
+            .get(((n - 1) as f64 * 0.95).round() as usize)
+            .copied()
+            .unwrap_or(0.0),
+        max: all.last().copied().unwrap_or(0.0),
+        per_frame,
+    })
 }
 
 /// Means over the evaluated frames (HOOD reports these).
@@ -411,6 +468,7 @@ pub fn evaluate(
         params,
         frames,
         mean,
+        reference: None,
     })
 }
 
