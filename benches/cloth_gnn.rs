@@ -9,7 +9,7 @@
 //! `cargo bench --bench cloth_gnn` (release profile) runs the full set; any other invocation
 //! (`cargo test --bench cloth_gnn`) runs a smoke pass on a small skirt at width 16.
 //! Options after `--`: `--frames N` (default 3), `--sizes 0,1,2`, `--widths 32,64`,
-//! `--no-solver`.
+//! `--architecture "f,c0|d:c0,c1|d:c1|u:c0,c1|u:f,c0"` (default HOOD's 15 blocks), `--no-solver`.
 
 #![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
 
@@ -74,9 +74,12 @@ struct GnnTimes {
 }
 
 /// Milliseconds per GNN step (after the warm start) and of its feature building alone.
-fn gnn_ms(scene: &Scene, width: usize, frames: usize) -> GnnTimes {
+fn gnn_ms(scene: &Scene, width: usize, architecture: Option<&str>, frames: usize) -> GnnTimes {
     let device = burn::tensor::Device::ndarray();
-    let config = GnnConfig::cpu(width);
+    let mut config = GnnConfig::cpu(width);
+    if let Some(a) = architecture {
+        config.architecture = a.to_string();
+    }
     let mut gnn = ClothGnn::new(config.clone(), &device).expect("valid config");
     let b = scene.body.as_ref().expect("the skirt has a body");
     let faces: Vec<[u32; 3]> = scene.faces.iter().map(|f| f.map(|v| v as u32)).collect();
@@ -166,6 +169,7 @@ fn main() {
     };
     let widths = list(&args, "--widths").unwrap_or(if full { vec![32, 64, 128] } else { vec![16] });
     let with_solver = !args.iter().any(|a| a == "--no-solver");
+    let architecture: Option<String> = arg(&args, "--architecture");
     println!(
         "{:>8} {:>10} {:>6} {:>12} {:>12} {:>11} {:>12}",
         "vertices", "body edges", "width", "features ms", "gnn step ms", "solver ms", "gnn/solver"
@@ -178,7 +182,7 @@ fn main() {
             f64::NAN
         };
         for &w in &widths {
-            let g = gnn_ms(&scene, w, frames);
+            let g = gnn_ms(&scene, w, architecture.as_deref(), frames);
             println!(
                 "{:>8} {:>10} {:>6} {:>12.1} {:>12.1} {:>11.1} {:>12.2}",
                 scene.rest.len(),
@@ -192,6 +196,9 @@ fn main() {
         }
     }
     println!(
-        "gnn step: body edges + features + 15-block forward + integration (ndarray, f32); solver: one implicit frame (default [solver] config); {frames} frames each"
+        "gnn step: body edges + features + forward ({}) + integration (ndarray, f32); solver: one implicit frame (default [solver] config); {frames} frames each",
+        architecture
+            .as_deref()
+            .unwrap_or("HOOD postcvpr, 15 blocks")
     );
 }

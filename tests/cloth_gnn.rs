@@ -786,16 +786,31 @@ fn rollout_through_the_cli_stays_finite() {
         String::from_utf8_lossy(&eval.stderr)
     );
 
+    // Without --gnn the shipped model drives the cloth (it must load and stay finite).
+    let shipped = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
+        .args([
+            "cloth", "simulate", "--scene", "square", "--driver", "gnn", "--frames", "3", "--out",
+        ])
+        .arg(dir.join("shipped"))
+        .output()
+        .unwrap();
+    assert!(
+        shipped.status.success(),
+        "the shipped model: {}",
+        String::from_utf8_lossy(&shipped.stderr)
+    );
     // Bad inputs: a missing model, a non-manifold garment.
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_pica"))
         .args([
             "cloth", "simulate", "--scene", "square", "--driver", "gnn", "--out",
         ])
         .arg(&out)
+        .arg("--gnn")
+        .arg(dir.join("missing.bpk"))
         .output()
         .unwrap();
     assert!(!bad.status.success());
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("--gnn"));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("missing.bpk"));
     std::fs::write(
         dir.join("fan.obj"),
         "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 1 1 1\nf 1 2 3\nf 1 2 4\nf 1 2 5\n",

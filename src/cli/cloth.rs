@@ -54,8 +54,8 @@ pub struct SimulateArgs {
     #[arg(long, value_enum, default_value = "solver")]
     pub driver: DriverKind,
     /// The GNN model for --driver gnn: a pica .bpk (config and normalisers inside) or a HOOD
-    /// .pth checkpoint.
-    #[arg(long, required_if_eq("driver", "gnn"))]
+    /// .pth checkpoint (default: the shipped CPU model, assets/cloth/gnn-cpu.bpk).
+    #[arg(long)]
     pub gnn: Option<PathBuf>,
     /// A GNN config ([model] table, e.g. configs/gnn.toml) for a .pth checkpoint (default:
     /// widths inferred from the checkpoint, HOOD postcvpr's schedule).
@@ -144,6 +144,14 @@ pub fn run(cmd: ClothCommand) -> anyhow::Result<()> {
         ClothCommand::Gnn(cmd) => super::cloth_gnn::run(cmd),
     }
 }
+
+/// The shipped CPU cloth GNN (`assets/cloth/gnn-cpu.bpk`, found from any working directory).
+pub(super) fn shipped_gnn() -> PathBuf {
+    pica::io::resolve_asset(Path::new(SHIPPED_GNN))
+}
+
+/// Where the shipped model lives in the source tree.
+pub(super) const SHIPPED_GNN: &str = "assets/cloth/gnn-cpu.bpk";
 
 pub(super) fn parse_material(text: &str) -> anyhow::Result<Material> {
     let v: Vec<f32> = text
@@ -302,10 +310,8 @@ fn make_driver(
             )?))
         }
         DriverKind::Gnn => {
-            let path = args
-                .gnn
-                .as_ref()
-                .context("--driver gnn needs --gnn MODEL")?;
+            let shipped = shipped_gnn();
+            let path = args.gnn.as_ref().unwrap_or(&shipped);
             let model_config = match &args.gnn_config {
                 Some(p) => {
                     let c: GnnFileConfig = pica::config::load_config(p, &[])?;

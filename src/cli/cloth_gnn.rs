@@ -38,9 +38,9 @@ pub struct TrainArgs {
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// The model (.bpk, or a HOOD .pth with --gnn-config).
+    /// The model (.bpk, or a HOOD .pth; default: the shipped assets/cloth/gnn-cpu.bpk).
     #[arg(long)]
-    pub gnn: PathBuf,
+    pub gnn: Option<PathBuf>,
     /// A GNN config ([model] table) for a .pth checkpoint.
     #[arg(long)]
     pub gnn_config: Option<PathBuf>,
@@ -106,8 +106,9 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     };
     #[allow(deprecated)]
     let device = burn::tensor::Device::ndarray();
-    let gnn = pica::cloth::gnn::checkpoint::load_model(&args.gnn, model_config, &device)
-        .with_context(|| format!("loading the cloth GNN {}", args.gnn.display()))?;
+    let path = args.gnn.clone().unwrap_or_else(super::cloth::shipped_gnn);
+    let gnn = pica::cloth::gnn::checkpoint::load_model(&path, model_config, &device)
+        .with_context(|| format!("loading the cloth GNN {}", path.display()))?;
     let bar = ProgressBar::new(seq.frame_count().saturating_sub(2) as u64);
     bar.set_style(
         ProgressStyle::with_template("eval   [{elapsed_precise}] {bar:30} {pos}/{len}")
