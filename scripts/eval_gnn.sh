@@ -62,10 +62,11 @@ for case in ["skirt-heldout", "skirt-squat", "cc0skirt-heldout"]:
     rows.append(f"| {case} | {one['gap_ratio_mean']:.3f} | {one['gap_ratio_p95']:.3f} | {1e3*one['distance_mean']:.2f} "
                 f"| {s['total']:.4g} / {g['total']:.4g} | {s['grad_norm']:.3g} / {g['grad_norm']:.3g} "
                 f"| {100*s['penetration_fraction']:.2f}% / {100*g['penetration_fraction']:.2f}% "
-                f"| {1e3*ref['mean']:.1f} / {1e3*ref['p95']:.1f} | {ms(rep['solver']):.0f} / {ms(rep['gnn']):.0f} |")
+                f"| {1e3*ref['mean']:.1f} / {1e3*ref['p95']:.1f} | {100*s['max_edge_strain']:.1f}% / {100*g['max_edge_strain']:.1f}% "
+                f"| {ms(rep['solver']):.0f} / {ms(rep['gnn']):.0f} |")
 head = ("| case | one-step gap ratio, mean | p95 | one-step distance to solver (mm) | rollout total E, solver / GNN (J) "
-        "| grad norm, solver / GNN | penetration, solver / GNN | GNN−solver distance, mean / p95 (mm) | ms per frame, solver / GNN |\n"
-        "|---|---|---|---|---|---|---|---|---|")
+        "| grad norm, solver / GNN | penetration, solver / GNN | GNN−solver distance, mean / p95 (mm) | max edge strain, solver / GNN | ms per frame, solver / GNN |\n"
+        "|---|---|---|---|---|---|---|---|---|---|")
 text = head + "\n" + "\n".join(rows) + "\n"
 open(os.path.join(out, "summary.md"), "w").write(text)
 print(text)

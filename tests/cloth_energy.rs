@@ -735,6 +735,7 @@ fn eval_of_a_resting_cloth_is_gravity_only() {
         assert_close("gravity", f.terms.gravity, gravity, 1e-6);
         assert_close("grad norm", f.grad_norm, grad_norm, 1e-5);
         assert_eq!(f.penetration_fraction, 0.0);
+        assert!(f.max_edge_strain < 1e-9, "a resting garment has no strain");
     }
     assert_eq!(report.mean.n_steps, 2);
     assert_close("mean total", report.mean.total, gravity, 1e-6);

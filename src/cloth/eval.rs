@@ -212,6 +212,10 @@ pub struct FrameMetrics {
     /// side of it (0 without a body; absent in reports written before it existed).
     #[serde(default)]
     pub body_vertex_penetration_fraction: f64,
+    /// Largest relative edge-length change `max_e |l_e / l_e,rest − 1|` at frame `t` (a
+    /// diverging rollout shows here first).
+    #[serde(default)]
+    pub max_edge_strain: f64,
 }
 
 /// The whole evaluation: per-frame metrics and their means over frames.
@@ -292,6 +296,9 @@ pub struct MeanMetrics {
     /// side of it (0 without a body; absent in reports written before it existed).
     #[serde(default)]
     pub body_vertex_penetration_fraction: f64,
+    /// The largest [`FrameMetrics::max_edge_strain`] over the frames (a maximum, not a mean).
+    #[serde(default)]
+    pub max_edge_strain: f64,
 }
 
 /// Evaluation settings: HOOD's protocol by default.
@@ -396,6 +403,21 @@ pub fn evaluate(
         }
         None => Vec::new(),
     };
+    // Unique mesh edges and their rest lengths (for the edge strain).
+    let mut edges: Vec<[usize; 2]> = seq
+        .cloth_faces
+        .iter()
+        .flat_map(|f| {
+            let f = f.map(|v| v as usize);
+            [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]].map(|[a, b]| [a.min(b), a.max(b)])
+        })
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    let rest_lengths: Vec<f64> = edges
+        .iter()
+        .map(|[a, b]| (seq.rest[*a] - seq.rest[*b]).length().max(1e-12))
+        .collect();
     let mut frames = Vec::with_capacity(seq.frame_count().saturating_sub(2));
     for t in 2..seq.frame_count() {
         let (x_prev, x_t, x_next) = (&seq.cloth[t - 2], &seq.cloth[t - 1], &seq.cloth[t]);
@@ -452,6 +474,11 @@ pub fn evaluate(
             .map(|(g, _)| g.length())
             .sum::<f64>()
             / free_count as f64;
+        let max_edge_strain = edges
+            .iter()
+            .zip(&rest_lengths)
+            .map(|([a, b], l0)| ((x_next[*a] - x_next[*b]).length() / l0 - 1.0).abs())
+            .fold(0.0, f64::max);
         frames.push(FrameMetrics {
             frame: t,
             terms: values,
@@ -459,6 +486,7 @@ pub fn evaluate(
             grad_norm,
             penetration_fraction: penetration,
             body_vertex_penetration_fraction: body_vertex_penetration,
+            max_edge_strain,
         });
         on_frame(t);
     }
@@ -488,6 +516,7 @@ fn mean_metrics(frames: &[FrameMetrics]) -> MeanMetrics {
         pen += f.penetration_fraction / n as f64;
         face_pen += f.body_vertex_penetration_fraction / n as f64;
     }
+    let max_edge_strain = frames.iter().map(|f| f.max_edge_strain).fold(0.0, f64::max);
     MeanMetrics {
         n_steps: n,
         terms: EnergyValues {
@@ -502,6 +531,7 @@ fn mean_metrics(frames: &[FrameMetrics]) -> MeanMetrics {
         grad_norm: grad,
         penetration_fraction: pen,
         body_vertex_penetration_fraction: face_pen,
+        max_edge_strain,
     }
 }
 
