@@ -4,8 +4,8 @@
 #
 #   scripts/train_shipped_gnn.sh [RUN_DIR] [MINUTES]
 #
-# Pinned: configs/gnn-train.toml at its defaults (seed 0, width 32, HOOD postcvpr's 15-block
-# schedule), the CC0 demo body, procedural skirts and tops, motions walk/arms/twist/turn.
+# Pinned: configs/gnn-train.toml at its defaults (seed 0, width 32, a 5-block
+# coarse/fine schedule), the CC0 demo body, procedural skirts and tops, motions walk/arms/twist/turn.
 # Resumable: rerun the same command and it continues the newest checkpoint in RUN_DIR
 # (train.max_minutes is the budget of one invocation). A user with a GPU runs the same config
 # longer or wider: --set runtime.backend=wgpu --set model.latent_size=128 (build with
@@ -23,11 +23,5 @@ resume=()
   --set train.max_minutes="$MINUTES"
 cp "$RUN/model.bpk" assets/cloth/gnn-cpu.bpk
 
-# Held-out cases: the demo skirt on the demo body in the held-out motion (squat + twist +
-# turn), and a top on the squat; sequences by the implicit solver, 300 frames each.
-EVAL="$RUN/eval"
-mkdir -p "$EVAL"
-for kind in heldout squat; do
-  "$PICA" synth motion --model assets/body/makehuman-demo.npz --kind "$kind" --frames 300 \
-    --out "$EVAL/$kind-motion.npz"
-done
+# The evaluation table of assets/cloth/README.md: held-out cases against the implicit solver.
+scripts/eval_gnn.sh assets/cloth/gnn-cpu.bpk "$RUN/eval" "${FRAMES:-300}"

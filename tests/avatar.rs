@@ -10,7 +10,9 @@ use burn::store::ModuleRecord;
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::{Mat3, Quat, Vec3};
 use ndarray::{Array2, Array3};
-use pica::avatar::regularizers::{HingePairs, LaplacianOperator, VertexNormals, collision_loss};
+use pica::avatar::regularizers::{
+    CollisionPairing, HingePairs, LaplacianOperator, VertexNormals, collision_loss,
+};
 use pica::avatar::{
     Avatar, AvatarConfig, AvatarInit, ColorMode, GaussianInit, Layer, MeshGaussians, ParamGroup,
     SkinningTransfer, param_ids, transfer_weights,
@@ -626,7 +628,15 @@ fn collision_penalty_is_cubic_inside_and_zero_outside() {
     let outside = Vec3::new(-0.9, 0.9, 0.05);
     let loss = |pts: &[Vec3]| {
         let c = points_tensor(pts, &d).require_grad();
-        let l = collision_loss(&c, &body_t, &normals, eps).unwrap();
+        let l = collision_loss(
+            &c,
+            &body_t,
+            &normals,
+            eps,
+            CollisionPairing::NearestVertex,
+            3,
+        )
+        .unwrap();
         let g = host(c.grad(&l.clone().backward()).unwrap());
         (host(l)[0], g)
     };
@@ -641,6 +651,116 @@ fn collision_penalty_is_cubic_inside_and_zero_outside() {
         (v - pen.powi(3) / 2.0).abs() < 1e-10,
         "mean over vertices: {v}"
     );
+}
+
+/// Points a depth below each face centroid of an icosahedron (about 0.25 from every vertex).
+fn below_face_centroids(body: &Mesh, depth: f32) -> Vec<Vec3> {
+    let n = face_normals(body);
+    (0..body.face_count())
+        .map(|f| {
+            let [a, b, c] = body.triangle(f);
+            (a + b + c) / 3.0 - depth * n[f]
+        })
+        .collect()
+}
+
+#[test]
+fn closest_point_collision_is_the_signed_distance_to_the_surface() {
+    let d = device();
+    let body = icosphere(0, 1.0);
+    let normals = VertexNormals::new(&body.faces, &d);
+    let body_t = points_tensor(&body.positions, &d);
+    let (eps, depth) = (0.002f32, 0.01f32);
+    let inside = below_face_centroids(&body, depth);
+    let loss = |pts: &[Vec3], pairing, power| {
+        host(
+            collision_loss(
+                &points_tensor(pts, &d),
+                &body_t,
+                &normals,
+                eps,
+                pairing,
+                power,
+            )
+            .unwrap(),
+        )[0]
+    };
+    for power in [1, 2, 3] {
+        let v = loss(&inside, CollisionPairing::ClosestPoint, power);
+        let want = (eps + depth).powi(power);
+        assert!(
+            (v - want).abs() < 1e-4 * want,
+            "power {power}: {v} vs {want}"
+        );
+    }
+    // 1 cm outside every face: no penalty.
+    let outside = below_face_centroids(&body, -0.01);
+    assert_eq!(loss(&outside, CollisionPairing::ClosestPoint, 3), 0.0);
+    // PICA's nearest-vertex pairing reads these points as ~37 cm deep (the centroid's offset
+    // along the vertex normal of a corner), the error the closest point removes.
+    let nearest = loss(&inside, CollisionPairing::NearestVertex, 3);
+    let closest = loss(&inside, CollisionPairing::ClosestPoint, 3);
+    assert!(
+        nearest > 1e3 * closest,
+        "nearest {nearest} vs closest {closest}"
+    );
+}
+
+#[test]
+fn closest_point_collision_gradients_match_finite_differences() {
+    let d = device();
+    let body = icosphere(0, 1.0);
+    let normals = VertexNormals::new(&body.faces, &d);
+    let eps = 0.05f32;
+    // Varied depths, some outside the margin (no gradient), away from face edges.
+    let cloth: Vec<Vec3> = below_face_centroids(&body, 0.0)
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| {
+            p * (1.0 - 0.01 * (i % 7) as f32) + Vec3::new(0.01, -0.02, 0.015) * (i % 3) as f32
+        })
+        .collect();
+    let eval = |cloth: &[Vec3], body_pos: &[Vec3]| -> f64 {
+        let l = collision_loss(
+            &points_tensor(cloth, &d),
+            &points_tensor(body_pos, &d),
+            &normals,
+            eps,
+            CollisionPairing::ClosestPoint,
+            3,
+        )
+        .unwrap();
+        f64::from(host(l)[0])
+    };
+    let c = points_tensor(&cloth, &d).require_grad();
+    let b = points_tensor(&body.positions, &d).require_grad();
+    let l = collision_loss(&c, &b, &normals, eps, CollisionPairing::ClosestPoint, 3).unwrap();
+    assert!(host(l.clone())[0] > 0.0);
+    let grads = l.backward();
+    let gc = host(c.grad(&grads).unwrap());
+    let gb = host(b.grad(&grads).unwrap());
+    let scale = gc.iter().chain(&gb).fold(0f32, |m, g| m.max(g.abs()));
+    assert!(scale > 0.0);
+    let h = 1e-3f32;
+    let check = |analytic: &[f32], which: &str, perturb: &dyn Fn(usize, f32) -> f64| {
+        for (k, &a) in analytic.iter().enumerate() {
+            let fd = (perturb(k, h) - perturb(k, -h)) / (2.0 * h as f64);
+            assert!(
+                (fd - a as f64).abs() < 2e-2 * scale as f64,
+                "{which}[{k}]: autodiff {a} vs finite difference {fd}"
+            );
+        }
+    };
+    check(&gc, "cloth", &|k, dx| {
+        let mut p = cloth.clone();
+        p[k / 3][k % 3] += dx;
+        eval(&p, &body.positions)
+    });
+    check(&gb, "body", &|k, dx| {
+        let mut p = body.positions.clone();
+        p[k / 3][k % 3] += dx;
+        eval(&cloth, &p)
+    });
 }
 
 #[test]

@@ -1,5 +1,6 @@
 //! `[avatar]`: the double-layer avatar's representation, deformation and appearance settings.
 
+use super::regularizers::CollisionPairing;
 use super::skinning::SkinningConfig;
 use crate::config::{Checker, ConfigError, Validate};
 use crate::splat::CpuSimd;
@@ -70,8 +71,14 @@ pub struct AvatarConfig {
     /// `[avatar.skinning]`: how the clothing layer's skinning weights are initialised from the
     /// body's (nearest vertex, or smoothed over a neighbourhood for loose garments).
     pub skinning: SkinningConfig,
-    /// ε of the collision penalty `max(ε − (v_i − v_j)·n_j, 0)³`, metres.
+    /// ε of the collision penalty `max(ε − d_i, 0)^power`, metres.
     pub collision_margin: f32,
+    /// How the collision penalty pairs a clothing vertex with the body: `"nearest_vertex"`
+    /// (PICA's equation) or `"closest_point"` (the exact signed distance to the body surface).
+    pub collision_pairing: CollisionPairing,
+    /// Exponent of the collision penalty (PICA: 3). Lower powers keep a gradient at millimetre
+    /// depths (3 ε² at the surface for the cube, 2 ε for the square).
+    pub collision_power: i32,
     /// Seed of the random initialisation (MLP weights, features, latents).
     pub init_seed: u64,
     /// SIMD lane groups in the CPU rasterizer: `"auto"` (8-wide AVX2 where the CPU has it) or
@@ -102,6 +109,8 @@ impl Default for AvatarConfig {
             laplacian: LaplacianKind::Uniform,
             skinning: SkinningConfig::default(),
             collision_margin: 0.002,
+            collision_pairing: CollisionPairing::NearestVertex,
+            collision_power: 3,
             init_seed: 0,
             cpu_simd: CpuSimd::Auto,
         }
@@ -149,6 +158,7 @@ impl Validate for AvatarConfig {
         check.range("deform_layers", self.deform_layers, 0, 16)?;
         check.range("deform_frequencies", self.deform_frequencies, 0, 16)?;
         check.nested("skinning", &self.skinning)?;
+        check.range("collision_power", self.collision_power, 1, 4)?;
         if !(self.collision_margin.is_finite() && self.collision_margin >= 0.0) {
             return Err(check.error(
                 "collision_margin",

@@ -672,6 +672,8 @@ impl Avatar {
                 &posed.body,
                 &self.body_normals,
                 self.config.collision_margin,
+                self.config.collision_pairing,
+                self.config.collision_power,
             )?;
         }
         let distance = (self.body.vertices.val() - self.body.initial_vertices.clone())

@@ -5,14 +5,17 @@
 //!   uniform or the row-normalised cotangent Laplacian of the initial mesh.
 //! * Normal consistency: `mean over interior edges (1 − n_a · n_b)` of the two adjacent unit face
 //!   normals (PyTorch3D's `mesh_normal_consistency`, Luan et al. 2021).
-//! * Collision: `mean_i max(ε − (v_i − v_j) · n_j, 0)³` over clothing vertices, `v_j` the nearest
-//!   posed body vertex (found on the host without gradients each call), `n_j` its area-weighted
-//!   unit vertex normal.
+//! * Collision: `mean_i max(ε − d_i, 0)^k` over clothing vertices (PICA: `k = 3`) with the
+//!   signed distance `d_i = (v_i − c_i) · n_i` to a body point `c_i` paired on the host without
+//!   gradients each call ([`CollisionPairing`]): PICA's nearest posed body vertex with its
+//!   area-weighted unit vertex normal, or the closest point on the posed body surface with its
+//!   face's unit normal (the distance `pica eval`'s inside fraction counts).
 //! * Distance: `mean ‖p_body − p⁰_body‖²` plus the body-parameter drift
 //!   ([`super::FrameParams::distance`]).
 
 use crate::geometry::{
-    CsrMatrix, FaceIndex, Mesh, PointTree, cotangent_laplacian, tensor_points, uniform_laplacian,
+    CsrMatrix, FaceIndex, Mesh, PointTree, TriangleBvh, cotangent_laplacian, tensor_points,
+    uniform_laplacian,
 };
 use crate::{Error, Result};
 use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData};
@@ -148,6 +151,7 @@ impl HingePairs {
 pub struct VertexNormals {
     index: FaceIndex,
     corner: [Tensor<1, Int>; 3],
+    faces: Vec<[u32; 3]>,
 }
 
 impl VertexNormals {
@@ -157,7 +161,13 @@ impl VertexNormals {
             corner: std::array::from_fn(|k| {
                 int_tensor(&faces.iter().map(|f| f[k]).collect::<Vec<_>>(), device)
             }),
+            faces: faces.to_vec(),
         }
+    }
+
+    /// The mesh's triangles (host copy).
+    pub fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
     }
 
     /// `[V, 3]` unit normals `Σ_{f∋v} (p2 − p1) × (p3 − p1)` normalised.
@@ -178,14 +188,47 @@ impl VertexNormals {
     }
 }
 
-/// PICA's collision penalty `mean_i max(ε − (v_i − v_j)·n_j, 0)³` of clothing vertices
-/// `cloth [Vc, 3]` against the posed body `body [Vb, 3]`, `[1]`.
+/// How [`collision_loss`] pairs each clothing vertex with a point of the posed body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionPairing {
+    /// PICA's equation: the nearest posed body vertex `v_j` and its area-weighted unit vertex
+    /// normal `n_j`. Between far-apart vertices (a loose garment over a coarse body) `(v_i − v_j)·n_j`
+    /// is only a rough signed distance.
+    #[default]
+    NearestVertex,
+    /// The exact closest point `c` on the posed body's triangles (a BVH query) and its face's unit
+    /// normal `n_f`: `(v_i − c)·n_f` is the signed point–surface distance, the one that
+    /// `pica eval`'s clothing-inside-body fraction counts.
+    ClosestPoint,
+}
+
+/// The collision penalty `mean_i max(ε − d_i, 0)^power` of clothing vertices `cloth [Vc, 3]`
+/// against the posed body `body [Vb, 3]` (its triangles and vertex normals in `body_normals`),
+/// `[1]`. PICA §3.3 uses `power = 3` with [`CollisionPairing::NearestVertex`]; the pairing is
+/// found on the host and held fixed, gradients flow to both layers through `d_i`.
 pub fn collision_loss(
     cloth: &Tensor<2>,
     body: &Tensor<2>,
     body_normals: &VertexNormals,
     margin: f32,
+    pairing: CollisionPairing,
+    power: i32,
 ) -> Result<Tensor<1>> {
+    let d = match pairing {
+        CollisionPairing::NearestVertex => nearest_vertex_distance(cloth, body, body_normals)?,
+        CollisionPairing::ClosestPoint => closest_point_distance(cloth, body, body_normals)?,
+    };
+    let pen = d.neg().add_scalar(margin).clamp_min(0.0);
+    Ok(pen.powi_scalar(power).mean())
+}
+
+/// `(v_i − v_j)·n_j` with `v_j` the nearest body vertex, `[Vc, 1]`.
+fn nearest_vertex_distance(
+    cloth: &Tensor<2>,
+    body: &Tensor<2>,
+    body_normals: &VertexNormals,
+) -> Result<Tensor<2>> {
     let device = cloth.device();
     let body_host = tensor_points(body.clone())?;
     let cloth_host = tensor_points(cloth.clone())?;
@@ -198,7 +241,37 @@ pub fn collision_loss(
     let idx = int_tensor(&nearest, &device);
     let normals = body_normals.compute(body)?.select(0, idx.clone());
     let vj = body.clone().select(0, idx);
-    let d = ((cloth.clone() - vj) * normals).sum_dim(1); // [Vc, 1]
-    let pen = d.neg().add_scalar(margin).clamp_min(0.0);
-    Ok(pen.powi_scalar(3).mean())
+    Ok(((cloth.clone() - vj) * normals).sum_dim(1))
+}
+
+/// `(v_i − c_i)·n_f` with `c_i = Σ_k w_k p_{f,k}` the closest point on face `f` (barycentrics
+/// `w` fixed from the host query) and `n_f` that face's unit normal, `[Vc, 1]`.
+fn closest_point_distance(
+    cloth: &Tensor<2>,
+    body: &Tensor<2>,
+    body_normals: &VertexNormals,
+) -> Result<Tensor<2>> {
+    let device = cloth.device();
+    let faces = body_normals.faces();
+    let mesh = Mesh::new(tensor_points(body.clone())?, faces.to_vec())?;
+    let found = TriangleBvh::new(&mesh)?.closest_points(&tensor_points(cloth.clone())?)?;
+    let n = found.len();
+    let corner = |k: usize| -> Tensor<2> {
+        let idx: Vec<u32> = found.iter().map(|c| faces[c.face as usize][k]).collect();
+        body.clone().select(0, int_tensor(&idx, &device))
+    };
+    let weight = |k: usize| -> Tensor<2> {
+        let w: Vec<f32> = found.iter().map(|c| c.bary[k]).collect();
+        Tensor::from_data(TensorData::new(w, [n, 1]), &device)
+    };
+    let [p1, p2, p3] = [corner(0), corner(1), corner(2)];
+    let c = p1.clone() * weight(0) + p2.clone() * weight(1) + p3.clone() * weight(2);
+    let cross = (p2 - p1.clone()).cross(p3 - p1, 1);
+    let len = cross
+        .clone()
+        .powi_scalar(2)
+        .sum_dim(1)
+        .add_scalar(1e-20)
+        .sqrt();
+    Ok(((cloth.clone() - c) * cross).sum_dim(1) / len)
 }
