@@ -14,8 +14,8 @@
 //!   ([`super::FrameParams::distance`]).
 
 use crate::geometry::{
-    CsrMatrix, FaceIndex, Mesh, PointTree, TriangleBvh, cotangent_laplacian, tensor_points,
-    uniform_laplacian,
+    CsrMatrix, FaceIndex, Mesh, PointTree, TriangleBvh, cotangent_laplacian, normalize_rows,
+    tensor_points, uniform_laplacian,
 };
 use crate::{Error, Result};
 use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData};
@@ -266,12 +266,6 @@ fn closest_point_distance(
     };
     let [p1, p2, p3] = [corner(0), corner(1), corner(2)];
     let c = p1.clone() * weight(0) + p2.clone() * weight(1) + p3.clone() * weight(2);
-    let cross = (p2 - p1.clone()).cross(p3 - p1, 1);
-    let len = cross
-        .clone()
-        .powi_scalar(2)
-        .sum_dim(1)
-        .add_scalar(1e-20)
-        .sqrt();
-    Ok(((cloth.clone() - c) * cross).sum_dim(1) / len)
+    let (normal, _) = normalize_rows((p2 - p1.clone()).cross(p3 - p1, 1));
+    Ok(((cloth.clone() - c) * normal).sum_dim(1))
 }

@@ -61,6 +61,7 @@ pub use sampling::{
     spread_layout, uniform_barycentric,
 };
 pub use smoothing::{largest_component, taubin_smooth};
+pub(crate) use tensor::normalize_rows;
 pub use tensor::{
     FaceIndex, FrameTensors, anchored_points_tensor, face_frames_tensor, face_normals_tensor,
     points_tensor, tensor_points,

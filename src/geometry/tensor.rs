@@ -87,7 +87,7 @@ pub fn tensor_points(t: Tensor<2>) -> Result<Vec<Vec3>> {
 }
 
 /// `v / sqrt(|v|² + ε²)` row-wise for `[N, 3]`, and the length `sqrt(|v|² + ε²)` as `[N, 1]`.
-fn normalize_rows(v: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+pub(crate) fn normalize_rows(v: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
     let len = (v.clone() * v.clone()).sum_dim(1).add_scalar(EPS_SQ).sqrt();
     (v / len.clone(), len)
 }
