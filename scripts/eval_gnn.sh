@@ -9,6 +9,8 @@
 # token camera rig): the demo skirt on the demo body in the synthetic capture's held-out motion
 # (squat + twist + turn) and in a squat (both motions no training sample uses), and the CC0
 # helper skirt (a garment family left out of training) in the held-out motion.
+# Re-running into the same OUT keeps its captures and solver rollouts (they do not depend on
+# the model), so comparing checkpoints costs only the GNN's part.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MODEL=$1
@@ -37,6 +39,8 @@ for case in skirt-heldout skirt-squat cc0skirt-heldout; do
   for driver in solver gnn; do
     gnn=()
     [ "$driver" = gnn ] && gnn=(--gnn "$MODEL")
+    # The solver's rollout does not depend on the model: kept when OUT already holds it.
+    [ "$driver" = solver ] && [ -f "$OUT/$case/solver/sequence.npz" ] && continue
     "$PICA" cloth simulate --driver "$driver" "${gnn[@]}" --garment "$garment" \
       --body-motion "$seq" --pin-top 0.01 --frames "$((FRAMES - 1))" --out "$OUT/$case/$driver" \
       > "$OUT/$case/$driver.log"

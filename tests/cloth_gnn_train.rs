@@ -403,3 +403,96 @@ fn hood_material_sampling_covers_the_ranges() {
     assert!((mid[2] / (0.5 * (lam.0 + lam.1)) - 1.0).abs() < 1e-5);
     assert!((mid[3] / (k.0 * k.1).sqrt() - 1.0).abs() < 1e-4);
 }
+
+#[test]
+fn solver_tracks_start_samples_from_settled_states_and_are_cached() {
+    use pica::cloth::gnn::train::add_solver_tracks;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let mut c = GnnTrainConfig::default();
+    c.data.body = "assets/body/makehuman-test.npz".into();
+    c.data.body_faces = 0;
+    c.data.shapes = 1;
+    c.data.motions = vec!["walk".into()];
+    c.data.motion_frames = 16;
+    c.data.amplitudes = vec![1.0];
+    c.data.variants = 1;
+    c.data.segments = 16;
+    c.data.rows = 5;
+    c.data.solver_cases = 2;
+    c.data.solver_settle_frames = 4;
+    let dir = tmp("solver-tracks");
+    let cache = dir.join("solver_states.npz");
+    let build = || TrainingSet::build(&c.data, 11, c.model.coarse_levels).unwrap();
+    let simulated = AtomicUsize::new(0);
+    let count = || {
+        simulated.fetch_add(1, Ordering::Relaxed);
+    };
+    let mut set = build();
+    assert_eq!(set.cases.len(), 2);
+    add_solver_tracks(&mut set, &c.data, 11, Some(&cache), count).unwrap();
+    assert_eq!(simulated.load(Ordering::Relaxed), 2);
+    assert_eq!(set.solver_tracks.len(), 2);
+    for track in &set.solver_tracks {
+        let case = &set.cases[track.case];
+        let g = &set.garments[case.garment];
+        assert_eq!(track.frames.len(), case.cloth_frames.len());
+        for (t, (x, lbs)) in track.frames.iter().zip(&case.cloth_frames).enumerate() {
+            assert!(x.iter().all(|p| p.is_finite()), "frame {t} is finite");
+            // The waistband follows its LBS targets exactly.
+            for &v in &g.pinned {
+                assert!((x[v] - lbs[v]).length() < 1e-6, "{}: pin {v} at frame {t}", g.name);
+            }
+        }
+        // The free cloth is a simulated state, not the LBS garment: it has settled under
+        // gravity during the static frames (lower on average) and differs from LBS.
+        let free: Vec<usize> = (0..g.garment.rest.len())
+            .filter(|v| !g.pinned.contains(v))
+            .collect();
+        let mean_y = |x: &[Vec3]| free.iter().map(|&v| x[v].y).sum::<f32>() / free.len() as f32;
+        let sag = mean_y(&case.cloth_frames[0]) - mean_y(&track.frames[0]);
+        assert!(sag > 1e-4, "{}: the solver state sags by {sag} m", g.name);
+    }
+
+    // A second build reads the cache instead of simulating, and gets the same tracks.
+    let again = AtomicUsize::new(0);
+    let mut set2 = build();
+    add_solver_tracks(&mut set2, &c.data, 11, Some(&cache), || {
+        again.fetch_add(1, Ordering::Relaxed);
+    })
+    .unwrap();
+    assert_eq!(again.load(Ordering::Relaxed), 0, "read from the cache");
+    assert_eq!(set2.solver_tracks, set.solver_tracks);
+    // Another [data] table does not reuse it.
+    let mut d2 = c.data.clone();
+    d2.solver_settle_frames = 2;
+    let mut set3 = build();
+    add_solver_tracks(&mut set3, &d2, 11, Some(&cache), || {
+        again.fetch_add(1, Ordering::Relaxed);
+    })
+    .unwrap();
+    assert_eq!(again.load(Ordering::Relaxed), 2, "a stale cache is simulated again");
+
+    // With solver_start_probability = 1 every sample starts from a solver state with the
+    // solver's velocity: regular steps, no warm start.
+    let mut t = c.train.clone();
+    t.solver_start_probability = 1.0;
+    t.noise = 0.0;
+    let steps = (c.model.initial_timestep, c.model.regular_timestep);
+    for it in [0usize, 5, 2500] {
+        let s = Sample::draw(&set, &t, 5, it, steps).unwrap();
+        let k = s.solver_track.expect("a solver start");
+        let track = &set.solver_tracks[k];
+        assert_eq!(s.case, track.case);
+        assert!(!s.warm_start);
+        assert_eq!(s.pos, track.frames[s.start]);
+        assert_eq!(s.prev, track.frames[s.start - 1]);
+        assert!(s.steps.iter().all(|f| f.target.is_some()));
+        assert_eq!(s.steps[0].body, [s.start - 1, s.start, s.start + 1]);
+    }
+    // ... and with 0, none does.
+    t.solver_start_probability = 0.0;
+    for it in [0usize, 5, 2500] {
+        assert!(Sample::draw(&set, &t, 5, it, steps).unwrap().solver_track.is_none());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

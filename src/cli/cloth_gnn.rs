@@ -68,18 +68,23 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         Some(p) => pica::config::load_config(p, &args.overrides)?,
         None => pica::config::parse_config(Path::new("<defaults>"), "", &args.overrides)?,
     };
-    eprintln!("building the training set (bodies, motions, garments)…");
-    let mut trainer = GnnTrainer::new(config, &args.out, args.resume)
+    eprintln!(
+        "building the training set (bodies, motions, garments; {} cases by the implicit solver)…",
+        config.data.solver_cases
+    );
+    let show = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut trainer = GnnTrainer::new(config, &args.out, args.resume, show)
         .with_context(|| format!("starting the GNN training run in {}", args.out.display()))?;
     eprintln!(
-        "{} garments × motions = {} cases, {} frames each; model width {}, {} blocks",
+        "{} garments × motions = {} cases, {} frames each ({} simulated by the solver); model width {}, {} blocks",
         trainer.set.garments.len(),
         trainer.set.cases.len(),
         trainer.set.frame_count(),
+        trainer.set.solver_tracks.len(),
         trainer.config.model.latent_size,
         trainer.gnn.schedule().blocks.len()
     );
-    let summary = trainer.run(std::io::IsTerminal::is_terminal(&std::io::stderr()))?;
+    let summary = trainer.run(show)?;
     println!(
         "trained {} iterations ({} optimiser steps) in {:.0} s; final loss {:.4e}; model {}",
         summary.iterations,

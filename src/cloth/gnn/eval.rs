@@ -16,7 +16,8 @@
 use super::{ClothGnn, ClothGraph, NodeType, StepState, tensor_rows};
 use crate::cloth::Material;
 use crate::cloth::energy::{
-    BodySurface, Correspondence, HostBodyStep, PotentialParams, potential_and_gradient,
+    BodySurface, Correspondence, EnergyValues, HostBodyStep, PotentialParams,
+    potential_and_gradient,
 };
 use crate::cloth::eval::EvalSequence;
 use crate::cloth::garment::Garment;
@@ -36,6 +37,8 @@ pub struct OneStepFrame {
     pub energy_gnn: f64,
     pub energy_solver: f64,
     pub energy_inertial: f64,
+    /// The terms of `energy_gnn`, J (which part of the potential the prediction misses).
+    pub energy_gnn_terms: EnergyValues,
     /// `None` when the frame is left out (module docs).
     pub gap_ratio: Option<f64>,
     /// Mean distance of `x_gnn` to `x*` over the free vertices, m.
@@ -166,7 +169,7 @@ pub fn one_step_eval(
             })
             .collect();
         let v_t: Vec<DVec3> = x1.iter().zip(x0).map(|(a, b)| *a - *b).collect();
-        let energy = |x: &[DVec3]| -> Result<f64> {
+        let energy = |x: &[DVec3]| -> Result<EnergyValues> {
             let (values, _) = match &seq.body {
                 Some(b) => {
                     let y = &b.frames[t - 1];
@@ -190,9 +193,10 @@ pub fn one_step_eval(
                 }
                 None => potential_and_gradient(&garment, &material, x, x1, &v_t, None, &params)?,
             };
-            Ok(values.total())
+            Ok(values)
         };
-        let (eg, es, ei) = (energy(&x_gnn)?, energy(x2)?, energy(&x_inertial)?);
+        let terms = energy(&x_gnn)?;
+        let (eg, es, ei) = (terms.total(), energy(x2)?.total(), energy(&x_inertial)?.total());
         let gain = ei - es;
         let free: Vec<usize> = (0..nv).filter(|&v| !is_pinned[v]).collect();
         let distance_mean = free
@@ -205,6 +209,7 @@ pub fn one_step_eval(
             energy_gnn: eg,
             energy_solver: es,
             energy_inertial: ei,
+            energy_gnn_terms: terms,
             gap_ratio: (gain > MIN_GAIN).then(|| (eg - es) / gain),
             distance_mean,
         });

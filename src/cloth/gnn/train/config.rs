@@ -65,6 +65,9 @@ pub struct GnnTrainSection {
     /// Probability of the zero-velocity warm start (Δt = 1/3, static body) on the first rollout
     /// step while the curriculum is at 1 step (HOOD ½; always once it is longer).
     pub warm_start_probability: f64,
+    /// Share of samples that start from a state of the implicit solver (`[data] solver_cases`;
+    /// a regular step with the solver's velocity, never a warm start) instead of the LBS garment.
+    pub solver_start_probability: f64,
     /// Normalisers keep accumulating after the warm-up (HOOD, up to 10⁶ accumulations) or
     /// freeze at its end.
     pub accumulate_after_warmup: bool,
@@ -90,6 +93,7 @@ impl Default for GnnTrainSection {
             roll_max: 5,
             noise: 3e-3,
             warm_start_probability: 0.5,
+            solver_start_probability: 0.5,
             accumulate_after_warmup: true,
             checkpoint_every: 200,
             keep_checkpoints: 3,
@@ -117,6 +121,12 @@ impl Validate for GnnTrainSection {
         check.range(
             "warm_start_probability",
             self.warm_start_probability,
+            0.0,
+            1.0,
+        )?;
+        check.range(
+            "solver_start_probability",
+            self.solver_start_probability,
             0.0,
             1.0,
         )?;
@@ -177,6 +187,11 @@ pub struct GnnDataConfig {
     pub skinning_sigma: f64,
     /// A fixed material for every sample instead of HOOD's random ρ (a known fabric, tests).
     pub material: Option<crate::cloth::Material>,
+    /// Cases also simulated once by the implicit solver, evenly spaced over the cases (0 =
+    /// none): start states with contact ([`super::solver_states`]).
+    pub solver_cases: usize,
+    /// Static-body frames a solver track settles for before its first frame.
+    pub solver_settle_frames: usize,
 }
 
 impl Default for GnnDataConfig {
@@ -196,6 +211,8 @@ impl Default for GnnDataConfig {
             pin_band: 0.01,
             skinning_sigma: 0.05,
             material: None,
+            solver_cases: 24,
+            solver_settle_frames: 10,
         }
     }
 }
@@ -237,6 +254,8 @@ impl Validate for GnnDataConfig {
         check.range("rows", self.rows, 1, 1024)?;
         check.range("pin_band", self.pin_band, 0.0, 0.2)?;
         check.range("skinning_sigma", self.skinning_sigma, 0.0, 0.5)?;
+        check.range("solver_cases", self.solver_cases, 0, 100_000)?;
+        check.range("solver_settle_frames", self.solver_settle_frames, 0, 10_000)?;
         if let Some(m) = &self.material
             && let Err(e) = m.validate()
         {

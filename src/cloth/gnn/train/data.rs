@@ -68,6 +68,8 @@ pub struct TrainingSet {
     pub motions: Vec<TrainingMotion>,
     pub garments: Vec<TrainingGarment>,
     pub cases: Vec<TrainingCase>,
+    /// Cases simulated by the implicit solver ([`super::solver_states`]; empty unless added).
+    pub solver_tracks: Vec<super::solver_states::SolverTrack>,
 }
 
 /// `model` with its template moved along the shape directions: `v_template + Σ β_s S_s`
@@ -199,6 +201,7 @@ impl TrainingSet {
             motions: Vec::new(),
             garments: Vec::new(),
             cases: Vec::new(),
+            solver_tracks: Vec::new(),
         };
         for shape in 0..data.shapes {
             let betas: Vec<f32> = if shape == 0 {
@@ -334,6 +337,7 @@ impl TrainingSet {
                 motion: 0,
                 cloth_frames,
             }],
+            solver_tracks: Vec::new(),
         })
     }
 
@@ -363,6 +367,9 @@ pub struct Sample {
     pub material: Material,
     /// HOOD's zero-velocity warm start on the first step.
     pub warm_start: bool,
+    /// The start state is frame `start` of this solver track (`TrainingSet::solver_tracks`)
+    /// instead of the LBS garment.
+    pub solver_track: Option<usize>,
     pub steps: Vec<StepFrames>,
     /// Initial cloth `prev` and `pos` (noise added to the free vertices).
     pub prev: Vec<Vec3>,
@@ -411,7 +418,13 @@ impl Sample {
                 ),
             ));
         }
-        let case = rng.random_range(0..set.cases.len());
+        let solver = (!set.solver_tracks.is_empty()
+            && rng.random::<f64>() < train.solver_start_probability)
+            .then(|| rng.random_range(0..set.solver_tracks.len()));
+        let case = match solver {
+            Some(k) => set.solver_tracks[k].case,
+            None => rng.random_range(0..set.cases.len()),
+        };
         let start = rng.random_range(1..frames - roll);
         let material = sample_material([
             rng.random::<f64>(),
@@ -419,7 +432,8 @@ impl Sample {
             rng.random::<f64>(),
             rng.random::<f64>(),
         ]);
-        let warm_start = roll > 1 || rng.random::<f64>() < train.warm_start_probability;
+        let warm_start =
+            solver.is_none() && (roll > 1 || rng.random::<f64>() < train.warm_start_probability);
         let (dt0, dt) = timesteps;
         let steps: Vec<StepFrames> = (0..roll)
             .map(|k| {
@@ -450,11 +464,20 @@ impl Sample {
             .collect();
         let c = &set.cases[case];
         let g = &set.garments[c.garment];
-        let mut pos = c.cloth_frames[start].clone();
-        let mut prev = if warm_start {
-            pos.clone()
-        } else {
-            c.cloth_frames[start - 1].clone()
+        let (mut pos, mut prev) = match solver {
+            Some(k) => {
+                let track = &set.solver_tracks[k].frames;
+                (track[start].clone(), track[start - 1].clone())
+            }
+            None => {
+                let pos = c.cloth_frames[start].clone();
+                let prev = if warm_start {
+                    pos.clone()
+                } else {
+                    c.cloth_frames[start - 1].clone()
+                };
+                (pos, prev)
+            }
         };
         if train.noise > 0.0 {
             let sigma = train.noise as f32;
@@ -481,6 +504,7 @@ impl Sample {
             start,
             material,
             warm_start,
+            solver_track: solver,
             steps,
             prev,
             pos,

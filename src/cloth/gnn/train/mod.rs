@@ -4,13 +4,16 @@
 //! * [`config`]: the `configs/gnn-train.toml` tables.
 //! * [`data`]: bodies, motions and garments without SMPL or AMASS, and per-iteration samples.
 //! * [`loss`]: the incremental potential of a prediction.
+//! * [`solver_states`]: start states with contact from the implicit solver.
 //! * [`trainer`]: the loop, checkpoints, resume.
 
 pub mod config;
 pub mod data;
 pub mod loss;
+pub mod solver_states;
 pub mod trainer;
 
 pub use config::{GarmentFamily, GnnDataConfig, GnnLossConfig, GnnTrainConfig, GnnTrainSection};
 pub use data::{Sample, StepFrames, TrainingCase, TrainingGarment, TrainingMotion, TrainingSet};
+pub use solver_states::{SolverTrack, add_solver_tracks};
 pub use trainer::{GnnTrainer, IterationStats, StepRecord, StopReason, TrainSummary};

@@ -16,6 +16,7 @@
 use super::config::GnnTrainConfig;
 use super::data::{Sample, TrainingSet};
 use super::loss::{LossBody, prediction_potential};
+use super::solver_states::{add_solver_tracks, solver_case_indices};
 use crate::cloth::energy::{
     CollisionParams, EnergyValues, FrictionParams, MaterialTensors, PotentialParams, TERM_NAMES,
 };
@@ -32,6 +33,20 @@ use serde_json::{Map, Value, json};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// The solver tracks' cache in the run folder ([`super::solver_states`]).
+pub const SOLVER_STATES: &str = "solver_states.npz";
+
+fn already_holds(run: &Path, dir: &Path) -> Error {
+    Error::invalid(
+        "run folder",
+        format!(
+            "{} already holds checkpoint {}; pass --resume to continue it or choose a new --out",
+            run.display(),
+            dir.display()
+        ),
+    )
+}
+
 /// Name of the model record inside a checkpoint folder.
 pub const CHECKPOINT_MODEL: &str = "gnn.bpk";
 
@@ -41,6 +56,8 @@ pub struct IterationStats {
     pub iteration: usize,
     pub rollout_steps: usize,
     pub warm_start: bool,
+    /// Whether the sample started from a solver state (`[data] solver_cases`).
+    pub solver_start: bool,
     /// Whether an optimiser step was taken (false during the normaliser warm-up).
     pub optimised: bool,
     /// Mean over the rollout steps of each term and of the total, J.
@@ -66,6 +83,7 @@ impl IterationStats {
         m.insert("collision_weight".into(), json!(self.collision_weight));
         m.insert("rollout_steps".into(), json!(self.rollout_steps));
         m.insert("warm_start".into(), json!(self.warm_start));
+        m.insert("solver_start".into(), json!(self.solver_start));
         m.insert("optimised".into(), json!(self.optimised));
         m.insert("seconds".into(), json!(self.seconds));
         m.insert("elapsed_s".into(), json!(elapsed_s));
@@ -187,13 +205,38 @@ pub fn clip_global_norm<M: burn::module::Module>(
 
 impl GnnTrainer {
     /// A fresh run in `run` (which must not hold checkpoints) or, with `resume`, the newest
-    /// checkpoint there. Builds the training set of `config.data`.
-    pub fn new(config: GnnTrainConfig, run: &Path, resume: bool) -> Result<Self> {
-        let set = TrainingSet::build(
+    /// checkpoint there. Builds the training set of `config.data` and its solver tracks
+    /// (cached in `run/solver_states.npz`; a progress bar while they are simulated when
+    /// `show_progress`).
+    pub fn new(
+        config: GnnTrainConfig,
+        run: &Path,
+        resume: bool,
+        show_progress: bool,
+    ) -> Result<Self> {
+        if !resume && let Some(dir) = checkpoint::latest(run)? {
+            return Err(already_holds(run, &dir));
+        }
+        let mut set = TrainingSet::build(
             &config.data,
             config.runtime.seed,
             config.model.coarse_levels,
         )?;
+        let count = solver_case_indices(set.cases.len(), config.data.solver_cases).len();
+        let bar = if show_progress && count > 0 {
+            crate::train::progress::bar(count as u64, "solver ")
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        bar.set_message("start states from the implicit solver");
+        add_solver_tracks(
+            &mut set,
+            &config.data,
+            config.runtime.seed,
+            Some(&run.join(SOLVER_STATES)),
+            || bar.inc(1),
+        )?;
+        bar.finish_and_clear();
         Self::with_set(config, set, run, resume)
     }
 
@@ -244,16 +287,7 @@ impl GnnTrainer {
                 );
                 gnn
             }
-            (Some(dir), false) => {
-                return Err(Error::invalid(
-                    "run folder",
-                    format!(
-                        "{} already holds checkpoint {}; pass --resume to continue it or choose a new --out",
-                        run.display(),
-                        dir.display()
-                    ),
-                ));
-            }
+            (Some(dir), false) => return Err(already_holds(run, &dir)),
             (None, _) => ClothGnn::new(config.model.clone(), &device)?,
         };
         crate::io::create_dir(run)?;
@@ -455,6 +489,7 @@ impl GnnTrainer {
                 iteration: it,
                 rollout_steps: sample.steps.len(),
                 warm_start: sample.warm_start,
+                solver_start: sample.solver_track.is_some(),
                 optimised: optimise,
                 terms,
                 total: total_sum / n,
