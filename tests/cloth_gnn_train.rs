@@ -440,7 +440,11 @@ fn solver_tracks_start_samples_from_settled_states_and_are_cached() {
             assert!(x.iter().all(|p| p.is_finite()), "frame {t} is finite");
             // The waistband follows its LBS targets exactly.
             for &v in &g.pinned {
-                assert!((x[v] - lbs[v]).length() < 1e-6, "{}: pin {v} at frame {t}", g.name);
+                assert!(
+                    (x[v] - lbs[v]).length() < 1e-6,
+                    "{}: pin {v} at frame {t}",
+                    g.name
+                );
             }
         }
         // The free cloth is a simulated state, not the LBS garment: it has settled under
@@ -470,7 +474,11 @@ fn solver_tracks_start_samples_from_settled_states_and_are_cached() {
         again.fetch_add(1, Ordering::Relaxed);
     })
     .unwrap();
-    assert_eq!(again.load(Ordering::Relaxed), 2, "a stale cache is simulated again");
+    assert_eq!(
+        again.load(Ordering::Relaxed),
+        2,
+        "a stale cache is simulated again"
+    );
 
     // With solver_start_probability = 1 every sample starts from a solver state with the
     // solver's velocity: regular steps, no warm start.
@@ -492,7 +500,12 @@ fn solver_tracks_start_samples_from_settled_states_and_are_cached() {
     // ... and with 0, none does.
     t.solver_start_probability = 0.0;
     for it in [0usize, 5, 2500] {
-        assert!(Sample::draw(&set, &t, 5, it, steps).unwrap().solver_track.is_none());
+        assert!(
+            Sample::draw(&set, &t, 5, it, steps)
+                .unwrap()
+                .solver_track
+                .is_none()
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -392,3 +392,58 @@ fn a_single_layer_run_scores_no_label_iou() {
     assert!(r.novel_pose.is_some_and(|p| p.mean.label_iou.is_none()));
     let _ = std::fs::remove_dir_all(&run);
 }
+
+#[test]
+fn an_image_that_breaks_mid_run_stops_with_a_checkpoint_and_resumes() {
+    let cap = tmp("breaks");
+    common::copy_dir(capture(), &cap);
+    let run = tmp("breaks-run");
+    let cfg = config(&["train.iterations=6", "train.checkpoint_every=100"]);
+    // Every image is decoded when the trainer starts: a truncated one stops it there.
+    let victim = cap.join("rgbs/Cam001/Cam001_rgb000002.png");
+    let good = std::fs::read(&victim).unwrap();
+    std::fs::write(&victim, &good[..good.len() / 2]).unwrap();
+    let err = Trainer::new(cfg.clone(), &cap, &run, false)
+        .err()
+        .expect("a truncated training image stops the start")
+        .to_string();
+    assert!(err.contains("Cam001_rgb000002.png"), "{err}");
+    assert!(checkpoint::latest(&run).unwrap().is_none());
+    std::fs::write(&victim, &good).unwrap();
+
+    // A file that goes bad after the start: the run writes a checkpoint and says so.
+    let mut t = Trainer::new(cfg.clone(), &cap, &run, false).unwrap();
+    t.step().unwrap();
+    t.step().unwrap();
+    let mut saved = Vec::new();
+    for dir in ["rgbs", "masks"] {
+        for cam in std::fs::read_dir(cap.join(dir)).unwrap() {
+            for f in std::fs::read_dir(cam.unwrap().path()).unwrap() {
+                let p = f.unwrap().path();
+                let bytes = std::fs::read(&p).unwrap();
+                std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+                saved.push((p, bytes));
+            }
+        }
+    }
+    let err = t
+        .run(false)
+        .err()
+        .expect("the damaged views stop the run")
+        .to_string();
+    assert!(err.contains(".png") && err.contains("--resume"), "{err}");
+    drop(t);
+    let ckpt = checkpoint::latest(&run)
+        .unwrap()
+        .expect("a checkpoint of the work done");
+    assert!(ckpt.ends_with("it-0000002"), "{}", ckpt.display());
+    for (p, bytes) in saved {
+        std::fs::write(p, bytes).unwrap();
+    }
+    let mut t = Trainer::new(cfg, &cap, &run, true).unwrap();
+    assert_eq!(t.state.iteration, 2);
+    t.run(false).unwrap();
+    assert_eq!(t.state.iteration, 6);
+    let _ = std::fs::remove_dir_all(&run);
+    let _ = std::fs::remove_dir_all(&cap);
+}

@@ -186,6 +186,38 @@ fn select_cameras(
     Ok(out)
 }
 
+/// Every camera folder under `rgbs/` must have a calibration row: a folder without one is a
+/// calibration that disagrees with the images (a row lost in an edit, the wrong
+/// calibration.csv), which would otherwise be ignored silently.
+fn check_no_orphan_cameras(
+    root: &Path,
+    calibration: &Calibration,
+    calib_path: &Path,
+) -> Result<()> {
+    let rgbs = root.join(ImageKind::Rgb.dir());
+    let Some(names) = list_dir(&rgbs)? else {
+        return Ok(());
+    };
+    let mut orphans: Vec<&String> = names
+        .iter()
+        .filter(|n| rgbs.join(n).is_dir() && calibration.row(n).is_none())
+        .collect();
+    orphans.sort();
+    if let Some(first) = orphans.first() {
+        let list: Vec<&str> = orphans.iter().map(|s| s.as_str()).collect();
+        return Err(Error::format(
+            calib_path,
+            format!("camera {first}"),
+            format!(
+                "a row for every camera folder in {}/ (no row for {})",
+                ImageKind::Rgb.dir(),
+                list.join(", ")
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn resolve_camera(calibration: &Calibration, path: &Path, id: &CameraId) -> Result<usize> {
     match id {
         CameraId::Index(i) if *i < calibration.len() => Ok(*i),
@@ -292,6 +324,7 @@ impl Capture {
         let calibration = Calibration::read(&calib_path)?;
         let positions = select_cameras(&calibration, &calib_path, options.cameras.as_deref())?;
         let rows = calibration.rows();
+        check_no_orphan_cameras(&root, &calibration, &calib_path)?;
 
         // Cameras and their frames (directory listings, in parallel over cameras).
         let listed: Vec<(BTreeSet<u32>, String)> = positions
@@ -542,6 +575,25 @@ impl Capture {
             mask,
             cloth_mask,
         })
+    }
+
+    /// Fully decodes the images of `views` ((frame position, camera position) pairs) and drops
+    /// the pixels: a truncated or corrupt file that passes the header check fails here, before
+    /// any long work starts, naming the file. Views are decoded in parallel; `on_view` is called
+    /// after each.
+    pub fn decode_views(&self, views: &[(usize, usize)], on_view: impl Fn() + Sync) -> Result<()> {
+        views.par_iter().try_for_each(|&(f, c)| {
+            self.view(f, c)?;
+            on_view();
+            Ok(())
+        })
+    }
+
+    /// Every (frame position, camera position) pair of the cameras at `cameras` positions.
+    pub fn views_of(&self, cameras: &[usize]) -> Vec<(usize, usize)> {
+        (0..self.frames.len())
+            .flat_map(|f| cameras.iter().map(move |&c| (f, c)))
+            .collect()
     }
 
     /// Reads the view of frame number `frame` seen by the camera named `camera`.

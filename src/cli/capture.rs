@@ -41,7 +41,8 @@ pub struct CaptureArgs {
     /// The official ActorsHQ siggraph_test cameras test; the rest train.
     #[arg(long)]
     pub siggraph_test: bool,
-    /// Read every image header on open (default: the first and last frame of each camera).
+    /// Read every image header on open and decode every image fully (default: the headers of
+    /// the first and last frame of each camera).
     #[arg(long)]
     pub check_all: bool,
 }
@@ -119,6 +120,18 @@ fn describe_frames(frames: &[u32]) -> String {
 
 fn info(args: &InfoArgs) -> anyhow::Result<()> {
     let cap = args.capture.open()?;
+    if args.capture.check_all {
+        let all: Vec<usize> = (0..cap.cameras().len()).collect();
+        let views = cap.views_of(&all);
+        let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            pica::train::progress::bar(views.len() as u64, "decode ")
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        cap.decode_views(&views, || bar.inc(1))
+            .with_context(|| format!("decoding every image of {}", cap.root().display()))?;
+        bar.finish_and_clear();
+    }
     println!("capture   {}", cap.root().display());
     println!("scale     {}x", cap.scale());
     println!(

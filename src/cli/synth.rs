@@ -41,6 +41,9 @@ pub struct CaptureArgs {
     /// No progress bars.
     #[arg(long)]
     quiet: bool,
+    /// Replace a capture already in --out (without it, pica refuses to write over one).
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -106,6 +109,13 @@ pub fn run(cmd: SynthCommand) -> anyhow::Result<()> {
 
 fn capture(a: CaptureArgs) -> anyhow::Result<()> {
     let out = a.out.context("--out DIR is required")?;
+    let existing = out.join(pica::capture::layout::CALIBRATION_FILE);
+    if existing.exists() && !a.force {
+        anyhow::bail!(
+            "{}: --out already holds a capture; choose a new folder or pass --force to replace it",
+            existing.display()
+        );
+    }
     let mut config = SynthConfig::load(a.config.as_deref(), &a.overrides)?;
     if let Some(seed) = a.seed {
         config.runtime.seed = seed;

@@ -138,25 +138,75 @@ pub fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigEr
     Ok(())
 }
 
+/// The dotted key on the line of byte `at` in `text`: the `[table]` header above it and the
+/// key before its `=` (`None` off a `key = value` line).
+fn key_at(text: &str, at: usize) -> Option<String> {
+    let before = &text[..at.min(text.len())];
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[line_start..]
+        .find('\n')
+        .map_or(text.len(), |i| line_start + i);
+    let key = text[line_start..line_end].split_once('=')?.0.trim();
+    if key.is_empty() || key.starts_with('[') || key.starts_with('#') {
+        return None;
+    }
+    let table = text[..line_start].lines().rev().find_map(|l| {
+        let l = l.trim();
+        (l.starts_with('[') && l.ends_with(']'))
+            .then(|| l.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+    });
+    Some(match table {
+        Some(t) if !t.is_empty() => format!("{t}.{key}"),
+        _ => key.to_string(),
+    })
+}
+
+/// A TOML error as one line: `line L, column C: key `k`: message` (position and key when the
+/// error has a span in `text`; the position only when `text` is the user's file), the message's
+/// own line breaks (e.g. before "in `table`") folded to spaces.
+fn one_line_toml_error(e: &toml::de::Error, text: &str, user_text: bool) -> String {
+    let message = e.message().split_whitespace().collect::<Vec<_>>().join(" ");
+    let Some(span) = e.span().filter(|s| s.start <= text.len()) else {
+        return message;
+    };
+    let key = key_at(text, span.start)
+        .map(|k| format!("key `{k}`: "))
+        .unwrap_or_default();
+    if user_text {
+        let before = &text[..span.start];
+        let line = before.matches('\n').count() + 1;
+        let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        format!("line {line}, column {column}: {key}{message}")
+    } else {
+        format!("{key}{message}")
+    }
+}
+
 /// Parses `text` (the content of `path`) into `T`, applies `overrides`, and validates.
 pub fn parse_config<T: DeserializeOwned + Validate>(
     path: &Path,
     text: &str,
     overrides: &[String],
 ) -> Result<T, ConfigError> {
-    let parse_err = |e: &dyn std::fmt::Display| ConfigError::Parse {
+    let parse_err = |e: &toml::de::Error, text: &str, user_text: bool| ConfigError::Parse {
         path: path.to_path_buf(),
-        message: e.to_string().trim_end().to_string(),
+        message: one_line_toml_error(e, text, user_text),
     };
     let value: T = if overrides.is_empty() {
         // Parsing the text directly keeps line/column information in the error.
-        toml::from_str(text).map_err(|e| parse_err(&e))?
+        toml::from_str(text).map_err(|e| parse_err(&e, text, true))?
     } else {
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_err(&e))?;
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_err(&e, text, true))?;
         for o in overrides {
             apply_override(&mut table, o)?;
         }
-        T::deserialize(toml::Value::Table(table)).map_err(|e| parse_err(&e))?
+        // Typed from the merged table's TOML text, so a type error still has a span (and so
+        // names its key, which a deserialisation from the bare table cannot).
+        let merged = toml::to_string(&table).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        toml::from_str(&merged).map_err(|e| parse_err(&e, &merged, false))?
     };
     value.validate(&mut Checker::new(path))?;
     Ok(value)

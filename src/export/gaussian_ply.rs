@@ -529,6 +529,26 @@ pub fn parse_gaussian_ply(path: &Path, bytes: &[u8]) -> Result<GaussianCloud> {
             }
         }
     }
+    // A NaN or infinite value would render as garbage or poison a whole image: refuse it.
+    let first_bad = |name: &str, per_vertex: usize, values: &[f32]| {
+        values.iter().position(|v| !v.is_finite()).map(|j| {
+            Error::format(
+                path,
+                format!("vertex {} property {name}", j / per_vertex),
+                format!("a finite number, got {}", values[j]),
+            )
+        })
+    };
+    let checks = [
+        first_bad("x/y/z", 3, means.as_flattened()),
+        first_bad("scale_*", 3, log_scales.as_flattened()),
+        first_bad("rot_*", 4, rotations.as_flattened()),
+        first_bad("opacity", 1, &logits),
+        first_bad("f_dc_*/f_rest_*", 3 * k, &sh),
+    ];
+    if let Some(e) = checks.into_iter().flatten().next() {
+        return Err(e);
+    }
     GaussianCloud::new(means, log_scales, rotations, logits, degree, sh)
 }
 

@@ -86,12 +86,28 @@ fn adam() -> ModuleOptimizer {
     AdamConfig::new().with_epsilon(1e-15).init()
 }
 
+/// Decodes every image of the training views once before training starts, so a corrupt file
+/// stops the run at its start (naming the file), not hours in; a bar on a terminal.
+fn decode_training_views(capture: &Capture) -> Result<()> {
+    let views = capture.views_of(&capture.split().train);
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        super::progress::bar(views.len() as u64, "decode ")
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_message("checking the training images");
+    capture.decode_views(&views, || bar.inc(1))?;
+    bar.finish_and_clear();
+    Ok(())
+}
+
 impl Trainer {
     /// Starts a fresh run in `run` (which must not hold checkpoints) or, with `resume`, continues
     /// the newest checkpoint there. The resolved config and `run.json` are written on start.
     pub fn new(config: TrainConfig, capture_dir: &Path, run: &Path, resume: bool) -> Result<Self> {
         let device = crate::backend::device(config.runtime.backend)?.autodiff();
         let capture = data::open_capture(capture_dir, &config.data)?;
+        decode_training_views(&capture)?;
         let init = data::avatar_init(&capture, &config.data)?;
         let mut restored = None;
         let mut optim = adam();
@@ -184,10 +200,21 @@ impl Trainer {
     /// One optimisation step on the next sample.
     pub fn step(&mut self) -> Result<StepStats> {
         let start = Instant::now();
+        let view = self.next_view()?;
+        self.step_on(view, start)
+    }
+
+    /// The view of the next sample, decoded (nothing changes yet).
+    fn next_view(&self) -> Result<crate::capture::View> {
+        let s = self.sampler.sample(self.state.iteration);
+        self.capture.view(s.frame, s.camera)
+    }
+
+    /// The optimisation step of the next sample on its `view` (timed from `start`).
+    fn step_on(&mut self, view: crate::capture::View, start: Instant) -> Result<StepStats> {
         let it = self.state.iteration;
         let iterations = self.config.train.iterations;
         let s = self.sampler.sample(it);
-        let view = self.capture.view(s.frame, s.camera)?;
         let w = self.config.loss.clone();
         let progress = it as f32 / iterations.max(1) as f32;
         let t_load = start.elapsed().as_secs_f64();
@@ -385,7 +412,24 @@ impl Trainer {
             if max_minutes > 0.0 && self.state.elapsed_s >= 60.0 * max_minutes {
                 break; // a resumed run whose budget was already spent
             }
-            let stats = self.step()?;
+            let start = Instant::now();
+            let view = match self.next_view() {
+                Ok(v) => v,
+                Err(e) => {
+                    // A file that went bad after the pre-decode: keep the work done so far.
+                    bar.abandon();
+                    let kept = self.checkpoint()?;
+                    return Err(Error::invalid(
+                        "training data",
+                        format!(
+                            "{e}; the run was checkpointed at iteration {} in {} (fix the file, then --resume)",
+                            self.state.iteration,
+                            kept.display()
+                        ),
+                    ));
+                }
+            };
+            let stats = self.step_on(view, start)?;
             let done = self.state.iteration;
             ema_psnr = Some(match ema_psnr {
                 Some(e) => 0.9 * e + 0.1 * stats.psnr,

@@ -17,8 +17,8 @@ pub fn generate_tiny_capture(dir: &Path) {
     pica::synth::capture::generate(&cfg, dir, false).unwrap();
 }
 
-/// The wgpu device (one per test binary), or `None` with the reason printed (`what` names the
-/// test for that message). Panics under `CI=true` when there is no adapter or it lacks f32
+/// The wgpu device (one per test binary), or `None` with the reason printed where a plain
+/// `cargo test` shows it (`what` names the test for that message). Panics under `CI=true` when there is no adapter or it lacks f32
 /// atomic add, so a broken driver install (e.g. wgpu's silent OpenGL fallback, whose f32 atomics
 /// do nothing) cannot hide.
 #[cfg(feature = "wgpu")]
@@ -43,7 +43,13 @@ pub fn wgpu_device(what: &str) -> Option<burn::tensor::Device> {
             if std::env::var("CI").is_ok_and(|v| v == "true") {
                 panic!("{what} cannot run under CI=true: {why}");
             }
-            eprintln!("skipping {what}: {why}");
+            // Straight to the process's stderr, not `eprintln!`: the test harness captures the
+            // macros' output of passing tests, which would hide that this test did not run.
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr().lock(),
+                "SKIPPED (not run, counted as passed): {what}: {why}"
+            );
             None
         }
     }

@@ -196,7 +196,11 @@ pub fn one_step_eval(
             Ok(values)
         };
         let terms = energy(&x_gnn)?;
-        let (eg, es, ei) = (terms.total(), energy(x2)?.total(), energy(&x_inertial)?.total());
+        let (eg, es, ei) = (
+            terms.total(),
+            energy(x2)?.total(),
+            energy(&x_inertial)?.total(),
+        );
         let gain = ei - es;
         let free: Vec<usize> = (0..nv).filter(|&v| !is_pinned[v]).collect();
         let distance_mean = free

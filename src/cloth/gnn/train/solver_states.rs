@@ -66,12 +66,7 @@ pub fn simulate_track(set: &TrainingSet, case: usize, settle: usize) -> Result<S
         .iter()
         .map(|f| f.map(|v| v as usize))
         .collect();
-    let model = ClothModel::new(
-        g.garment.rest.clone(),
-        faces,
-        &Material::default(),
-        false,
-    )?;
+    let model = ClothModel::new(g.garment.rest.clone(), faces, &Material::default(), false)?;
     let mut sim = ClothSimulator::new(model, SolverConfig::default(), g.pinned.clone())?;
     let start = dvec(&c.cloth_frames[0]);
     let n = start.len();
@@ -144,11 +139,7 @@ fn read_cache(path: &Path, key: &str, set: &TrainingSet) -> Result<Option<Vec<So
         let flat: Vec<f32> = a.iter().copied().collect();
         let frames = flat
             .chunks(nv * 3)
-            .map(|fr| {
-                fr.chunks(3)
-                    .map(|p| Vec3::new(p[0], p[1], p[2]))
-                    .collect()
-            })
+            .map(|fr| fr.chunks(3).map(|p| Vec3::new(p[0], p[1], p[2])).collect())
             .collect();
         tracks.push(SolverTrack { case, frames });
     }
