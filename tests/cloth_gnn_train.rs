@@ -509,3 +509,15 @@ fn solver_tracks_start_samples_from_settled_states_and_are_cached() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_shipped_training_config_is_the_defaults() {
+    // configs/gnn-train.toml says "these are the defaults": hold it to that.
+    let file: GnnTrainConfig =
+        pica::config::load_config(&common_root().join("configs/gnn-train.toml"), &[]).unwrap();
+    assert_eq!(file, GnnTrainConfig::default());
+}
+
+fn common_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}

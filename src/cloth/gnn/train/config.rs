@@ -84,7 +84,7 @@ impl Default for GnnTrainSection {
     fn default() -> Self {
         Self {
             iterations: 20_000,
-            learning_rate: 1e-4,
+            learning_rate: 2e-4,
             decay_steps: 50_000,
             lr_floor: 0.01,
             grad_clip: 1.0,
@@ -187,7 +187,7 @@ pub struct GnnDataConfig {
     pub skinning_sigma: f64,
     /// A fixed material for every sample instead of HOOD's random ρ (a known fabric, tests).
     pub material: Option<crate::cloth::Material>,
-    /// Cases also simulated once by the implicit solver, evenly spaced over the cases (0 =
+    /// Cases also simulated once by the implicit solver, drawn at random from the cases (0 =
     /// none): start states with contact ([`super::solver_states`]).
     pub solver_cases: usize,
     /// Static-body frames a solver track settles for before its first frame.
@@ -203,7 +203,7 @@ impl Default for GnnDataConfig {
             beta_scale: 1.5,
             motions: ["walk", "arms", "twist", "turn"].map(String::from).to_vec(),
             motion_frames: 90,
-            amplitudes: vec![0.7, 1.2],
+            amplitudes: vec![0.7, 1.0, 1.25],
             garments: vec![GarmentFamily::Skirt, GarmentFamily::Top],
             variants: 2,
             segments: 48,
@@ -211,7 +211,7 @@ impl Default for GnnDataConfig {
             pin_band: 0.01,
             skinning_sigma: 0.05,
             material: None,
-            solver_cases: 24,
+            solver_cases: 48,
             solver_settle_frames: 10,
         }
     }

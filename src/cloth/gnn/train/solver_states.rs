@@ -34,17 +34,23 @@ pub struct SolverTrack {
     pub frames: Vec<Vec<Vec3>>,
 }
 
-/// The cases to simulate: `count` of `cases`, evenly spaced (all when `count ≥ cases`).
-pub fn solver_case_indices(cases: usize, count: usize) -> Vec<usize> {
+/// The cases to simulate: `count` of `cases` (all when `count ≥ cases`), drawn without
+/// replacement by a permutation seeded with `seed`, so that they spread over garments, motions
+/// and shapes alike (the cases are ordered shape → motion → garment, and any fixed stride would
+/// keep landing on the same garment). Returned sorted.
+pub fn solver_case_indices(cases: usize, count: usize, seed: u64) -> Vec<usize> {
+    use rand::seq::SliceRandom;
+    use rand::{SeedableRng, rngs::StdRng};
     if count == 0 || cases == 0 {
         return Vec::new();
     }
-    if count >= cases {
-        return (0..cases).collect();
+    let mut all: Vec<usize> = (0..cases).collect();
+    if count < cases {
+        all.shuffle(&mut StdRng::seed_from_u64(seed ^ 0x501_7e55));
+        all.truncate(count);
+        all.sort_unstable();
     }
-    let mut v: Vec<usize> = (0..count).map(|i| i * cases / count).collect();
-    v.dedup();
-    v
+    all
 }
 
 fn dvec(p: &[Vec3]) -> Vec<DVec3> {
@@ -176,7 +182,7 @@ pub fn add_solver_tracks(
     cache: Option<&Path>,
     on_case: impl Fn() + Sync,
 ) -> Result<()> {
-    let indices = solver_case_indices(set.cases.len(), data.solver_cases);
+    let indices = solver_case_indices(set.cases.len(), data.solver_cases, seed);
     if indices.is_empty() {
         set.solver_tracks.clear();
         return Ok(());

@@ -222,7 +222,12 @@ impl GnnTrainer {
             config.runtime.seed,
             config.model.coarse_levels,
         )?;
-        let count = solver_case_indices(set.cases.len(), config.data.solver_cases).len();
+        let count = solver_case_indices(
+            set.cases.len(),
+            config.data.solver_cases,
+            config.runtime.seed,
+        )
+        .len();
         let bar = if show_progress && count > 0 {
             crate::train::progress::bar(count as u64, "solver ")
         } else {
