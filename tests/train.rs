@@ -428,8 +428,7 @@ fn an_image_that_breaks_mid_run_stops_with_a_checkpoint_and_resumes() {
     }
     let err = t
         .run(false)
-        .err()
-        .expect("the damaged views stop the run")
+        .expect_err("the damaged views stop the run")
         .to_string();
     assert!(err.contains(".png") && err.contains("--resume"), "{err}");
     drop(t);
