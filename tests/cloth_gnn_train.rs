@@ -511,11 +511,26 @@ fn solver_tracks_start_samples_from_settled_states_and_are_cached() {
 }
 
 #[test]
-fn the_shipped_training_config_is_the_defaults() {
-    // configs/gnn-train.toml says "these are the defaults": hold it to that.
-    let file: GnnTrainConfig =
-        pica::config::load_config(&common_root().join("configs/gnn-train.toml"), &[]).unwrap();
-    assert_eq!(file, GnnTrainConfig::default());
+fn the_shipped_training_config_writes_out_every_key() {
+    // configs/gnn-train.toml is the shipped model's recipe: a key it leaves out would silently
+    // take HOOD's value (`GnnTrainConfig::default()`), so it must name every one.
+    let path = common_root().join("configs/gnn-train.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let file: toml::Table = toml::from_str(&text).unwrap();
+    let all: toml::Table =
+        toml::from_str(&toml::to_string(&GnnTrainConfig::default()).unwrap()).unwrap();
+    for (table, keys) in &all {
+        let keys = keys.as_table().unwrap();
+        let written = file
+            .get(table)
+            .and_then(|t| t.as_table())
+            .unwrap_or_else(|| panic!("[{table}] missing from {}", path.display()));
+        for key in keys.keys() {
+            assert!(written.contains_key(key), "{table}.{key} missing from {}", path.display());
+        }
+    }
+    // ... and it loads.
+    let _: GnnTrainConfig = pica::config::load_config(&path, &[]).unwrap();
 }
 
 fn common_root() -> PathBuf {
