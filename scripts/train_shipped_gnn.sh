@@ -4,7 +4,10 @@
 #
 #   scripts/train_shipped_gnn.sh [RUN_DIR] [MINUTES]
 #
-# Pinned: configs/gnn-train.toml at its defaults (seed 0, width 32, a 5-block
+# The shipped model is the checkpoint chosen by one-step quality on a validation walk (see
+# assets/cloth/README.md: it-0002500 of a 58-minute budget); this script copies the final
+# model.bpk, so compare checkpoints with scripts/eval_gnn.sh before replacing the shipped one.
+# Pinned: configs/gnn-train.toml as written (seed 0, width 32, a 5-block
 # coarse/fine schedule), the CC0 demo body, procedural skirts and tops, motions walk/arms/twist/turn.
 # Resumable: rerun the same command and it continues the newest checkpoint in RUN_DIR
 # (train.max_minutes is the budget of one invocation). A user with a GPU runs the same config
