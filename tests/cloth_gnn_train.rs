@@ -526,7 +526,11 @@ fn the_shipped_training_config_writes_out_every_key() {
             .and_then(|t| t.as_table())
             .unwrap_or_else(|| panic!("[{table}] missing from {}", path.display()));
         for key in keys.keys() {
-            assert!(written.contains_key(key), "{table}.{key} missing from {}", path.display());
+            assert!(
+                written.contains_key(key),
+                "{table}.{key} missing from {}",
+                path.display()
+            );
         }
     }
     // ... and it loads.
