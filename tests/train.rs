@@ -446,3 +446,69 @@ fn an_image_that_breaks_mid_run_stops_with_a_checkpoint_and_resumes() {
     let _ = std::fs::remove_dir_all(&run);
     let _ = std::fs::remove_dir_all(&cap);
 }
+
+/// Every file under `dir`, relative path → bytes.
+fn tree(dir: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_path_buf();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_same_seed_gives_identical_captures_and_runs() {
+    // Two synthetic captures from the same config: the same bytes in every file but the report
+    // of wall times (synth.json).
+    let a = tmp("det-capture-a");
+    common::generate_tiny_capture(&a);
+    let (ta, tb) = (tree(&a), tree(capture()));
+    assert_eq!(
+        ta.keys().collect::<Vec<_>>(),
+        tb.keys().collect::<Vec<_>>(),
+        "the same files"
+    );
+    for (path, bytes) in &ta {
+        if path.file_name().is_some_and(|n| n == "synth.json") {
+            continue;
+        }
+        assert!(
+            bytes == &tb[path],
+            "{} differs between two runs",
+            path.display()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&a);
+
+    // Two training runs from the same seed: bit-identical losses at every step and identical
+    // rendered images at the end (the record files themselves differ: burn stores random
+    // parameter ids in them).
+    let cfg = config(&[
+        "train.iterations=4",
+        "train.eval_every=0",
+        "train.snapshot_every=0",
+    ]);
+    let losses = |name: &str| {
+        let run = tmp(name);
+        let mut t = Trainer::new(cfg.clone(), capture(), &run, false).unwrap();
+        let l: Vec<u64> = (0..4).map(|_| t.step().unwrap().total.to_bits()).collect();
+        let eval = t.evaluate(&[(0, 0)], None).unwrap();
+        drop(t);
+        let _ = std::fs::remove_dir_all(&run);
+        (l, eval.mean.psnr.to_bits())
+    };
+    assert_eq!(
+        losses("det-run-a"),
+        losses("det-run-b"),
+        "two runs of one seed differ"
+    );
+}
