@@ -512,3 +512,99 @@ fn the_same_seed_gives_identical_captures_and_runs() {
         "two runs of one seed differ"
     );
 }
+
+/// `iteration → loss` of a run's metrics.jsonl (the losses as written, bit for bit).
+fn logged_losses(run: &Path) -> std::collections::BTreeMap<u64, String> {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    text.lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            (v["iteration"].as_u64().unwrap(), v["loss"].to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn a_sigkilled_train_resumes_to_the_uninterrupted_result() {
+    let exe = env!("CARGO_BIN_EXE_pica");
+    let args = |run: &Path| {
+        let mut c = std::process::Command::new(exe);
+        c.args(["train", "--config"])
+            .arg(root().join("configs/test.toml"))
+            .arg("--capture")
+            .arg(capture())
+            .arg("--out")
+            .arg(run)
+            .args([
+                "--set",
+                "train.iterations=30",
+                "--set",
+                "train.checkpoint_every=4",
+            ])
+            .args([
+                "--set",
+                "train.eval_every=0",
+                "--set",
+                "train.snapshot_every=0",
+            ])
+            .args(["--set", "train.log_every=1"])
+            .current_dir(root())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null());
+        c
+    };
+    let straight = tmp("sigkill-straight");
+    assert!(args(&straight).status().unwrap().success());
+
+    let killed = tmp("sigkill-killed");
+    let mut child = args(&killed).spawn().unwrap();
+    // Wait for the first checkpoint, then kill the process between checkpoints.
+    let latest = killed.join("checkpoints/latest");
+    let start = std::time::Instant::now();
+    while !latest.exists() {
+        assert!(
+            start.elapsed().as_secs() < 300,
+            "no checkpoint within 5 min"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(150));
+    child.kill().unwrap(); // SIGKILL
+    let status = child.wait().unwrap();
+    let ckpt = checkpoint::latest(&killed)
+        .unwrap()
+        .expect("a complete checkpoint survives");
+    let resumed_from: usize = ckpt.file_name().unwrap().to_str().unwrap()[3..]
+        .parse()
+        .unwrap();
+    assert!(
+        !status.success() || resumed_from == 30,
+        "the run was killed before its end ({})",
+        ckpt.display()
+    );
+    let mut resume = std::process::Command::new(exe);
+    resume
+        .args(["train", "--out"])
+        .arg(&killed)
+        .arg("--resume")
+        .current_dir(root())
+        .stdout(std::process::Stdio::null());
+    let out = resume.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The resumed run logged the same loss at every iteration as the uninterrupted one.
+    let (a, b) = (logged_losses(&straight), logged_losses(&killed));
+    assert_eq!(a.len(), 30);
+    assert_eq!(a, b, "killed at iteration ≥ {resumed_from}, resumed");
+    let lines = std::fs::read_to_string(killed.join("metrics.jsonl")).unwrap();
+    assert_eq!(
+        lines.lines().count(),
+        30,
+        "one record per iteration, none twice"
+    );
+    let _ = std::fs::remove_dir_all(&straight);
+    let _ = std::fs::remove_dir_all(&killed);
+}
