@@ -218,3 +218,32 @@ fn fuzzed_files_never_panic_a_reader() {
 fn fuzz_readers_long() {
     fuzz(1_000_000 / 7 + 1, 0x5eed);
 }
+
+#[test]
+fn a_binary_ply_one_byte_short_is_an_error_not_a_panic() {
+    // Found by fuzz_readers_long (case 5715): the header's size check allowed a byte of slack.
+    let dir = std::env::temp_dir().join(format!("pica-fuzz-short-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cloud = GaussianCloud::new(
+        vec![[0.0; 3]; 3],
+        vec![[-3.0; 3]; 3],
+        vec![[1.0, 0.0, 0.0, 0.0]; 3],
+        vec![0.5; 3],
+        pica::splat::sh::ShDegree::new(0).unwrap(),
+        vec![0.25; 3 * 3],
+    )
+    .unwrap();
+    let path = dir.join("short.ply");
+    write_gaussian_ply(&path, &cloud).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(parse_gaussian_ply(&path, &bytes).is_ok());
+    let err = parse_gaussian_ply(&path, &bytes[..bytes.len() - 1])
+        .err()
+        .expect("one byte short")
+        .to_string();
+    assert!(
+        err.contains("short.ply") && err.contains("element vertex"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -592,8 +592,19 @@ fn read_fixed_records(
 ) -> Result<()> {
     let n = vertex.count;
     let body = &reader.bytes[reader.pos..];
-    // The caller checked that the body holds n records of `record` bytes.
-    debug_assert!(body.len() >= n * record);
+    // The caller's size check allows a byte of slack (ASCII separators); binary records must
+    // fit exactly (a file one byte short was a panic the fuzz test found).
+    if body.len() < n.saturating_mul(record) {
+        return Err(Error::format(
+            reader.path,
+            "element vertex",
+            format!(
+                "{n} vertices of {record} bytes ({} bytes), but only {} bytes follow the header",
+                n.saturating_mul(record),
+                body.len()
+            ),
+        ));
+    }
     let little = reader.format == PlyFormat::BinaryLittleEndian;
     let mut fields = Vec::new();
     let mut offset = 0;
