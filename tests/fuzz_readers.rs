@@ -238,8 +238,7 @@ fn a_binary_ply_one_byte_short_is_an_error_not_a_panic() {
     let bytes = std::fs::read(&path).unwrap();
     assert!(parse_gaussian_ply(&path, &bytes).is_ok());
     let err = parse_gaussian_ply(&path, &bytes[..bytes.len() - 1])
-        .err()
-        .expect("one byte short")
+        .expect_err("one byte short")
         .to_string();
     assert!(
         err.contains("short.ply") && err.contains("element vertex"),
