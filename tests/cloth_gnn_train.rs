@@ -276,18 +276,25 @@ fn a_trained_tiny_model_beats_its_untrained_self_on_a_rollout() {
     let _ = std::fs::remove_dir_all(&run);
 }
 
-#[test]
-fn training_set_from_the_cc0_body_poses_garments_by_lbs() {
+/// Training data on the CC0 test body: `shapes` shapes, one 16-frame walk, one small garment
+/// per family.
+fn small_cc0_config(shapes: usize) -> GnnTrainConfig {
     let mut c = GnnTrainConfig::default();
     c.data.body = "assets/body/makehuman-test.npz".into();
     c.data.body_faces = 0;
-    c.data.shapes = 2;
+    c.data.shapes = shapes;
     c.data.motions = vec!["walk".into()];
     c.data.motion_frames = 16;
     c.data.amplitudes = vec![1.0];
     c.data.variants = 1;
     c.data.segments = 16;
     c.data.rows = 5;
+    c
+}
+
+#[test]
+fn training_set_from_the_cc0_body_poses_garments_by_lbs() {
+    let c = small_cc0_config(2);
     let set = TrainingSet::build(&c.data, 11, c.model.coarse_levels).unwrap();
     assert_eq!(set.motions.len(), 2);
     assert_eq!(set.garments.len(), 4, "2 shapes × (skirt, top)");
@@ -408,16 +415,7 @@ fn hood_material_sampling_covers_the_ranges() {
 fn solver_tracks_start_samples_from_settled_states_and_are_cached() {
     use pica::cloth::gnn::train::add_solver_tracks;
     use std::sync::atomic::{AtomicUsize, Ordering};
-    let mut c = GnnTrainConfig::default();
-    c.data.body = "assets/body/makehuman-test.npz".into();
-    c.data.body_faces = 0;
-    c.data.shapes = 1;
-    c.data.motions = vec!["walk".into()];
-    c.data.motion_frames = 16;
-    c.data.amplitudes = vec![1.0];
-    c.data.variants = 1;
-    c.data.segments = 16;
-    c.data.rows = 5;
+    let mut c = small_cc0_config(1);
     c.data.solver_cases = 2;
     c.data.solver_settle_frames = 4;
     let dir = tmp("solver-tracks");

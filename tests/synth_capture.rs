@@ -6,6 +6,8 @@
 //! solver's own contact code), the same config and seed give the same bytes, and bad configs
 //! give errors naming the key.
 
+mod common;
+
 use glam::{DVec3, Vec2, Vec3};
 use pica::body::BodyModel;
 use pica::capture::{Calibration, Capture, CaptureOptions};
@@ -14,7 +16,6 @@ use pica::synth::capture::config::{GarmentKind, SynthConfig};
 use pica::synth::capture::subject::decimate_body;
 use pica::synth::capture::{SynthReport, generate};
 use pica::synth::motion::smpl_params::smplx_to_model;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -363,25 +364,6 @@ fn generated_folders_open_with_the_capture_reader() {
     assert!(held.view(5, 0).is_ok());
 }
 
-fn all_files(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(
-                    p.strip_prefix(root).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                );
-            }
-        }
-    }
-    out
-}
-
 fn without_timings(bytes: &[u8]) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_slice(bytes).unwrap();
     v.as_object_mut().unwrap().remove("timings");
@@ -398,7 +380,7 @@ fn same_config_and_seed_give_the_same_bytes_and_noise_follows_the_seed() {
     let (a, b) = (scratch("seed-a"), scratch("seed-b"));
     generate(&tiny_config(&noisy), &a, false).unwrap();
     generate(&tiny_config(&noisy), &b, false).unwrap();
-    let (fa, fb) = (all_files(&a), all_files(&b));
+    let (fa, fb) = (common::all_files(&a), common::all_files(&b));
     assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>());
     assert!(fa.len() > 200, "{} files", fa.len());
     for (path, bytes) in &fa {
@@ -414,7 +396,7 @@ fn same_config_and_seed_give_the_same_bytes_and_noise_follows_the_seed() {
     }
     // The noise changes only the written parameters: images and ground truth match the
     // noise-free capture, the written smpl_params differ from the clean ones by about σ.
-    let clean = all_files(&tiny().0);
+    let clean = common::all_files(&tiny().0);
     for (path, bytes) in &fa {
         let p = path.to_string_lossy();
         if p.ends_with("smpl_params.npz") && !p.starts_with("ground_truth/smpl_params") {

@@ -447,31 +447,13 @@ fn an_image_that_breaks_mid_run_stops_with_a_checkpoint_and_resumes() {
     let _ = std::fs::remove_dir_all(&cap);
 }
 
-/// Every file under `dir`, relative path → bytes.
-fn tree(dir: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
-    let mut out = std::collections::BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().to_path_buf();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn the_same_seed_gives_identical_captures_and_runs() {
     // Two synthetic captures from the same config: the same bytes in every file but the report
     // of wall times (synth.json).
     let a = tmp("det-capture-a");
     common::generate_tiny_capture(&a);
-    let (ta, tb) = (tree(&a), tree(capture()));
+    let (ta, tb) = (common::all_files(&a), common::all_files(capture()));
     assert_eq!(
         ta.keys().collect::<Vec<_>>(),
         tb.keys().collect::<Vec<_>>(),
