@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Tiny `torch.save` archives with known values for pica's `.pth` reader (tests/pth.rs).
+"""Tiny `torch.save` archives with known values for pica's `.pth` reader (tests/suite/pth.rs).
 
 Pinned: Python 3.10, torch == 2.5.1, numpy == 1.26.4 (the HOOD fixture's venv serves).
     python3.10 -m venv /tmp/venv && /tmp/venv/bin/pip install torch==2.5.1 numpy==1.26.4

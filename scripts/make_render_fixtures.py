@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Reference 3DGS PLY files and SH colours for tests/render.rs, written by an independent writer.
+"""Reference 3DGS PLY files and SH colours for tests/suite/render.rs, written by an independent writer.
 
 Pinned environment (run once; the outputs are committed under tests/fixtures/render/):
     python3 -m venv /work/venv-render

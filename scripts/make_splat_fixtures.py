@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Reference fixtures for pica's Gaussian rasterizer (tests/splat.rs), from gsplat 1.5.3.
+"""Reference fixtures for pica's Gaussian rasterizer (tests/suite/splat.rs), from gsplat 1.5.3.
 
 Pinned environment (CPU only; gsplat's CUDA backend is not needed):
     python3 -m venv venv && venv/bin/pip install torch==2.15.0 gsplat==1.5.3 numpy==2.4.6 packaging

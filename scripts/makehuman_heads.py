@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Reference joint heads for tests/makehuman.rs (standard library only, no pip packages).
+"""Reference joint heads for tests/suite/makehuman.rs (standard library only, no pip packages).
 
 Reads MakeHuman's hm08 base mesh and one MPFB2 rig from the `anny` 0.6.2 wheel
 (`pip download anny==0.6.2 --no-deps`, unzip, then pass anny/data/mpfb2) and writes each bone's

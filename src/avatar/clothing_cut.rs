@@ -24,7 +24,7 @@
 //! holds the cloth. Only the capture's training cameras vote, so held-out views stay unseen.
 //! Here ([`cut_clothing`]) the z-buffer holds the body alone: a body part hidden in the image by loose cloth (the shins under a flared hem,
 //! seen from above) is "visible" and reads cloth there. On the tiny synthetic capture this
-//! extends the cut up to 14 cm below the skirt's hem (`tests/clothing_cut.rs`); a cut from the
+//! extends the cut up to 14 cm below the skirt's hem (`tests/suite/clothing_cut.rs`); a cut from the
 //! body is as tight as the body, so loose garments take the template's cut
 //! (`clothing = "template"`).
 

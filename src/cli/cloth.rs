@@ -28,6 +28,9 @@ pub enum ClothCommand {
     /// implicit solver (`eval`).
     #[command(subcommand)]
     Gnn(super::cloth_gnn::GnnCommand),
+    /// Fit the garment material ρ (density, μ, λ, bending) to a cloth sequence by the implicit
+    /// solver's teacher-forced one-step prediction; writes fit.json, loss.png, landscape.png.
+    Fit(super::cloth_fit::FitArgs),
 }
 
 /// Built-in scenes.
@@ -142,6 +145,7 @@ pub fn run(cmd: ClothCommand) -> anyhow::Result<()> {
         ClothCommand::Simulate(args) => simulate(args),
         ClothCommand::Eval(args) => eval(args),
         ClothCommand::Gnn(cmd) => super::cloth_gnn::run(cmd),
+        ClothCommand::Fit(args) => super::cloth_fit::run(args),
     }
 }
 
@@ -153,7 +157,27 @@ pub(super) fn shipped_gnn() -> PathBuf {
 /// Where the shipped model lives in the source tree.
 pub(super) const SHIPPED_GNN: &str = "assets/cloth/gnn-cpu.bpk";
 
+/// `--material`: four numbers `density,mu,lambda,bending`, or a JSON file with a `material`
+/// object (`pica cloth fit`'s fit.json, a synthetic capture's ground_truth/material.json).
 pub(super) fn parse_material(text: &str) -> anyhow::Result<Material> {
+    if text.ends_with(".json") {
+        let path = Path::new(text);
+        let json = std::fs::read_to_string(path)
+            .with_context(|| format!("--material {}: cannot read", path.display()))?;
+        let value: serde_json::Value = serde_json::from_str(&json)
+            .with_context(|| format!("--material {}: not JSON", path.display()))?;
+        let m = value.get("material").with_context(|| {
+            format!(
+                "--material {}: expected a \"material\" object with density, lame_mu, lame_lambda, bending",
+                path.display()
+            )
+        })?;
+        let m: Material = serde_json::from_value(m.clone())
+            .with_context(|| format!("--material {}: field \"material\"", path.display()))?;
+        m.validate()
+            .with_context(|| format!("--material {}", path.display()))?;
+        return Ok(m);
+    }
     let v: Vec<f32> = text
         .split(',')
         .map(|t| t.trim().parse::<f32>())

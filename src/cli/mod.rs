@@ -4,6 +4,7 @@ mod avatar;
 mod body;
 mod capture;
 mod cloth;
+mod cloth_fit;
 mod cloth_gnn;
 mod demo;
 mod makehuman;

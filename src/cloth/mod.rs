@@ -3,6 +3,7 @@
 pub mod driver;
 pub mod energy;
 pub mod eval;
+pub mod fit;
 pub mod garment;
 pub mod gnn;
 mod material;

@@ -112,3 +112,34 @@ pub fn hessian_gauss_newton(x: &[DVec3; 4], rest: &HingeRest, stiffness: f64) ->
     }
     h
 }
+
+/// The exact Hessian `∂²E/∂x²` (12×12, index `3v + a`), Gauss–Newton term plus `2 k c r ∇²r`,
+/// by central differences of the analytic [`gradient`] with a step of `10⁻⁵` of the hinge
+/// edge length, symmetrised. Truncation error `O(h²)` ≈ 10⁻¹⁰ relative, rounding ≈ 10⁻¹¹: far
+/// below what the material sensitivities ([`super::sensitivity`]) need, and it keeps one
+/// source of truth for the hinge's derivatives.
+pub fn hessian_exact(x: &[DVec3; 4], rest: &HingeRest, stiffness: f64) -> [[f64; 12]; 12] {
+    let l = (x[1] - x[0]).length().max(1e-9);
+    let step = 1e-5 * l;
+    let mut h = [[0.0; 12]; 12];
+    for j in 0..12 {
+        let (v, a) = (j / 3, j % 3);
+        let mut xp = *x;
+        let mut xm = *x;
+        xp[v][a] += step;
+        xm[v][a] -= step;
+        let gp = gradient(&xp, rest, stiffness);
+        let gm = gradient(&xm, rest, stiffness);
+        for i in 0..12 {
+            h[i][j] = (gp[i / 3][i % 3] - gm[i / 3][i % 3]) / (2.0 * step);
+        }
+    }
+    for i in 0..12 {
+        for j in 0..i {
+            let s = 0.5 * (h[i][j] + h[j][i]);
+            h[i][j] = s;
+            h[j][i] = s;
+        }
+    }
+    h
+}

@@ -132,6 +132,19 @@ impl ClothModel {
         })
     }
 
+    /// The same garment with another material: masses rescaled by the density ratio, the
+    /// rest data kept (it does not depend on ρ).
+    pub fn with_material(&self, material: &Material) -> Result<Self> {
+        material.validate()?;
+        let material = SolverMaterial::from(material);
+        let ratio = material.density / self.material.density;
+        Ok(Self {
+            masses: self.masses.iter().map(|m| m * ratio).collect(),
+            material,
+            ..self.clone()
+        })
+    }
+
     pub fn vertex_count(&self) -> usize {
         self.rest.len()
     }

@@ -169,6 +169,23 @@ impl StepProblem<'_> {
     /// StVK made PSD per `projection`, bending Gauss–Newton, inertia, collision and
     /// friction exact (PSD by construction).
     pub fn hessian(&self, x: &[DVec3], h: &mut BlockSparse, projection: Projection) {
+        self.assemble_hessian(x, h, projection, false);
+    }
+
+    /// The exact Hessian `∂²E/∂x²` at `x` (StVK unprojected, bending with its curvature term,
+    /// [`bending::hessian_exact`]): what the implicit function theorem needs at a minimiser,
+    /// where it is positive semi-definite, rather than the PSD model Newton steps with.
+    pub fn exact_hessian(&self, x: &[DVec3], h: &mut BlockSparse) {
+        self.assemble_hessian(x, h, Projection::None, true);
+    }
+
+    fn assemble_hessian(
+        &self,
+        x: &[DVec3],
+        h: &mut BlockSparse,
+        projection: Projection,
+        exact_bending: bool,
+    ) {
         let m = self.model;
         let mat = m.material;
         h.clear();
@@ -214,7 +231,12 @@ impl StepProblem<'_> {
             .hinges
             .par_iter()
             .map(|hr| {
-                bending::hessian_gauss_newton(&Self::corners4(x, &hr.vertices), hr, mat.bending)
+                let c = Self::corners4(x, &hr.vertices);
+                if exact_bending {
+                    bending::hessian_exact(&c, hr, mat.bending)
+                } else {
+                    bending::hessian_gauss_newton(&c, hr, mat.bending)
+                }
             })
             .collect();
         for (slots, hh) in m.hinge_slots.iter().zip(&hinge_h) {
@@ -222,6 +244,57 @@ impl StepProblem<'_> {
                 h.add_at(slots[k], block_of(hh, k / 4, k % 4));
             }
         }
+    }
+
+    /// `∂(∂E/∂x)/∂ log ρ_j` at `x` for `ρ = (density, μ, λ, k)`, with `x̃` held fixed: every
+    /// term is linear in its parameter, so each is that term's gradient — inertia + gravity
+    /// for density (the masses scale with it), StVK at `(μ, 0)` and `(0, λ)`, bending.
+    /// Contact and friction do not depend on ρ.
+    pub fn material_gradients(&self, x: &[DVec3]) -> [Vec<DVec3>; 4] {
+        let m = self.model;
+        let mat = m.material;
+        let inv_dt2 = 1.0 / (self.dt * self.dt);
+        let n = x.len();
+        let density: Vec<DVec3> = (0..n)
+            .map(|i| {
+                let mi = m.masses[i];
+                let mut gi = mi * (x[i] - self.inertia_target[i]) * inv_dt2;
+                gi.y += mi * self.gravity;
+                gi
+            })
+            .collect();
+        let mut mu = vec![DVec3::ZERO; n];
+        let mut lambda = vec![DVec3::ZERO; n];
+        let face_grads: Vec<([DVec3; 3], [DVec3; 3])> = m
+            .faces
+            .par_iter()
+            .zip(&m.face_rest)
+            .map(|(f, r)| {
+                let c = Self::corners3(x, f);
+                (
+                    stvk::gradient(&c, r, mat.mu, 0.0, mat.thickness),
+                    stvk::gradient(&c, r, 0.0, mat.lambda, mat.thickness),
+                )
+            })
+            .collect();
+        for (f, (gm, gl)) in m.faces.iter().zip(face_grads) {
+            for k in 0..3 {
+                mu[f[k]] += gm[k];
+                lambda[f[k]] += gl[k];
+            }
+        }
+        let mut bend = vec![DVec3::ZERO; n];
+        let hinge_grads: Vec<[DVec3; 4]> = m
+            .hinges
+            .par_iter()
+            .map(|h| bending::gradient(&Self::corners4(x, &h.vertices), h, mat.bending))
+            .collect();
+        for (h, hg) in m.hinges.iter().zip(hinge_grads) {
+            for k in 0..4 {
+                bend[h.vertices[k]] += hg[k];
+            }
+        }
+        [density, mu, lambda, bend]
     }
 
     /// HOOD's gradient norm: the mean over free vertices of `‖∂E/∂x_i‖₂` (N).

@@ -22,6 +22,7 @@ use super::linalg::BlockSparse;
 use super::model::ClothModel;
 use super::newton::{self, NewtonSettings};
 use super::potential::{EnergyTerms, StepProblem};
+use super::sensitivity::MaterialTangents;
 use crate::{Error, Result};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -205,6 +206,65 @@ impl ClothSimulator {
         body: Option<BodyStep<'_>>,
         pin_targets: Option<&[DVec3]>,
     ) -> Result<FrameReport> {
+        Ok(self.step_inner(body, pin_targets, false)?.0)
+    }
+
+    /// [`Self::step`], also returning `∂x/∂ log ρ` of the frame's end positions with respect to
+    /// the material, the current state held fixed ([`super::sensitivity`]).
+    pub fn step_with_tangents(
+        &mut self,
+        body: Option<BodyStep<'_>>,
+        pin_targets: Option<&[DVec3]>,
+    ) -> Result<(FrameReport, MaterialTangents)> {
+        let (report, tangents) = self.step_inner(body, pin_targets, true)?;
+        Ok((report, tangents.expect("tangents were asked for")))
+    }
+
+    /// Sets a teacher-forced state: positions `current`, `velocity` (displacement per frame),
+    /// and friction's lagged normal force — the penalty force at `current` of the contacts that
+    /// `last_start` (where the previous frame's last substep started) had against the body at
+    /// `current`'s frame (`body.end`): what the simulator carries from one frame to the next.
+    pub fn set_teacher_state(
+        &mut self,
+        current: &[DVec3],
+        velocity: Vec<DVec3>,
+        last_start: &[DVec3],
+        body: Option<BodyStep<'_>>,
+    ) -> Result<()> {
+        if last_start.len() != current.len() {
+            return Err(Error::invalid(
+                "cloth state",
+                format!(
+                    "the previous substep has {} vertices, the current frame {}",
+                    last_start.len(),
+                    current.len()
+                ),
+            ));
+        }
+        self.set_state(current.to_vec(), velocity)?;
+        if let Some(b) = body {
+            let n = current.len();
+            let mut problem = self.problem(current.to_vec(), 1.0 / self.config.fps, Vec::new());
+            self.find_contacts(&mut problem, last_start, b.faces, b.start, b.end);
+            let forces: Vec<f64> = (0..n)
+                .map(|i| {
+                    problem.contacts[i]
+                        .as_ref()
+                        .map_or(0.0, |c| problem.penalty.force(current[i], c))
+                })
+                .collect();
+            drop(problem);
+            self.contact_force = forces;
+        }
+        Ok(())
+    }
+
+    fn step_inner(
+        &mut self,
+        body: Option<BodyStep<'_>>,
+        pin_targets: Option<&[DVec3]>,
+        want_tangents: bool,
+    ) -> Result<(FrameReport, Option<MaterialTangents>)> {
         if let Some(t) = pin_targets
             && t.len() != self.pinned.len()
         {
@@ -253,10 +313,11 @@ impl ClothSimulator {
             self.positions = start_x.clone();
             self.velocity = start_v.clone();
             self.contact_force = start_force.clone();
-            let mut report = self.run_frame(substeps, body, pin_targets);
+            let mut tangents = want_tangents.then(|| MaterialTangents::zero(start_x.len()));
+            let mut report = self.run_frame(substeps, body, pin_targets, tangents.as_mut());
             if report.converged || substeps * 2 > self.config.max_substeps {
                 report.seconds = clock.elapsed().as_secs_f64();
-                return Ok(report);
+                return Ok((report, tangents));
             }
             substeps *= 2;
         }
@@ -267,6 +328,7 @@ impl ClothSimulator {
         substeps: usize,
         body: Option<BodyStep<'_>>,
         pin_targets: Option<&[DVec3]>,
+        mut tangents: Option<&mut MaterialTangents>,
     ) -> FrameReport {
         let n = self.model.vertex_count();
         let dt = 1.0 / (self.config.fps * substeps as f64);
@@ -331,6 +393,15 @@ impl ClothSimulator {
             report.line_search_evaluations += r.line_search_evaluations;
             report.gradient_norm = report.gradient_norm.max(r.gradient_norm);
             report.converged &= r.converged;
+            if let Some(t) = tangents.as_deref_mut() {
+                t.advance(
+                    &problem,
+                    &x,
+                    &mut hessian,
+                    settings.projection,
+                    settings.cg_max_iterations,
+                );
+            }
             if s + 1 == substeps {
                 report.terms = problem.terms(&x);
             }

@@ -4,7 +4,7 @@
 //! inverse LBS, limb contacts, and the whole chain on a tiny A-line-skirt capture (the cut is a
 //! flared tube, not skin-tight), with bad inputs giving errors that name the problem.
 
-mod common;
+use crate::common;
 
 use glam::Vec3;
 use ndarray::Array2;

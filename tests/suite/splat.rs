@@ -3,7 +3,7 @@
 //! reference fixtures (`scripts/make_splat_fixtures.py`), closed forms and invariants.
 #![allow(deprecated)] // Device::ndarray
 
-mod common;
+use crate::common;
 
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::{Mat3, Vec3};

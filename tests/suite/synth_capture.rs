@@ -6,7 +6,7 @@
 //! solver's own contact code), the same config and seed give the same bytes, and bad configs
 //! give errors naming the key.
 
-mod common;
+use crate::common;
 
 use glam::{DVec3, Vec2, Vec3};
 use pica::body::BodyModel;

@@ -3,11 +3,11 @@
 //! incremental-potential loss, autodiff, Adam) reproduce the ndarray run's losses.
 //!
 //! Needs a wgpu adapter with f32 atomic add (Mesa lavapipe on CPU-only Linux); see
-//! `tests/splat_wgpu.rs`. Under `CI=true` a missing adapter fails the test.
+//! `tests/suite/splat_wgpu.rs`. Under `CI=true` a missing adapter fails the test.
 #![cfg(feature = "wgpu")]
 #![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
 
-mod common;
+use crate::common;
 
 use glam::Vec3;
 use pica::cloth::Material;

@@ -6,7 +6,7 @@
 //! ignored `fuzz_readers_long` runs 10⁶ cases in all (`cargo test --release --test fuzz_readers
 //! -- --ignored`).
 
-mod common;
+use crate::common;
 
 use pica::export::gaussian_ply::parse_gaussian_ply;
 use pica::export::{GaussianCloud, write_gaussian_ply};

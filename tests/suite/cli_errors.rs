@@ -4,7 +4,7 @@
 //! rejects), no panic, one `error:` line naming the file (or argument) and the field, and no
 //! output left behind where the command had one to write.
 
-mod common;
+use crate::common;
 
 use pica::io::npz::NpzOut;
 use std::path::{Path, PathBuf};

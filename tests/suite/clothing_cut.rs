@@ -3,7 +3,7 @@
 //! capture matches the body region its ground-truth skirt covers, stays off the head and arms,
 //! shrinks monotonically with the threshold, and bad inputs give errors naming what is missing.
 
-mod common;
+use crate::common;
 
 use glam::{Mat3, Vec3};
 use ndarray::Array2;

@@ -2,9 +2,9 @@
 //! checkpoints resume exactly, evaluation writes its tables, bad configs and run folders give
 //! clear errors.
 
-mod common;
+use crate::common;
 
-use common::root;
+use crate::common::root;
 use pica::train::config::TrainConfig;
 use pica::train::{Trainer, checkpoint};
 use std::path::{Path, PathBuf};

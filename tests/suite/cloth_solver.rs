@@ -889,7 +889,8 @@ mod cli {
 
     #[test]
     fn simulate_a_garment_obj_on_a_body_motion() {
-        let dir = std::env::temp_dir().join(format!("pica-cloth-cli-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("pica-cloth-solver-cli-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         // A small square 1 cm above a capsule's top; the capsule rises 1 cm per frame, so the
         // cloth must end up carried on top of it (not through it).

@@ -11,7 +11,7 @@
 #![cfg(feature = "wgpu")]
 #![allow(deprecated)] // Device::ndarray
 
-mod common;
+use crate::common;
 
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::Vec3;

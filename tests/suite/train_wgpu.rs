@@ -3,12 +3,12 @@
 //! same config step by step, and so does the evaluation of the trained avatar.
 //!
 //! Needs a wgpu adapter with f32 atomic add (Mesa lavapipe on CPU-only Linux); see
-//! `tests/splat_wgpu.rs`. Under `CI=true` a missing adapter fails the test.
+//! `tests/suite/splat_wgpu.rs`. Under `CI=true` a missing adapter fails the test.
 #![cfg(feature = "wgpu")]
 
-mod common;
+use crate::common;
 
-use common::root;
+use crate::common::root;
 use pica::train::Trainer;
 use pica::train::config::TrainConfig;
 use std::path::PathBuf;

@@ -1,0 +1,423 @@
+//! Fitting the garment material (issue #14, solver driver): the implicit-function-theorem
+//! tangents against finite differences of the solver's step, the scale invariance of the
+//! minimiser without contact, exact recovery on sequences simulated at one substep, and the
+//! `pica cloth fit` command with its bad inputs.
+
+use glam::DVec3;
+use pica::cloth::Material;
+use pica::cloth::eval::{BodySequence, EvalSequence};
+use pica::cloth::fit::{FitConfig, FitParameter, OneStepData, fit_material};
+use pica::cloth::scene::{Scene, SkirtResolution, pinned_square, skirt_on_capsule};
+use pica::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
+use std::process::Command;
+
+/// Neither HOOD's default nor a round multiple of it.
+fn heavy_stiff() -> Material {
+    Material {
+        density: 0.35,
+        lame_mu: 41_000.0,
+        lame_lambda: 21_000.0,
+        bending: 2.4e-4,
+    }
+}
+
+fn tight_solver(substeps: usize) -> SolverConfig {
+    SolverConfig {
+        substeps,
+        max_substeps: substeps,
+        tolerance: 1e-7,
+        cg_tolerance: 1e-10,
+        max_newton_iterations: 200,
+        ..SolverConfig::default()
+    }
+}
+
+/// Simulates `scene` for `frames` frames with `material`, recording a sequence.
+fn simulate(
+    scene: &Scene,
+    material: &Material,
+    solver: &SolverConfig,
+    frames: usize,
+) -> EvalSequence {
+    let model = ClothModel::new(scene.rest.clone(), scene.faces.clone(), material, false).unwrap();
+    let mut sim = ClothSimulator::new(model, solver.clone(), scene.pinned.clone()).unwrap();
+    let mut cloth = vec![sim.positions().to_vec()];
+    for f in 0..frames {
+        let body = scene.body.as_ref().map(|b| BodyStep {
+            faces: &b.faces,
+            start: &b.frames[f],
+            end: &b.frames[f + 1],
+        });
+        let pins = scene.pin_trajectory.as_ref().map(|p| p[f + 1].as_slice());
+        let r = sim.step(body, pins).unwrap();
+        assert!(r.converged, "frame {f} did not converge: {r:?}");
+        cloth.push(sim.positions().to_vec());
+    }
+    EvalSequence {
+        rest: scene.rest.clone(),
+        cloth_faces: scene.faces.iter().map(|f| f.map(|v| v as u32)).collect(),
+        cloth,
+        body: scene.body.as_ref().map(|b| BodySequence {
+            frames: b.frames[..=frames].to_vec(),
+            faces: b.faces.iter().map(|f| f.map(|v| v as u32)).collect(),
+        }),
+        material: Some(*material),
+        pinned: scene.pinned.iter().map(|&v| v as u32).collect(),
+    }
+}
+
+fn skirt() -> Scene {
+    skirt_on_capsule(
+        40,
+        30.0,
+        SkirtResolution {
+            around: 20,
+            rings: 8,
+        },
+    )
+}
+
+fn scaled(m: &Material, log: [f64; 4]) -> Material {
+    let a = m.to_array();
+    Material::from_array(std::array::from_fn(|j| (a[j] as f64 * log[j].exp()) as f32)).unwrap()
+}
+
+/// `∂x/∂ log ρ_j` from the IFT against central differences of the converged step.
+fn check_tangents(seq: &EvalSequence, solver: SolverConfig, t: usize, what: &str) {
+    let settings = FitConfig::default().fit;
+    let data = OneStepData::new(seq, solver, &settings).unwrap();
+    let m = seq.material.unwrap();
+    let p = data.predict(&m, t, true).unwrap();
+    assert!(p.converged);
+    assert_eq!(
+        p.tangent_report.indefinite_substeps, 0,
+        "{what}: exact Hessian indefinite"
+    );
+    let tangents = p.tangents.unwrap();
+    // A step of 1% in ρ_j: central differences are then accurate to ~1e-4 relative, far above
+    // the solver's own error (a gradient norm of 1e-7 N leaves x* within ~1e-8 m).
+    let h = 1e-2;
+    for j in 0..4 {
+        let mut up = [0.0; 4];
+        up[j] = h;
+        let mut down = [0.0; 4];
+        down[j] = -h;
+        let xp = data.predict(&scaled(&m, up), t, false).unwrap().positions;
+        let xm = data.predict(&scaled(&m, down), t, false).unwrap().positions;
+        let fd: Vec<DVec3> = xp
+            .iter()
+            .zip(&xm)
+            .map(|(p, q)| (*p - *q) / (2.0 * h))
+            .collect();
+        let scale = fd.iter().map(|v| v.length()).fold(0.0, f64::max);
+        let worst = tangents[j]
+            .iter()
+            .zip(&fd)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f64::max);
+        assert!(
+            scale > 1e-9,
+            "{what}: parameter {j} moves nothing (scale {scale:e}); the check would be empty"
+        );
+        assert!(
+            worst <= 5e-3 * scale,
+            "{what}: parameter {j}: IFT tangent off by {worst:e} (largest FD entry {scale:e})"
+        );
+    }
+}
+
+#[test]
+fn ift_tangents_match_finite_differences_with_contact_and_through_substeps() {
+    // One substep against a moving body (contact, friction): the IFT is exact there.
+    let scene = skirt();
+    let seq = simulate(&scene, &heavy_stiff(), &tight_solver(1), 10);
+    check_tangents(&seq, tight_solver(1), 8, "skirt, 1 substep");
+    // Two substeps without a body: the tangent is carried through the inner step.
+    let square = pinned_square(8, 0.5, 1.0);
+    let seq = simulate(&square, &heavy_stiff(), &tight_solver(2), 6);
+    check_tangents(&seq, tight_solver(2), 4, "square, 2 substeps");
+}
+
+#[test]
+fn without_contact_the_minimiser_ignores_the_overall_scale_of_the_material() {
+    let square = pinned_square(8, 0.5, 1.0);
+    let seq = simulate(&square, &heavy_stiff(), &tight_solver(1), 6);
+    let data = OneStepData::new(&seq, tight_solver(1), &FitConfig::default().fit).unwrap();
+    let m = heavy_stiff();
+    let p1 = data.predict(&m, 4, true).unwrap();
+    let (x1, tangents) = (p1.positions, p1.tangents);
+    let x2 = data
+        .predict(&scaled(&m, [2f64.ln(); 4]), 4, false)
+        .unwrap()
+        .positions;
+    let moved = x1
+        .iter()
+        .zip(&seq.cloth[4])
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f64::max);
+    let diff = x1
+        .iter()
+        .zip(&x2)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f64::max);
+    assert!(moved > 1e-3, "the step moves the cloth ({moved:e} m)");
+    assert!(diff < 1e-8, "x*(ρ) and x*(2ρ) differ by {diff:e} m");
+    // The same statement infinitesimally: the four tangents sum to zero.
+    let t = tangents.unwrap();
+    let sum = (0..x1.len())
+        .map(|i| (t[0][i] + t[1][i] + t[2][i] + t[3][i]).length())
+        .fold(0.0, f64::max);
+    let largest = t.iter().flatten().map(|v| v.length()).fold(0.0, f64::max);
+    assert!(
+        sum < 1e-6 * largest,
+        "Σ_j ∂x/∂log ρ_j = {sum:e} (largest {largest:e})"
+    );
+    // A single parameter does move it.
+    let x3 = data
+        .predict(&scaled(&m, [0.0, 0.0, 0.0, 2f64.ln()]), 4, false)
+        .unwrap()
+        .positions;
+    let d3 = x1
+        .iter()
+        .zip(&x3)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f64::max);
+    assert!(d3 > 1e-6, "doubling k alone moves the minimiser ({d3:e} m)");
+}
+
+#[test]
+fn the_fit_recovers_the_material_of_a_one_substep_sequence() {
+    let truth = heavy_stiff();
+    let solver = SolverConfig {
+        substeps: 1,
+        max_substeps: 1,
+        tolerance: 1e-7,
+        max_newton_iterations: 200,
+        ..SolverConfig::default()
+    };
+    let seq = simulate(&skirt(), &truth, &solver, 40);
+    let mut config = FitConfig {
+        solver: solver.clone(),
+        ..FitConfig::default()
+    };
+    config.fit.max_frames = 24;
+    config.fit.landscape_size = 0;
+    // Density known: μ, λ and k are determined.
+    config.start.density = truth.density;
+    config.fit.parameters = vec![
+        FitParameter::LameMu,
+        FitParameter::LameLambda,
+        FitParameter::Bending,
+    ];
+    let data = OneStepData::new(&seq, solver.clone(), &config.fit).unwrap();
+    let bar = indicatif::ProgressBar::hidden();
+    let report = fit_material(&data, &config, Some(&truth), "skirt", "test", &bar).unwrap();
+    let err = &report.reference.as_ref().unwrap().relative_error;
+    assert!(
+        report.rms < 0.05 * report.rms_start,
+        "rms {} from {}",
+        report.rms,
+        report.rms_start
+    );
+    for name in ["lame_mu", "bending"] {
+        assert!(
+            err[name].abs() < 0.01,
+            "{name}: {:+.3}% ({})",
+            err[name] * 100.0,
+            report.summary()
+        );
+    }
+    assert!(err["density"] == 0.0, "density was given");
+    // Density fitted too: the ratios are what the motion fixes.
+    let mut all = config.clone();
+    all.start = Material::default();
+    all.fit.parameters = FitParameter::ALL.to_vec();
+    let report = fit_material(&data, &all, Some(&truth), "skirt", "test", &bar).unwrap();
+    let err = &report.reference.as_ref().unwrap().relative_error;
+    for name in ["lame_mu_per_density", "bending_per_density"] {
+        assert!(
+            err[name].abs() < 0.02,
+            "{name}: {:+.3}% ({})",
+            err[name] * 100.0,
+            report.summary()
+        );
+    }
+    assert!(!report.scale_from_density);
+}
+
+fn pica(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_pica"))
+        .args(args)
+        .output()
+        .expect("pica runs")
+}
+
+#[test]
+fn cli_fits_a_simulated_sequence_and_its_result_drives_the_simulator() {
+    let dir = std::env::temp_dir().join(format!("pica-fit-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let sim = dir.join("sim");
+    let s = |p: &std::path::Path| p.display().to_string();
+    let out = pica(&[
+        "cloth",
+        "simulate",
+        "--scene",
+        "skirt",
+        "--frames",
+        "14",
+        "--material",
+        "0.3,30000,30000,1e-4",
+        "--out",
+        &s(&sim),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let seq = sim.join("sequence.npz");
+    let fit = dir.join("fit");
+    let out = pica(&[
+        "cloth",
+        "fit",
+        "--sequence",
+        &s(&seq),
+        "--out",
+        &s(&fit),
+        "--density",
+        "0.3",
+        "--set",
+        "fit.max_frames=6",
+        "--set",
+        "fit.iterations=8",
+        "--set",
+        "fit.landscape_size=3",
+        "--set",
+        "fit.landscape_frames=2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(fit.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["fitted"],
+        serde_json::json!(["lame_mu", "lame_lambda", "bending"])
+    );
+    assert!(report["rms"].as_f64().unwrap() < report["rms_start"].as_f64().unwrap());
+    assert_eq!(report["landscape"]["rms"].as_array().unwrap().len(), 3);
+    assert!(fit.join("loss.png").is_file() && fit.join("landscape.png").is_file());
+    let bend = report["reference"]["relative_error"]["bending"]
+        .as_f64()
+        .unwrap();
+    assert!(bend.abs() < 0.25, "bending off by {:+.1}%", bend * 100.0);
+    // The result drives the simulator.
+    let again = dir.join("again");
+    let out = pica(&[
+        "cloth",
+        "simulate",
+        "--scene",
+        "skirt",
+        "--frames",
+        "2",
+        "--material",
+        &s(&fit.join("fit.json")),
+        "--out",
+        &s(&again),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let resolved = std::fs::read_to_string(again.join("config.resolved.toml")).unwrap();
+    let density = format!("density = {}", report["material"]["density"]);
+    assert!(resolved.contains(&density), "{density} not in\n{resolved}");
+    // Bad inputs: one line naming what is wrong, nothing written.
+    for (args, expect) in [
+        (
+            vec!["--fit", "density,stiffness"],
+            "\"stiffness\" is not one of",
+        ),
+        (
+            vec!["--density", "5"],
+            "density = 5: expected a value in HOOD's training range",
+        ),
+        (vec!["--set", "fit.first_frame=14"], "leave no step"),
+        (vec!["--set", "fit.parameters=[]"], "fit.parameters"),
+    ] {
+        let bad = dir.join("bad");
+        let mut full = vec!["cloth", "fit", "--sequence"];
+        let seq_s = s(&seq);
+        let bad_s = s(&bad);
+        full.push(&seq_s);
+        full.extend(["--out", &bad_s]);
+        full.extend(args.iter().copied());
+        let out = pica(&full);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(expect), "{args:?}: {err}");
+        assert!(!bad.exists(), "{args:?} left {}", bad.display());
+    }
+    let out = pica(&[
+        "cloth",
+        "simulate",
+        "--scene",
+        "skirt",
+        "--frames",
+        "2",
+        "--material",
+        &s(&sim.join("report.json")),
+        "--out",
+        &s(&dir.join("bad2")),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("expected a \"material\" object"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_teacher_velocity_is_the_last_substep_of_a_quadratic_path() {
+    use pica::cloth::fit::teacher::teacher_velocity;
+    // x(s) = p + v s + a s²/2 (s in frames); the last substep of n ends at s = 0.
+    let (p, v, a) = (
+        DVec3::new(0.1, 1.0, -0.3),
+        DVec3::new(0.02, -0.01, 0.005),
+        DVec3::new(0.0, -0.011, 0.003),
+    );
+    let x = |s: f64| p + v * s + a * (0.5 * s * s);
+    for n in [1usize, 2, 3, 4] {
+        let h = 1.0 / n as f64;
+        let got = teacher_velocity(Some(&[x(-2.0)]), &[x(-1.0)], &[x(0.0)], n)[0];
+        let want = (x(0.0) - x(-h)) * n as f64;
+        assert!(
+            (got - want).length() < 1e-15,
+            "n = {n}: {got:?} vs {want:?}"
+        );
+        if n > 1 {
+            // The plain difference lags: it is off by about a/2·(1 − 1/n).
+            let plain = x(0.0) - x(-1.0);
+            assert!((plain - want).length() > 1e-3 * a.length());
+        }
+    }
+}
+
+#[test]
+fn the_shipped_fit_config_is_the_built_in_default_written_out() {
+    let path = crate::common::root().join("configs/fit.toml");
+    let shipped: FitConfig = pica::config::load_config(&path, &[]).unwrap();
+    assert_eq!(shipped, FitConfig::default());
+    // Every key is written out: the file's tables have as many keys as the serialised default.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let file: toml::Table = text.parse().unwrap();
+    let default: toml::Table = toml::to_string(&FitConfig::default()).unwrap().parse().unwrap();
+    for (table, keys) in &default {
+        let got = file[table].as_table().unwrap();
+        for key in keys.as_table().unwrap().keys() {
+            assert!(got.contains_key(key), "configs/fit.toml lacks [{table}] {key}");
+        }
+    }
+}
