@@ -24,13 +24,18 @@ fn wgpu_device() -> Result<Device> {
     use std::sync::OnceLock;
     static DEVICE: OnceLock<std::result::Result<Device, String>> = OnceLock::new();
     DEVICE
-        .get_or_init(|| {
-            Device::wgpu_options().init().map_err(|e| {
-                format!(
-                    "no usable wgpu adapter ({e}); install a Vulkan, Metal or DX12 driver \
-                     (on Debian: mesa-vulkan-drivers libvulkan1) or set runtime.backend = \"ndarray\""
-                )
-            })
+        .get_or_init(|| match Device::wgpu_options().init() {
+            Ok(device) => Ok(device),
+            // The default runtime was already registered in this process (by a host
+            // application, or a CubeCL client made on the default device first): reuse it,
+            // as `init` cannot reconfigure it. burn reports this only as a message.
+            Err(e) if e.to_string().contains("already initialized") => {
+                Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice))
+            }
+            Err(e) => Err(format!(
+                "no usable wgpu adapter ({e}); install a Vulkan, Metal or DX12 driver \
+                 (on Debian: mesa-vulkan-drivers libvulkan1) or set runtime.backend = \"ndarray\""
+            )),
         })
         .clone()
         .map_err(Error::Backend)

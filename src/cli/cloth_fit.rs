@@ -6,7 +6,7 @@ use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pica::cloth::eval::EvalSequence;
-use pica::cloth::fit::{FitConfig, FitParameter, OneStepData, fit_material};
+use pica::cloth::fit::{FitConfig, FitParameter, OneStepData, fit_material, reconstructed_motion};
 use pica::cloth::solver::SolverConfig;
 use pica::cloth::{MATERIAL_RANGES, Material};
 use std::path::{Path, PathBuf};
@@ -22,8 +22,12 @@ pub enum FitDriver {
 pub struct FitArgs {
     /// The cloth sequence with its body: a synthetic capture's `ground_truth/cloth.npz` or a
     /// `pica cloth simulate` output (`pica cloth eval`'s layout).
+    #[arg(long, required_unless_present = "run", conflicts_with = "run")]
+    pub sequence: Option<PathBuf>,
+    /// A trained run (`pica train`): the reconstructed clothing motion, the avatar's clothing
+    /// mesh posed for each training frame, on its posed body.
     #[arg(long)]
-    pub sequence: PathBuf,
+    pub run: Option<PathBuf>,
     /// Output folder: fit.json, loss.png, landscape.png.
     #[arg(long)]
     pub out: PathBuf,
@@ -39,7 +43,8 @@ pub struct FitArgs {
     #[arg(long)]
     pub density: Option<f32>,
     /// The synthetic capture the sequence belongs to, whose synth.json gives the solver
-    /// settings it was simulated with (default: found above the sequence when it is there).
+    /// settings it was simulated with (default: found above the sequence when it is there);
+    /// with --run, the run's capture (default: the one in RUN/run.json).
     #[arg(long)]
     pub capture: Option<PathBuf>,
     /// Fit config (e.g. configs/fit.toml; default: the built-in defaults).
@@ -76,6 +81,24 @@ fn capture_above(sequence: &Path) -> Option<PathBuf> {
     [up.to_path_buf(), up.parent()?.to_path_buf()]
         .into_iter()
         .find(|d| d.join("synth.json").is_file())
+}
+
+/// A synthetic capture's true material (`ground_truth/material.json`), when it has one.
+fn ground_truth_material(capture: &Path) -> anyhow::Result<Option<Material>> {
+    let path = capture.join("ground_truth").join("material.json");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let m = value
+        .get("material")
+        .with_context(|| format!("{}: no \"material\" object", path.display()))?;
+    let m: Material = serde_json::from_value(m.clone())
+        .with_context(|| format!("{}: field \"material\"", path.display()))?;
+    Ok(Some(m))
 }
 
 fn check_in_range(what: &str, m: &Material) -> anyhow::Result<()> {
@@ -126,12 +149,31 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         },
         &config.start,
     )?;
-    let sequence = EvalSequence::load_npz(&args.sequence)?;
-    let (solver, source) = match args
-        .capture
-        .clone()
-        .or_else(|| capture_above(&args.sequence))
-    {
+    let (sequence, numbers, label, capture_dir) = match (&args.sequence, &args.run) {
+        (Some(path), _) => (
+            EvalSequence::load_npz(path)?,
+            None,
+            path.display().to_string(),
+            args.capture.clone().or_else(|| capture_above(path)),
+        ),
+        (None, Some(run)) => {
+            let loaded = pica::train::run::load_run(run, args.capture.as_deref())
+                .with_context(|| format!("--run {}", run.display()))?;
+            let root = loaded.capture.root().to_path_buf();
+            let reference = ground_truth_material(&root)?;
+            let motion = reconstructed_motion(&loaded, config.fit.pin_top, reference)
+                .with_context(|| format!("--run {}", run.display()))?;
+            let synth = root.join("synth.json").is_file().then_some(root);
+            (
+                motion.sequence,
+                Some(motion.frame_numbers),
+                format!("{} (reconstructed clothing)", run.display()),
+                synth,
+            )
+        }
+        (None, None) => bail!("give --sequence SEQ.npz or --run RUN"),
+    };
+    let (solver, source) = match capture_dir {
         Some(dir) => (
             solver_of_capture(&dir)?,
             format!("{}", dir.join("synth.json").display()),
@@ -143,8 +185,13 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
                 .map_or("the built-in defaults".into(), |p| p.display().to_string()),
         ),
     };
-    let data = OneStepData::new(&sequence, solver, &config.fit)
-        .with_context(|| format!("{}", args.sequence.display()))?;
+    let mut data =
+        OneStepData::new(&sequence, solver, &config.fit).with_context(|| label.clone())?;
+    if let Some(numbers) = &numbers {
+        data = data
+            .consecutive_only(numbers)
+            .with_context(|| label.clone())?;
+    }
     eprintln!(
         "fitting {} on {} steps of {} ({} vertices, {} free{}), solver settings from {source}",
         config
@@ -155,7 +202,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(", "),
         data.steps().len(),
-        args.sequence.display(),
+        label,
         data.vertex_count(),
         data.free_vertex_count(),
         if data.has_body() {
@@ -172,7 +219,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         &data,
         &config,
         sequence.material.as_ref(),
-        &args.sequence.display().to_string(),
+        &label,
         &source,
         &bar,
     )?;

@@ -7,8 +7,11 @@ use serde::{Deserialize, Serialize};
 pub const THICKNESS: f32 = 4.7e-4;
 
 /// Garment material ρ = (area density, Lamé μ, Lamé λ, bending stiffness).
+///
+/// In files, a key left out takes HOOD's default ([`Material::default`]), so a config or
+/// `--set cloth.material.bending=…` can change one parameter alone.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Material {
     /// Area density, kg/m².
     pub density: f32,

@@ -413,11 +413,102 @@ fn the_shipped_fit_config_is_the_built_in_default_written_out() {
     // Every key is written out: the file's tables have as many keys as the serialised default.
     let text = std::fs::read_to_string(&path).unwrap();
     let file: toml::Table = text.parse().unwrap();
-    let default: toml::Table = toml::to_string(&FitConfig::default()).unwrap().parse().unwrap();
+    let default: toml::Table = toml::to_string(&FitConfig::default())
+        .unwrap()
+        .parse()
+        .unwrap();
     for (table, keys) in &default {
         let got = file[table].as_table().unwrap();
         for key in keys.as_table().unwrap().keys() {
-            assert!(got.contains_key(key), "configs/fit.toml lacks [{table}] {key}");
+            assert!(
+                got.contains_key(key),
+                "configs/fit.toml lacks [{table}] {key}"
+            );
         }
     }
+}
+
+#[test]
+fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
+    let dir = std::env::temp_dir().join(format!("pica-fit-run-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let capture = dir.join("capture");
+    crate::common::generate_tiny_capture(&capture);
+    let root = crate::common::root();
+    let train = |name: &str, extra: &[&str]| {
+        let mut o: Vec<String> = [
+            "train.iterations=2",
+            "train.eval_every=0",
+            "train.snapshot_every=0",
+            "train.checkpoint_every=2",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        o.extend(extra.iter().map(|s| s.to_string()));
+        let config = pica::config::load_config(&root.join("configs/test.toml"), &o).unwrap();
+        let run = dir.join(name);
+        let mut t = pica::train::Trainer::new(config, &capture, &run, false).unwrap();
+        t.run(false).unwrap();
+        run
+    };
+    let run = train("run", &[]);
+    let s = |p: &std::path::Path| p.display().to_string();
+    let fit = dir.join("fit");
+    let out = pica(&[
+        "cloth",
+        "fit",
+        "--run",
+        &s(&run),
+        "--out",
+        &s(&fit),
+        "--set",
+        "fit.max_frames=3",
+        "--set",
+        "fit.iterations=2",
+        "--set",
+        "fit.landscape_size=0",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(fit.join("fit.json")).unwrap()).unwrap();
+    assert!(
+        report["sequence"]
+            .as_str()
+            .unwrap()
+            .contains("reconstructed clothing")
+    );
+    assert!(report["steps"].as_array().is_some_and(|s| !s.is_empty()));
+    assert!(report["body"].as_bool().unwrap());
+    // The tiny capture's true material is the comparison, its synth.json the solver settings.
+    assert!(report["reference"]["relative_error"]["bending"].is_number());
+    assert!(
+        report["solver_source"]
+            .as_str()
+            .unwrap()
+            .ends_with("synth.json")
+    );
+    assert!(
+        report["free_vertices"].as_u64() < report["vertices"].as_u64(),
+        "a pinned waistband"
+    );
+    // A run without a clothing layer has no garment to fit.
+    let single = train("single", &["data.clothing=\"none\""]);
+    let out = pica(&[
+        "cloth",
+        "fit",
+        "--run",
+        &s(&single),
+        "--out",
+        &s(&dir.join("bad")),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("no clothing layer"), "{err}");
+    assert!(!dir.join("bad").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
 }

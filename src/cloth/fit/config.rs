@@ -74,6 +74,9 @@ pub struct FitSettings {
     pub landscape_decades: f64,
     /// Steps scored per landscape point (spread over the fitted ones); 0 = all of them.
     pub landscape_frames: usize,
+    /// `--run`: the avatar's clothing vertices within this height of its highest canonical
+    /// vertex are pinned (the waistband; the synthetic captures pin the same band), m.
+    pub pin_top: f64,
 }
 
 impl Default for FitSettings {
@@ -90,6 +93,7 @@ impl Default for FitSettings {
             landscape_size: 9,
             landscape_decades: 0.5,
             landscape_frames: 12,
+            pin_top: 0.01,
         }
     }
 }
@@ -137,6 +141,7 @@ impl Validate for FitSettings {
             return Err(check.error("landscape_size", "0 (none) or at least 2", 1));
         }
         check.positive("landscape_decades", self.landscape_decades)?;
+        check.range("pin_top", self.pin_top, 0.0, 1.0)?;
         Ok(())
     }
 }

@@ -16,11 +16,13 @@
 pub mod config;
 pub mod landscape;
 pub mod optimise;
+pub mod reconstruction;
 pub mod teacher;
 
 pub use config::{FitConfig, FitParameter, FitSettings};
 pub use landscape::Landscape;
 pub use optimise::{IterationRecord, Optimum, optimise};
+pub use reconstruction::{ReconstructedMotion, reconstructed_motion};
 pub use teacher::{OneStepData, Prediction, StepsEvaluation};
 
 use crate::Result;

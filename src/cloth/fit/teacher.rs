@@ -157,6 +157,26 @@ impl OneStepData {
         })
     }
 
+    /// Keeps only the steps whose frames (`t − 2` or `t − 1` through `t + 1`) are consecutive
+    /// in `numbers` (a capture's frame numbers of the sequence's frames); errors if none is
+    /// left.
+    pub fn consecutive_only(mut self, numbers: &[u32]) -> Result<Self> {
+        let back = self.min_frame();
+        self.steps
+            .retain(|&t| (t - back..=t).all(|k| numbers[k + 1] == numbers[k] + 1));
+        if self.steps.is_empty() {
+            return Err(Error::invalid(
+                "training frames",
+                format!(
+                    "no {} consecutive frames to score a step on (frames {:?}…): train on consecutive frames",
+                    back + 2,
+                    &numbers[..numbers.len().min(6)]
+                ),
+            ));
+        }
+        Ok(self)
+    }
+
     /// The first frame a step can start from: 1 at one substep, 2 above (the velocity
     /// estimate needs `x(t−2)`).
     fn min_frame(&self) -> usize {

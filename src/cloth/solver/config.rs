@@ -105,7 +105,8 @@ pub struct ClothSimConfig {
     /// Threads (the solver runs native f64 code on rayon, not Burn tensors) and seed.
     pub runtime: crate::config::RuntimeConfig,
     pub solver: SolverConfig,
-    /// The garment material ρ (all four keys: density, lame_mu, lame_lambda, bending).
+    /// The garment material ρ (density, lame_mu, lame_lambda, bending; a key left out is
+    /// HOOD's default).
     pub material: crate::cloth::Material,
 }
 
