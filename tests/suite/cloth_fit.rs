@@ -468,6 +468,8 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
         "fit.iterations=2",
         "--set",
         "fit.landscape_size=0",
+        "--set",
+        "start.bending=0.0002",
     ]);
     assert!(
         out.status.success(),
@@ -484,6 +486,12 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
     );
     assert!(report["steps"].as_array().is_some_and(|s| !s.is_empty()));
     assert!(report["body"].as_bool().unwrap());
+    // One key of [start] changed alone: the others keep HOOD's defaults.
+    assert_eq!(report["start"]["bending"].as_f64().unwrap() as f32, 2e-4);
+    assert_eq!(
+        report["start"]["density"].as_f64().unwrap() as f32,
+        Material::default().density
+    );
     // The tiny capture's true material is the comparison, its synth.json the solver settings.
     assert!(report["reference"]["relative_error"]["bending"].is_number());
     assert!(

@@ -538,3 +538,77 @@ fn the_shipped_training_config_writes_out_every_key() {
 fn common_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
+
+/// `pica cloth gnn train` killed with SIGKILL between checkpoints, then `--resume`d: the same
+/// weights as an uninterrupted run, one metrics record per iteration (issue #17).
+#[test]
+fn a_sigkilled_gnn_training_resumes_to_the_uninterrupted_weights() {
+    let mut c = small_cc0_config(1);
+    c.model = GnnConfig {
+        latent_size: 8,
+        seed: 5,
+        ..GnnConfig::hood_postcvpr()
+    };
+    c.data.solver_cases = 0;
+    c.train.iterations = 16;
+    c.train.warmup_iterations = 3;
+    c.train.checkpoint_every = 4;
+    c.train.log_every = 1;
+    let dir = tmp("sigkill");
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("config.toml");
+    std::fs::write(&config, toml::to_string(&c).unwrap()).unwrap();
+    let exe = env!("CARGO_BIN_EXE_pica");
+    let train = |run: &std::path::Path| {
+        let mut cmd = std::process::Command::new(exe);
+        cmd.args(["cloth", "gnn", "train", "--config"])
+            .arg(&config)
+            .arg("--out")
+            .arg(run)
+            .current_dir(crate::common::root())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null());
+        cmd
+    };
+    let straight = dir.join("straight");
+    assert!(train(&straight).status().unwrap().success());
+    let killed = dir.join("killed");
+    let (status, kept_at) = crate::common::sigkill_after_first_checkpoint(train(&killed), &killed);
+    assert!(
+        !status.success() || kept_at == 16,
+        "killed before the end (checkpoint {kept_at})"
+    );
+    let out = std::process::Command::new(exe)
+        .args(["cloth", "gnn", "train", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&killed)
+        .arg("--resume")
+        .current_dir(crate::common::root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let weights = |p: &std::path::Path| {
+        let gnn = ClothGnn::load(&p.join("model.bpk"), &burn::tensor::Device::ndarray()).unwrap();
+        to_hood_state_dict(&gnn).unwrap()
+    };
+    let (a, b) = (weights(&straight), weights(&killed));
+    assert_eq!(a.len(), b.len());
+    for (k, v) in &a {
+        assert!(
+            b[k] == *v,
+            "{k}: the resumed model differs (resumed from {kept_at})"
+        );
+    }
+    let records = std::fs::read_to_string(killed.join("metrics.jsonl")).unwrap();
+    assert_eq!(
+        records.lines().count(),
+        16,
+        "one record per iteration, none twice"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

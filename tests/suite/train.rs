@@ -539,30 +539,11 @@ fn a_sigkilled_train_resumes_to_the_uninterrupted_result() {
     assert!(args(&straight).status().unwrap().success());
 
     let killed = tmp("sigkill-killed");
-    let mut child = args(&killed).spawn().unwrap();
     // Wait for the first checkpoint, then kill the process between checkpoints.
-    let latest = killed.join("checkpoints/latest");
-    let start = std::time::Instant::now();
-    while !latest.exists() {
-        assert!(
-            start.elapsed().as_secs() < 300,
-            "no checkpoint within 5 min"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    std::thread::sleep(std::time::Duration::from_millis(150));
-    child.kill().unwrap(); // SIGKILL
-    let status = child.wait().unwrap();
-    let ckpt = checkpoint::latest(&killed)
-        .unwrap()
-        .expect("a complete checkpoint survives");
-    let resumed_from: usize = ckpt.file_name().unwrap().to_str().unwrap()[3..]
-        .parse()
-        .unwrap();
+    let (status, resumed_from) = common::sigkill_after_first_checkpoint(args(&killed), &killed);
     assert!(
         !status.success() || resumed_from == 30,
-        "the run was killed before its end ({})",
-        ckpt.display()
+        "the run was killed before its end (checkpoint {resumed_from})"
     );
     let mut resume = std::process::Command::new(exe);
     resume

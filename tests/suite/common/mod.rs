@@ -123,3 +123,32 @@ pub fn all_files(root: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
     }
     out
 }
+
+/// Starts `command` (a training run writing into `run`), waits for its first complete
+/// checkpoint, lets it run on briefly and SIGKILLs it. Returns its exit status and the
+/// iteration of the newest checkpoint that survived (`checkpoints/it-NNNNNNN`).
+pub fn sigkill_after_first_checkpoint(
+    mut command: std::process::Command,
+    run: &Path,
+) -> (std::process::ExitStatus, usize) {
+    let mut child = command.spawn().unwrap();
+    let latest = run.join("checkpoints/latest");
+    let start = std::time::Instant::now();
+    while !latest.exists() {
+        assert!(
+            start.elapsed().as_secs() < 300,
+            "no checkpoint within 5 min"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(120));
+    child.kill().unwrap(); // SIGKILL
+    let status = child.wait().unwrap();
+    let kept = pica::train::checkpoint::latest(run)
+        .unwrap()
+        .expect("a complete checkpoint survives the kill");
+    let iteration = kept.file_name().unwrap().to_str().unwrap()[3..]
+        .parse()
+        .unwrap();
+    (status, iteration)
+}
