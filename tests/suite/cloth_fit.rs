@@ -243,6 +243,27 @@ fn the_fit_recovers_the_material_of_a_one_substep_sequence() {
         );
     }
     assert!(!report.scale_from_density);
+    assert!(
+        !report.summary().contains("warning"),
+        "a converged fit carries no warning"
+    );
+    // A forward model that cannot converge is reported, not silently fitted.
+    let crippled = SolverConfig {
+        max_newton_iterations: 1,
+        ..solver
+    };
+    let mut quick = config.clone();
+    quick.fit.iterations = 0;
+    let data = OneStepData::new(&seq, crippled, &quick.fit).unwrap();
+    let report = fit_material(&data, &quick, Some(&truth), "skirt", "test", &bar).unwrap();
+    assert!(report.unconverged_steps > 0);
+    assert!(
+        report
+            .summary()
+            .contains("warning: the solver did not converge"),
+        "{}",
+        report.summary()
+    );
 }
 
 fn pica(args: &[&str]) -> std::process::Output {

@@ -280,6 +280,14 @@ impl FitReport {
                 self.identifiability.relative_eigenvalues[0]
             );
         }
+        if self.unconverged_steps > 0 || self.tangents.max_relative_residual > 1e-3 {
+            s += &format!(
+                "  warning: the solver did not converge on {} of the {} steps (tangent CG residual {:.1e}): the forward model does not explain this motion, so the fitted ρ is not reliable\n",
+                self.unconverged_steps,
+                self.steps.len(),
+                self.tangents.max_relative_residual
+            );
+        }
         if let Some(rf) = &self.reference {
             s += "  against the sequence's own material:";
             for (n, e) in &rf.relative_error {
