@@ -157,26 +157,29 @@ pub(super) fn shipped_gnn() -> PathBuf {
 /// Where the shipped model lives in the source tree.
 pub(super) const SHIPPED_GNN: &str = "assets/cloth/gnn-cpu.bpk";
 
+/// The `material` object (density, lame_mu, lame_lambda, bending) of a JSON file — a
+/// `pica cloth fit` fit.json or a synthetic capture's ground_truth/material.json — validated;
+/// errors start with `label`.
+pub(super) fn material_json(path: &Path, label: &str) -> anyhow::Result<Material> {
+    let json = std::fs::read_to_string(path).with_context(|| format!("{label}: cannot read"))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&json).with_context(|| format!("{label}: not JSON"))?;
+    let m = value.get("material").with_context(|| {
+        format!(
+            "{label}: expected a \"material\" object with density, lame_mu, lame_lambda, bending"
+        )
+    })?;
+    let m: Material = serde_json::from_value(m.clone())
+        .with_context(|| format!("{label}: field \"material\""))?;
+    m.validate().with_context(|| label.to_string())?;
+    Ok(m)
+}
+
 /// `--material`: four numbers `density,mu,lambda,bending`, or a JSON file with a `material`
 /// object (`pica cloth fit`'s fit.json, a synthetic capture's ground_truth/material.json).
 pub(super) fn parse_material(text: &str) -> anyhow::Result<Material> {
     if text.ends_with(".json") {
-        let path = Path::new(text);
-        let json = std::fs::read_to_string(path)
-            .with_context(|| format!("--material {}: cannot read", path.display()))?;
-        let value: serde_json::Value = serde_json::from_str(&json)
-            .with_context(|| format!("--material {}: not JSON", path.display()))?;
-        let m = value.get("material").with_context(|| {
-            format!(
-                "--material {}: expected a \"material\" object with density, lame_mu, lame_lambda, bending",
-                path.display()
-            )
-        })?;
-        let m: Material = serde_json::from_value(m.clone())
-            .with_context(|| format!("--material {}: field \"material\"", path.display()))?;
-        m.validate()
-            .with_context(|| format!("--material {}", path.display()))?;
-        return Ok(m);
+        return material_json(Path::new(text), &format!("--material {text}"));
     }
     let v: Vec<f32> = text
         .split(',')

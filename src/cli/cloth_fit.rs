@@ -7,7 +7,7 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pica::cloth::eval::EvalSequence;
 use pica::cloth::fit::{FitConfig, FitParameter, OneStepData, fit_material, reconstructed_motion};
-use pica::cloth::solver::SolverConfig;
+use pica::cloth::solver::{MATERIAL_PARAMETERS, SolverConfig};
 use pica::cloth::{MATERIAL_RANGES, Material};
 use std::path::{Path, PathBuf};
 
@@ -89,20 +89,11 @@ fn ground_truth_material(capture: &Path) -> anyhow::Result<Option<Material>> {
     if !path.is_file() {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    let value: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
-    let m = value
-        .get("material")
-        .with_context(|| format!("{}: no \"material\" object", path.display()))?;
-    let m: Material = serde_json::from_value(m.clone())
-        .with_context(|| format!("{}: field \"material\"", path.display()))?;
-    Ok(Some(m))
+    super::cloth::material_json(&path, &path.display().to_string()).map(Some)
 }
 
 fn check_in_range(what: &str, m: &Material) -> anyhow::Result<()> {
-    for ((name, v), (lo, hi)) in ["density", "lame_mu", "lame_lambda", "bending"]
+    for ((name, v), (lo, hi)) in MATERIAL_PARAMETERS
         .iter()
         .zip(m.to_array())
         .zip(MATERIAL_RANGES)

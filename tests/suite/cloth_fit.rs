@@ -273,6 +273,21 @@ fn pica(args: &[&str]) -> std::process::Output {
         .expect("pica runs")
 }
 
+/// Runs `pica cloth fit ARGS --out OUT`, requires success and returns its fit.json.
+fn fit_report(args: &[&str], out: &std::path::Path) -> serde_json::Value {
+    let mut full = vec!["cloth", "fit"];
+    full.extend_from_slice(args);
+    let out_s = out.display().to_string();
+    full.extend(["--out", out_s.as_str()]);
+    let run = pica(&full);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn cli_fits_a_simulated_sequence_and_its_result_drives_the_simulator() {
     let dir = std::env::temp_dir().join(format!("pica-fit-cli-{}", std::process::id()));
@@ -298,31 +313,23 @@ fn cli_fits_a_simulated_sequence_and_its_result_drives_the_simulator() {
     );
     let seq = sim.join("sequence.npz");
     let fit = dir.join("fit");
-    let out = pica(&[
-        "cloth",
-        "fit",
-        "--sequence",
-        &s(&seq),
-        "--out",
-        &s(&fit),
-        "--density",
-        "0.3",
-        "--set",
-        "fit.max_frames=6",
-        "--set",
-        "fit.iterations=8",
-        "--set",
-        "fit.landscape_size=3",
-        "--set",
-        "fit.landscape_frames=2",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let report = fit_report(
+        &[
+            "--sequence",
+            &s(&seq),
+            "--density",
+            "0.3",
+            "--set",
+            "fit.max_frames=6",
+            "--set",
+            "fit.iterations=8",
+            "--set",
+            "fit.landscape_size=3",
+            "--set",
+            "fit.landscape_frames=2",
+        ],
+        &fit,
     );
-    let report: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(fit.join("fit.json")).unwrap()).unwrap();
     assert_eq!(
         report["fitted"],
         serde_json::json!(["lame_mu", "lame_lambda", "bending"])
@@ -476,29 +483,21 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
     let run = train("run", &[]);
     let s = |p: &std::path::Path| p.display().to_string();
     let fit = dir.join("fit");
-    let out = pica(&[
-        "cloth",
-        "fit",
-        "--run",
-        &s(&run),
-        "--out",
-        &s(&fit),
-        "--set",
-        "fit.max_frames=3",
-        "--set",
-        "fit.iterations=2",
-        "--set",
-        "fit.landscape_size=0",
-        "--set",
-        "start.bending=0.0002",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let report = fit_report(
+        &[
+            "--run",
+            &s(&run),
+            "--set",
+            "fit.max_frames=3",
+            "--set",
+            "fit.iterations=2",
+            "--set",
+            "fit.landscape_size=0",
+            "--set",
+            "start.bending=0.0002",
+        ],
+        &fit,
     );
-    let report: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(fit.join("fit.json")).unwrap()).unwrap();
     assert!(
         report["sequence"]
             .as_str()

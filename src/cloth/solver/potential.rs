@@ -297,6 +297,16 @@ impl StepProblem<'_> {
         [density, mu, lambda, bend]
     }
 
+    /// The collision penalty's normal force on each cloth vertex at `x` (0 without a contact):
+    /// friction's lagged λ for the next step.
+    pub fn contact_forces(&self, x: &[DVec3]) -> Vec<f64> {
+        self.contacts
+            .iter()
+            .zip(x)
+            .map(|(c, xi)| c.as_ref().map_or(0.0, |c| self.penalty.force(*xi, c)))
+            .collect()
+    }
+
     /// HOOD's gradient norm: the mean over free vertices of `‖∂E/∂x_i‖₂` (N).
     pub fn gradient_norm(&self, g: &[DVec3]) -> f64 {
         let (s, n) = g

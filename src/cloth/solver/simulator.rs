@@ -243,16 +243,9 @@ impl ClothSimulator {
         }
         self.set_state(current.to_vec(), velocity)?;
         if let Some(b) = body {
-            let n = current.len();
             let mut problem = self.problem(current.to_vec(), 1.0 / self.config.fps, Vec::new());
             self.find_contacts(&mut problem, last_start, b.faces, b.start, b.end);
-            let forces: Vec<f64> = (0..n)
-                .map(|i| {
-                    problem.contacts[i]
-                        .as_ref()
-                        .map_or(0.0, |c| problem.penalty.force(current[i], c))
-                })
-                .collect();
+            let forces = problem.contact_forces(current);
             drop(problem);
             self.contact_force = forces;
         }
@@ -405,13 +398,7 @@ impl ClothSimulator {
             if s + 1 == substeps {
                 report.terms = problem.terms(&x);
             }
-            let forces: Vec<f64> = (0..n)
-                .map(|i| {
-                    problem.contacts[i]
-                        .as_ref()
-                        .map_or(0.0, |c| problem.penalty.force(x[i], c))
-                })
-                .collect();
+            let forces = problem.contact_forces(&x);
             drop(problem);
             report.active_contacts = forces.iter().filter(|&&f| f > 0.0).count();
             self.contact_force = forces;
