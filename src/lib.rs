@@ -5,6 +5,7 @@
 //! (PICA, Peng et al., TVCG 2025). Module dependencies run one way:
 //! `geometry ← body ← capture ← splat ← avatar ← train`, `geometry ← cloth`.
 
+pub mod animate;
 pub mod avatar;
 pub mod backend;
 pub mod body;

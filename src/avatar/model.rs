@@ -28,13 +28,14 @@ use super::regularizers::{
 use super::skinning::ClothSkinning;
 use crate::body::{BodyModel, BodyParams, BodySequence, BodyTensors, PoseBatch, lbs};
 use crate::capture::Camera;
-use crate::geometry::{Mesh, tensor_points};
+use crate::geometry::{Mesh, points_tensor, tensor_points};
 use crate::splat::sh::ShDegree;
 use crate::splat::{self, Gaussians, RenderOptions};
 use crate::{Error, Result};
 use burn::module::{Module, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Gradients, Tensor, TensorData};
+use glam::Vec3;
 use std::time::Instant;
 
 /// What an avatar is built from.
@@ -485,14 +486,21 @@ impl Avatar {
         camera: &Camera,
         background: [f32; 3],
     ) -> Result<AvatarRender> {
-        let batch = self.frames.novel_batch(pose, &self.body_model)?;
-        let latent = self.mean_latent();
-        let posed = self.pose_layers(&batch, latent.clone())?;
-        let cond = Conditioning {
-            pose_code: self.novel_pose_code(pose)?,
-            latent,
-            anneal: 1.0,
-        };
+        self.render_pose_with_clothing(pose, None, camera, background)
+    }
+
+    /// [`Self::render_pose`] with the clothing mesh's vertices at `clothing` (world space, one
+    /// per clothing-layer vertex: a cloth driver's state, PICA §3.4) instead of their LBS pose;
+    /// `None` is [`Self::render_pose`]. The clothing Gaussians follow the given mesh (GaMeS:
+    /// barycentric positions, face frames), the colours keep the pose's code.
+    pub fn render_pose_with_clothing(
+        &self,
+        pose: &BodyParams,
+        clothing: Option<&[Vec3]>,
+        camera: &Camera,
+        background: [f32; 3],
+    ) -> Result<AvatarRender> {
+        let (posed, cond) = self.novel_pose_layers(pose, clothing)?;
         self.splat(
             &posed,
             cond,
@@ -500,6 +508,56 @@ impl Avatar {
             background,
             &mut RenderTimings::default(),
         )
+    }
+
+    /// The Gaussians of [`Self::render_pose_with_clothing`] as the rasterizer sees them
+    /// (export), with `camera`'s view for the view-dependent colour.
+    pub fn pose_gaussians(
+        &self,
+        pose: &BodyParams,
+        clothing: Option<&[Vec3]>,
+        camera: &Camera,
+    ) -> Result<Gaussians> {
+        let (posed, cond) = self.novel_pose_layers(pose, clothing)?;
+        self.gaussians(&posed, cond, camera, &mut RenderTimings::default())
+    }
+
+    fn novel_pose_layers(
+        &self,
+        pose: &BodyParams,
+        clothing: Option<&[Vec3]>,
+    ) -> Result<(PosedLayers, Conditioning)> {
+        let batch = self.frames.novel_batch(pose, &self.body_model)?;
+        let latent = self.mean_latent();
+        let mut posed = self.pose_layers(&batch, latent.clone())?;
+        if let Some(points) = clothing {
+            let layer = self.clothing.as_ref().ok_or_else(|| {
+                Error::invalid("clothing positions", "the avatar has no clothing layer")
+            })?;
+            if points.len() != layer.vertex_count() {
+                return Err(Error::invalid(
+                    "clothing positions",
+                    format!(
+                        "{} points given, the clothing layer has {} vertices",
+                        points.len(),
+                        layer.vertex_count()
+                    ),
+                ));
+            }
+            if let Some(i) = points.iter().position(|p| !p.is_finite()) {
+                return Err(Error::invalid(
+                    "clothing positions",
+                    format!("vertex {i} is not finite"),
+                ));
+            }
+            posed.clothing = Some(points_tensor(points, &posed.body.device()));
+        }
+        let cond = Conditioning {
+            pose_code: self.novel_pose_code(pose)?,
+            latent,
+            anneal: 1.0,
+        };
+        Ok((posed, cond))
     }
 
     /// The clamped PCA code of a novel pose `[1, K]` (`None` when K = 0).

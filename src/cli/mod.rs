@@ -1,5 +1,6 @@
 //! clap subcommands. Each submodule owns one command group and stays thin.
 
+mod animate;
 mod avatar;
 mod body;
 mod capture;
@@ -27,6 +28,9 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// A trained avatar in a new motion: the body by LBS, the clothing by physics (the implicit
+    /// solver or the cloth GNN) or by LBS; PNG frames, a GIF, the cloth sequence, optional PLY/OBJ.
+    Animate(animate::AnimateArgs),
     /// Avatar pieces outside training: `pica avatar cut` (clothing template from cloth masks),
     /// `pica avatar template` (clothed template of one frame for loose garments, and its cut).
     #[command(subcommand)]
@@ -74,6 +78,7 @@ pub fn init_logging(verbose: u8) {
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Animate(args) => animate::run(args),
         Command::Avatar(cmd) => avatar::run(cmd),
         Command::Body(cmd) => body::run(cmd),
         Command::Capture(cmd) => capture::run(cmd),

@@ -65,6 +65,26 @@ pub struct EvalArgs {
     /// Output folder (default RUN/eval).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also animate the held-out motion with these cloth drivers (comma-separated: solver, gnn)
+    /// and score them beside LBS: images, label IoU, distance to the ground-truth garment.
+    #[arg(long, value_delimiter = ',')]
+    pub cloth: Vec<String>,
+    /// The garment's material for --cloth: "default", a JSON file with a `material` object
+    /// (pica cloth fit's fit.json) or "density,mu,lambda,bending".
+    #[arg(long, default_value = "default")]
+    pub material: String,
+    /// The cloth GNN for --cloth gnn (default the shipped assets/cloth/gnn-cpu.bpk).
+    #[arg(long)]
+    pub gnn: Option<PathBuf>,
+    /// Pinned waistband height for --cloth, m (as pica animate).
+    #[arg(long, default_value_t = 0.01)]
+    pub pin_top: f64,
+    /// Driver steps with the body held at the motion's first frame (as pica animate).
+    #[arg(long, default_value_t = 10)]
+    pub settle_frames: usize,
+    /// Solver overrides for --cloth solver, e.g. --set solver.substeps=2 (as pica animate).
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
 }
 
 fn resolve_config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
@@ -117,9 +137,39 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             images: None,
             held_out_of: None,
             out: None,
+            cloth: Vec::new(),
+            material: "default".into(),
+            gnn: None,
+            pin_top: 0.01,
+            settle_frames: 10,
+            overrides: Vec::new(),
         })?;
     }
     Ok(())
+}
+
+/// The `--cloth` drivers of `pica eval` (the solver steps at the held-out motion's frame rate).
+fn eval_drivers(args: &EvalArgs) -> anyhow::Result<Vec<pica::animate::ClothDrive>> {
+    let material = super::animate::material_arg(&args.material)?;
+    if args.gnn.is_some() && !args.cloth.iter().any(|c| c == "gnn") {
+        anyhow::bail!("--gnn is only used with --cloth gnn");
+    }
+    args.cloth
+        .iter()
+        .map(|c| {
+            let mode: pica::animate::ClothMode =
+                c.parse().with_context(|| format!("--cloth {c}"))?;
+            super::animate::cloth_drive(
+                mode,
+                material,
+                args.gnn.as_deref(),
+                30.0,
+                args.pin_top,
+                args.settle_frames,
+                &args.overrides,
+            )
+        })
+        .collect()
 }
 
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
@@ -134,6 +184,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         held_out_of: args.held_out_of,
         out: args.out.clone(),
         lpips: args.no_lpips.then_some(false),
+        drivers: eval_drivers(&args)?,
     };
     let result = evaluate_run(&args.run, &loaded, &options)?;
     print!("{}", pica::train::run::markdown(&result));

@@ -9,6 +9,7 @@ use super::config::{Protocol, TrainConfig};
 use super::data;
 use super::eval::{self, EvalSummary};
 use super::trainer::{RunInfo, lpips_weights_path};
+use crate::animate::{ClothDrive, ClothMode};
 use crate::avatar::Avatar;
 use crate::capture::{Capture, CaptureOptions};
 use crate::cloth::energy::contact::BodySurface;
@@ -80,6 +81,35 @@ pub struct RunEvaluation {
     /// Mean over evaluated frames of the fraction of clothing vertices inside the body
     /// (signed distance to the posed body surface < 0).
     pub cloth_inside_body: Option<f64>,
+    /// The novel-pose clothing of each cloth driver (LBS first, as `novel_pose`), when the
+    /// capture has a held-out motion and the avatar a clothing layer.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub novel_pose_cloth: Vec<DriverNovelPose>,
+}
+
+/// The held-out motion with the clothing moved by one driver ([`crate::animate`]).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DriverNovelPose {
+    pub driver: ClothMode,
+    pub material: crate::cloth::Material,
+    pub summary: EvalSummary,
+    /// Distance of the animated clothing vertices to the ground-truth garment surface at the
+    /// scored frames (`ground_truth/heldout/ground_truth/cloth.npz`), m.
+    pub cloth_distance: Option<ClothDistance>,
+    /// Mean fraction of the clothing vertices inside the posed body over the scored frames.
+    pub inside_body: f64,
+    /// Frames (motion numbering) the solver left above its tolerance.
+    pub unconverged_frames: Vec<usize>,
+    /// Seconds of cloth stepping over the whole motion.
+    pub cloth_seconds: f64,
+}
+
+/// Point-to-surface distances of one mesh's vertices to another, pooled over frames.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ClothDistance {
+    pub mean: f64,
+    pub p95: f64,
+    pub frames: usize,
 }
 
 /// Options of [`evaluate_run`].
@@ -95,6 +125,8 @@ pub struct EvalOptions {
     /// Output folder (default `RUN/eval`).
     pub out: Option<PathBuf>,
     pub lpips: Option<bool>,
+    /// Cloth drivers to animate the held-out motion with, besides LBS (`pica eval --cloth`).
+    pub drivers: Vec<ClothDrive>,
 }
 
 /// Evaluates a loaded run and writes `eval.json`, `eval.md` and images into the output folder.
@@ -153,8 +185,31 @@ pub fn evaluate_run(
     }
     bar.finish_and_clear();
     let novel_view = EvalSummary::from_views(cfg.protocol, summary_views);
-    let novel_pose = evaluate_heldout(loaded, &cfg, lpips.as_ref(), &out)?;
     let cloth_inside_body = inside_fraction(&loaded.avatar, &frames)?;
+    let (novel_pose, novel_pose_cloth) = match HeldOut::load(loaded)? {
+        None => (None, Vec::new()),
+        Some(held) => {
+            let lbs = ClothDrive::lbs();
+            let mut drives: Vec<&ClothDrive> = vec![&lbs];
+            drives.extend(options.drivers.iter().filter(|d| d.mode != ClothMode::Lbs));
+            let mut physics = Vec::new();
+            let mut novel_pose = None;
+            for drive in drives {
+                let images = match drive.mode {
+                    ClothMode::Lbs => out.join("novel_pose"),
+                    m => out.join(format!("novel_pose_{}", m.name())),
+                };
+                let r = held.evaluate(loaded, drive, &cfg, lpips.as_ref(), &images)?;
+                if drive.mode == ClothMode::Lbs {
+                    novel_pose = Some(r.summary.clone());
+                }
+                if loaded.avatar.is_double_layer() {
+                    physics.push(r);
+                }
+            }
+            (novel_pose, physics)
+        }
+    };
     let result = RunEvaluation {
         iterations: loaded.state.iteration,
         train_seconds: loaded.state.elapsed_s,
@@ -162,6 +217,7 @@ pub fn evaluate_run(
         novel_view,
         novel_pose,
         cloth_inside_body,
+        novel_pose_cloth,
     };
     let json = serde_json::to_vec_pretty(&result)
         .map_err(|e| Error::invalid("eval.json", e.to_string()))?;
@@ -170,60 +226,152 @@ pub fn evaluate_run(
     Ok(result)
 }
 
-/// Novel poses: the held-out motion in `CAPTURE/ground_truth/heldout/`, rendered with
-/// [`Avatar::render_pose`] from its cameras.
-fn evaluate_heldout(
-    loaded: &LoadedRun,
-    cfg: &super::config::EvalSection,
-    lpips: Option<&Lpips>,
-    out: &Path,
-) -> Result<Option<EvalSummary>> {
-    let dir = loaded.capture.root().join("ground_truth").join("heldout");
-    if !dir.join("calibration.csv").exists() {
-        return Ok(None);
-    }
-    let held = Capture::open(&dir, &CaptureOptions::default())?;
-    let body = crate::body::BodyModel::load_npz(data::body_model_path(
-        &loaded.capture,
-        &loaded.config.data,
-    ))?;
-    let seq = held.body().ok_or_else(|| {
-        Error::format(
-            dir.join("smpl_params.npz"),
-            "smpl_params.npz",
-            "the held-out motion's body parameters",
-        )
-    })?;
-    let seq = data::fit_sequence(seq, &body)?;
-    let images = out.join("novel_pose");
-    let mut views = Vec::new();
-    let frames: Vec<usize> = (0..held.frames().len()).step_by(cfg.frame_step).collect();
-    for (k, &f) in frames.iter().enumerate() {
-        let params = seq.frame(held.frames()[f] as usize)?;
-        for c in 0..held.cameras().len() {
-            let view = held.view(f, c)?;
-            let r =
-                loaded
-                    .avatar
-                    .render_pose(&params, &view.camera, loaded.config.data.background)?;
-            let cloth_mask = eval::scored_cloth_mask(&loaded.avatar, &view);
-            let (mut s, pred, label) =
-                eval::score_view(r, &view.image, &view.mask, cloth_mask, cfg.protocol, lpips)?;
-            s.frame = view.frame;
-            s.camera = view.camera_name.clone();
-            if k * held.cameras().len() + c < cfg.images {
-                eval::write_view_panels(
-                    &images.join(format!("{}_{:06}.png", view.camera_name, view.frame)),
-                    &view.image,
-                    &pred,
-                    &label,
-                    cloth_mask,
-                )?;
-            }
-            views.push(s);
+/// The capture's held-out motion (`CAPTURE/ground_truth/heldout/`): its views, the poses for
+/// the avatar's body model and, when present, the ground-truth garment.
+struct HeldOut {
+    dir: PathBuf,
+    capture: Capture,
+    /// Every motion frame up to the last held-out one (drivers step through all of them).
+    poses: Vec<crate::body::BodyParams>,
+    /// The motion's frame rate (the solver steps at it), when the file records one.
+    fps: Option<f64>,
+    truth: Option<crate::cloth::eval::EvalSequence>,
+}
+
+impl HeldOut {
+    fn load(loaded: &LoadedRun) -> Result<Option<Self>> {
+        let dir = loaded.capture.root().join("ground_truth").join("heldout");
+        if !dir.join("calibration.csv").exists() {
+            return Ok(None);
         }
+        let capture = Capture::open(&dir, &CaptureOptions::default())?;
+        let body = crate::body::BodyModel::load_npz(data::body_model_path(
+            &loaded.capture,
+            &loaded.config.data,
+        ))?;
+        let seq = capture.body().ok_or_else(|| {
+            Error::format(
+                dir.join("smpl_params.npz"),
+                "smpl_params.npz",
+                "the held-out motion's body parameters",
+            )
+        })?;
+        let fps = seq.fps();
+        let seq = data::fit_sequence(seq, &body)?;
+        let last = capture.frames().iter().copied().max().unwrap_or(0) as usize;
+        let poses = (0..=last)
+            .map(|t| seq.frame(t))
+            .collect::<Result<Vec<_>>>()?;
+        let truth_path = dir.join("ground_truth").join("cloth.npz");
+        let truth = if truth_path.exists() {
+            Some(crate::cloth::eval::EvalSequence::load_npz(&truth_path)?)
+        } else {
+            None
+        };
+        Ok(Some(Self {
+            dir,
+            capture,
+            poses,
+            fps,
+            truth,
+        }))
     }
-    Ok(Some(EvalSummary::from_views(cfg.protocol, views)))
+
+    /// Animates the motion with `drive` ([`crate::animate::animate`]; LBS is what
+    /// [`Avatar::render_pose`] renders) and scores every `frame_step`-th held-out frame from
+    /// every held-out camera, writing the first `cfg.images` panels into `images`.
+    fn evaluate(
+        &self,
+        loaded: &LoadedRun,
+        drive: &ClothDrive,
+        cfg: &super::config::EvalSection,
+        lpips: Option<&Lpips>,
+        images: &Path,
+    ) -> Result<DriverNovelPose> {
+        let held = &self.capture;
+        let mut drive = drive.clone();
+        if let Some(fps) = self.fps {
+            drive.solver.fps = fps;
+        }
+        let animation = crate::animate::animate(&loaded.avatar, &self.poses, &drive, |_, _| {})?;
+        let mut views = Vec::new();
+        let mut distances: Vec<f64> = Vec::new();
+        let mut inside = Vec::new();
+        let frames: Vec<usize> = (0..held.frames().len()).step_by(cfg.frame_step).collect();
+        for (k, &f) in frames.iter().enumerate() {
+            let number = held.frames()[f] as usize;
+            let params = &self.poses[number];
+            let animated = &animation.frames[number];
+            let clothing = match drive.mode {
+                ClothMode::Lbs => None,
+                _ => animated.clothing.as_deref(),
+            };
+            for c in 0..held.cameras().len() {
+                let view = held.view(f, c)?;
+                let r = loaded.avatar.render_pose_with_clothing(
+                    params,
+                    clothing,
+                    &view.camera,
+                    loaded.config.data.background,
+                )?;
+                let cloth_mask = eval::scored_cloth_mask(&loaded.avatar, &view);
+                let (mut s, pred, label) =
+                    eval::score_view(r, &view.image, &view.mask, cloth_mask, cfg.protocol, lpips)?;
+                s.frame = view.frame;
+                s.camera = view.camera_name.clone();
+                if k * held.cameras().len() + c < cfg.images {
+                    eval::write_view_panels(
+                        &images.join(format!("{}_{:06}.png", view.camera_name, view.frame)),
+                        &view.image,
+                        &pred,
+                        &label,
+                        cloth_mask,
+                    )?;
+                }
+                views.push(s);
+            }
+            if let Some(cloth) = &animated.clothing {
+                let body: Vec<DVec3> = animated.body.iter().map(|p| p.as_dvec3()).collect();
+                let surface = BodySurface::new(&body, loaded.avatar.body.faces())?;
+                let pts: Vec<DVec3> = cloth.iter().map(|p| p.as_dvec3()).collect();
+                inside.push(crate::cloth::eval::penetration_fraction(&pts, surface, 0.0));
+                if let Some(truth) = &self.truth {
+                    let gt = truth.cloth.get(number).ok_or_else(|| {
+                        Error::format(
+                            self.dir.join("ground_truth").join("cloth.npz"),
+                            "cloth_positions",
+                            format!("a frame {number} (it has {})", truth.cloth.len()),
+                        )
+                    })?;
+                    let mesh = crate::geometry::Mesh::new(
+                        gt.iter().map(|p| p.as_vec3()).collect(),
+                        truth.cloth_faces.clone(),
+                    )?;
+                    let bvh = crate::geometry::TriangleBvh::new(&mesh)?;
+                    distances.extend(bvh.closest_points(cloth)?.iter().map(|c| c.distance as f64));
+                }
+            }
+        }
+        let cloth_distance = (!distances.is_empty()).then(|| {
+            let mean = distances.iter().sum::<f64>() / distances.len() as f64;
+            distances.sort_by(f64::total_cmp);
+            let p95 = distances[((distances.len() - 1) as f64 * 0.95).round() as usize];
+            ClothDistance {
+                mean,
+                p95,
+                frames: frames.len(),
+            }
+        });
+        Ok(DriverNovelPose {
+            driver: drive.mode,
+            material: drive.material,
+            summary: EvalSummary::from_views(cfg.protocol, views),
+            cloth_distance,
+            inside_body: inside.iter().sum::<f64>() / inside.len().max(1) as f64,
+            unconverged_frames: animation.unconverged.clone(),
+            cloth_seconds: animation.frames.iter().map(|f| f.cloth_seconds).sum(),
+        })
+    }
 }
 
 /// The camera positions scored for novel views: the run's test cameras (its training cameras when
@@ -310,6 +458,30 @@ pub fn markdown(r: &RunEvaluation) -> String {
             "\nClothing vertices inside the body: {:.2}% (mean over evaluated frames).\n",
             100.0 * f
         ));
+    }
+    if !r.novel_pose_cloth.is_empty() {
+        s.push_str(
+            "\nNovel poses by cloth driver (`pica eval --cloth`; distances: animated clothing \
+             vertices to the ground-truth garment surface):\n\n\
+             | clothing | PSNR ↑ | SSIM ↑ | LPIPS ↓ | label IoU ↑ | to truth, mean (mm) ↓ | p95 (mm) ↓ | inside body ↓ | unconverged frames | cloth s |\n\
+             |---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for d in &r.novel_pose_cloth {
+            let e = &d.summary;
+            s.push_str(&format!(
+                "| {} | {:.2} | {:.4} | {} | {} | {} | {} | {:.2}% | {} | {:.1} |\n",
+                d.driver.name(),
+                e.mean.psnr,
+                e.mean.ssim,
+                fmt_opt(e.mean.lpips, 4),
+                fmt_opt(e.mean.label_iou, 3),
+                fmt_opt(d.cloth_distance.as_ref().map(|c| 1e3 * c.mean), 1),
+                fmt_opt(d.cloth_distance.as_ref().map(|c| 1e3 * c.p95), 1),
+                100.0 * d.inside_body,
+                d.unconverged_frames.len(),
+                d.cloth_seconds
+            ));
+        }
     }
     s
 }

@@ -462,22 +462,9 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
     let _ = std::fs::remove_dir_all(&dir);
     let capture = dir.join("capture");
     crate::common::generate_tiny_capture(&capture);
-    let root = crate::common::root();
     let train = |name: &str, extra: &[&str]| {
-        let mut o: Vec<String> = [
-            "train.iterations=2",
-            "train.eval_every=0",
-            "train.snapshot_every=0",
-            "train.checkpoint_every=2",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        o.extend(extra.iter().map(|s| s.to_string()));
-        let config = pica::config::load_config(&root.join("configs/test.toml"), &o).unwrap();
         let run = dir.join(name);
-        let mut t = pica::train::Trainer::new(config, &capture, &run, false).unwrap();
-        t.run(false).unwrap();
+        crate::common::train_tiny_run(&capture, &run, extra);
         run
     };
     let run = train("run", &[]);

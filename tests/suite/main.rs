@@ -4,6 +4,7 @@
 
 mod common;
 
+mod animate;
 mod avatar;
 mod body;
 mod capture;

@@ -152,3 +152,21 @@ pub fn sigkill_after_first_checkpoint(
         .unwrap();
     (status, iteration)
 }
+
+/// Trains `run` on `capture` for two iterations with configs/test.toml plus `extra`
+/// overrides (one checkpoint at the end): a real run folder in seconds.
+pub fn train_tiny_run(capture: &Path, run: &Path, extra: &[&str]) {
+    let mut o: Vec<String> = [
+        "train.iterations=2",
+        "train.eval_every=0",
+        "train.snapshot_every=0",
+        "train.checkpoint_every=2",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    o.extend(extra.iter().map(|s| s.to_string()));
+    let config = pica::config::load_config(&root().join("configs/test.toml"), &o).unwrap();
+    let mut t = pica::train::Trainer::new(config, capture, run, false).unwrap();
+    t.run(false).unwrap();
+}

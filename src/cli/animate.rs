@@ -1,0 +1,486 @@
+//! `pica animate RUN --motion M --out DIR`: a trained avatar in a new motion, the clothing driven
+//! by physics (PICA §3.4; the library's `pica::animate`), rendered to PNG frames and a GIF.
+
+use anyhow::{Context, bail};
+use clap::Args;
+use pica::animate::output::{orbit_camera, rgb8, write_gif};
+use pica::animate::{AnimateSettings, Animation, ClothDrive, ClothMode, animate};
+use pica::body::{
+    BodyModel, BodyParams, BodySequence, MotionFormat, detect_format, load_motion, load_smpl_params,
+};
+use pica::capture::Camera;
+use pica::cloth::Material;
+use pica::cloth::solver::SolverConfig;
+use pica::export::gaussian_cloud::GaussianCloud;
+use pica::geometry::Mesh;
+use pica::synth::motion::{MotionKind, MotionSpec, generate};
+use pica::train::data::{body_model_path, fit_sequence};
+use pica::train::eval::tensor_image;
+use pica::train::run::load_run;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Args)]
+pub struct AnimateArgs {
+    /// The trained run folder (`pica train --out RUN`).
+    pub run: PathBuf,
+    /// The motion: a procedural kind (walk, arms, twist, squat, turn, train, heldout) or a file
+    /// of body parameters (AMASS .npz, Animatable Gaussians smpl_params.npz, pica motion .npz).
+    /// A synthetic capture's held-out motion is CAPTURE/ground_truth/heldout/smpl_params.npz.
+    #[arg(long)]
+    pub motion: String,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frames: a procedural motion's length (default 90); a file's first N frames.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// What moves the clothing: solver (the implicit cloth solver), gnn (the cloth GNN), lbs
+    /// (LBS plus the non-rigid deformer, as in training).
+    #[arg(long, default_value = "solver")]
+    pub cloth: String,
+    /// The garment's material: "default", a JSON file with a `material` object (pica cloth
+    /// fit's fit.json) or "density,mu,lambda,bending".
+    #[arg(long, default_value = "default")]
+    pub material: String,
+    /// The cloth GNN for --cloth gnn (.bpk; default the shipped assets/cloth/gnn-cpu.bpk).
+    #[arg(long)]
+    pub gnn: Option<PathBuf>,
+    /// The view: a camera of the run's capture by name (default its first), or "orbit" (one
+    /// turn around the body over the animation).
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Image size of the orbit camera, WxH.
+    #[arg(long, default_value = "256x256")]
+    pub size: String,
+    /// The capture (default: the run's).
+    #[arg(long)]
+    pub capture: Option<PathBuf>,
+    /// Clothing vertices within this of the top of the canonical garment are pinned to their LBS
+    /// pose (the waistband), m.
+    #[arg(long, default_value_t = 0.01)]
+    pub pin_top: f64,
+    /// Driver steps with the body held at the first frame before the motion (the garment hangs).
+    #[arg(long, default_value_t = 10)]
+    pub settle_frames: usize,
+    /// Also write each frame's Gaussians as a 3DGS PLY (ply/NNNN.ply; colours baked for the view).
+    #[arg(long)]
+    pub ply: bool,
+    /// Also write each frame's body and clothing meshes (obj/body_NNNN.obj, obj/clothing_NNNN.obj).
+    #[arg(long)]
+    pub obj: bool,
+    /// No GIF (PNG frames only).
+    #[arg(long)]
+    pub no_gif: bool,
+    /// Solver overrides, e.g. --set solver.substeps=2 (the `[solver]` keys of
+    /// configs/cloth.toml; fps is the motion's).
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+}
+
+#[derive(Serialize, Default)]
+struct Timings {
+    frames: usize,
+    load_seconds: f64,
+    lbs_seconds: f64,
+    cloth_seconds: f64,
+    render_seconds: f64,
+    write_seconds: f64,
+    total_seconds: f64,
+    /// Frames per second of LBS + cloth + render (the animation itself, without file output).
+    animation_fps: f64,
+}
+
+#[derive(Serialize)]
+struct Report<'a> {
+    run: &'a Path,
+    motion: &'a str,
+    cloth: &'a str,
+    material: Material,
+    frames: usize,
+    fps: f64,
+    camera: &'a str,
+    pinned: usize,
+    settle_frames: usize,
+    /// Solver frames that ended above the Newton tolerance.
+    unconverged_frames: &'a [usize],
+    start: &'a [pica::cloth::driver::DriverReport],
+    steps: Vec<&'a pica::cloth::driver::DriverReport>,
+}
+
+fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
+    let bad = || anyhow::anyhow!("--size {text:?}: expected WIDTHxHEIGHT, e.g. 256x256");
+    let (w, h) = text.split_once('x').ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    if w == 0 || h == 0 || w > 8192 || h > 8192 {
+        bail!("--size {text:?}: each side must be in 1..=8192");
+    }
+    Ok((w, h))
+}
+
+/// The motion's poses for `body` and its frame rate.
+fn motion_poses(args: &AnimateArgs, body: &BodyModel) -> anyhow::Result<(Vec<BodyParams>, f64)> {
+    if args.frames == Some(0) {
+        bail!("--frames 0: nothing to animate");
+    }
+    let seq = match args.motion.parse::<MotionKind>() {
+        Ok(kind) => {
+            let spec = MotionSpec::new(kind, args.frames.unwrap_or(90));
+            generate(body, &spec).with_context(|| format!("--motion {}", args.motion))?
+        }
+        Err(_) => {
+            let path = Path::new(&args.motion);
+            if !path.exists() {
+                bail!(
+                    "--motion {}: neither a motion kind ({}) nor an existing file",
+                    args.motion,
+                    MotionKind::ALL.map(|k| k.name()).join(", ")
+                );
+            }
+            // smpl_params.npz as the capture reader reads it (what the avatar trained on:
+            // `fit_sequence` maps SMPL-X onto the body model); AMASS and pica files retargeted.
+            let load = || -> pica::Result<BodySequence> {
+                match detect_format(path)? {
+                    MotionFormat::SmplParams => load_smpl_params(path),
+                    _ => load_motion(path, body),
+                }
+            };
+            let seq = load().with_context(|| format!("loading the motion {}", path.display()))?;
+            fit_sequence(&seq, body)
+                .with_context(|| format!("fitting the motion {} to the body", path.display()))?
+        }
+    };
+    let fps = seq.fps().unwrap_or(30.0);
+    let mut poses = seq.frames();
+    if let Some(n) = args.frames {
+        if n > poses.len() {
+            bail!(
+                "--frames {n}: the motion {} has {} frames",
+                args.motion,
+                poses.len()
+            );
+        }
+        poses.truncate(n);
+    }
+    if poses.is_empty() {
+        bail!("--motion {}: the motion has no frames", args.motion);
+    }
+    Ok((poses, fps))
+}
+
+/// The cloth driver `mode` with its settings: the solver at the motion's `fps`, the GNN from
+/// `gnn` (default the shipped model); LBS ignores the rest.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn cloth_drive(
+    mode: ClothMode,
+    material: Material,
+    gnn: Option<&Path>,
+    fps: f64,
+    pin_top: f64,
+    settle_frames: usize,
+    overrides: &[String],
+) -> anyhow::Result<ClothDrive> {
+    let settings: AnimateSettings = pica::config::parse_config(Path::new("--set"), "", overrides)?;
+    if !(pin_top.is_finite() && pin_top >= 0.0) {
+        bail!("--pin-top {pin_top}: expected a height ≥ 0 in metres");
+    }
+    let gnn = match mode {
+        ClothMode::Gnn => {
+            let shipped = super::cloth::shipped_gnn();
+            let path = gnn.unwrap_or(&shipped);
+            let device = pica::backend::device(pica::config::BackendKind::Ndarray)?;
+            Some(
+                pica::cloth::gnn::checkpoint::load_model(path, None, &device)
+                    .with_context(|| format!("loading the cloth GNN {}", path.display()))?,
+            )
+        }
+        _ => None,
+    };
+    Ok(ClothDrive {
+        mode,
+        material,
+        solver: SolverConfig {
+            fps,
+            ..settings.solver
+        },
+        gnn,
+        pin_top,
+        settle_frames: if mode == ClothMode::Lbs {
+            0
+        } else {
+            settle_frames
+        },
+    })
+}
+
+/// `--material`: "default", a JSON file or four numbers.
+pub(super) fn material_arg(text: &str) -> anyhow::Result<Material> {
+    if text == "default" {
+        Ok(Material::default())
+    } else {
+        super::cloth::parse_material(text)
+    }
+}
+
+pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
+    let clock = Instant::now();
+    let mode: ClothMode = args.cloth.parse().context("--cloth")?;
+    let (width, height) = parse_size(&args.size)?;
+    let material = if args.material == "default" {
+        Material::default()
+    } else {
+        super::cloth::parse_material(&args.material)?
+    };
+    if !(args.pin_top.is_finite() && args.pin_top >= 0.0) {
+        bail!(
+            "--pin-top {}: expected a height ≥ 0 in metres",
+            args.pin_top
+        );
+    }
+    if args.gnn.is_some() && mode != ClothMode::Gnn {
+        bail!("--gnn is only used with --cloth gnn");
+    }
+    let loaded = load_run(&args.run, args.capture.as_deref())
+        .with_context(|| format!("loading the run {}", args.run.display()))?;
+    let body_path = body_model_path(&loaded.capture, &loaded.config.data);
+    let body = BodyModel::load_npz(&body_path)
+        .with_context(|| format!("loading the body model {}", body_path.display()))?;
+    let (poses, fps) = motion_poses(&args, &body)?;
+    let camera_name = args
+        .camera
+        .clone()
+        .unwrap_or_else(|| loaded.capture.cameras()[0].name.clone());
+    let fixed_camera: Option<Camera> = if camera_name == "orbit" {
+        None
+    } else {
+        let i = loaded
+            .capture
+            .camera_position(&camera_name)
+            .with_context(|| {
+                format!(
+                    "--camera {camera_name}: not a camera of the capture (its cameras: {}…) nor \"orbit\"",
+                    loaded
+                        .capture
+                        .cameras()
+                        .iter()
+                        .take(4)
+                        .map(|c| c.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            })?;
+        Some(loaded.capture.cameras()[i].camera)
+    };
+    let drive = cloth_drive(
+        mode,
+        material,
+        args.gnn.as_deref(),
+        fps,
+        args.pin_top,
+        args.settle_frames,
+        &args.overrides,
+    )?;
+    pica::io::create_dir(&args.out)?;
+    let load_seconds = clock.elapsed().as_secs_f64();
+
+    eprintln!(
+        "animating {} frames of {} ({} fps), clothing by {}…",
+        poses.len(),
+        args.motion,
+        fps,
+        mode.name()
+    );
+    let bar = pica::train::progress::bar(poses.len() as u64, "animate");
+    let animation = animate(&loaded.avatar, &poses, &drive, |_, f| {
+        if let Some(r) = &f.report {
+            bar.set_message(r.summary());
+        }
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+
+    let mut timings = Timings {
+        frames: poses.len(),
+        load_seconds,
+        lbs_seconds: animation.frames.iter().map(|f| f.lbs_seconds).sum(),
+        cloth_seconds: animation.frames.iter().map(|f| f.cloth_seconds).sum(),
+        ..Timings::default()
+    };
+    let images = render_frames(
+        &args,
+        &loaded,
+        &animation,
+        &poses,
+        fixed_camera.as_ref(),
+        (width, height),
+        &mut timings,
+    )?;
+    let write_clock = Instant::now();
+    if !args.no_gif {
+        write_gif(&args.out.join("animation.gif"), &images, fps)?;
+    }
+    if let Some(seq) = animation.cloth_sequence(fps) {
+        seq.save_npz(&args.out.join("sequence.npz"))?;
+    }
+    if args.obj {
+        write_objs(&args.out.join("obj"), &animation)?;
+    }
+    let report = Report {
+        run: &args.run,
+        motion: &args.motion,
+        cloth: mode.name(),
+        material,
+        frames: poses.len(),
+        fps,
+        camera: &camera_name,
+        pinned: animation.pinned.len(),
+        settle_frames: drive.settle_frames,
+        unconverged_frames: &animation.unconverged,
+        start: &animation.start,
+        steps: animation
+            .frames
+            .iter()
+            .filter_map(|f| f.report.as_ref())
+            .collect(),
+    };
+    pica::io::write_atomic(
+        &args.out.join("report.json"),
+        &serde_json::to_vec_pretty(&report)?,
+    )?;
+    timings.write_seconds += write_clock.elapsed().as_secs_f64();
+    timings.total_seconds = clock.elapsed().as_secs_f64();
+    let animated = timings.lbs_seconds + timings.cloth_seconds + timings.render_seconds;
+    timings.animation_fps = poses.len() as f64 / animated.max(1e-9);
+    pica::io::write_atomic(
+        &args.out.join("timings.json"),
+        &serde_json::to_vec_pretty(&timings)?,
+    )?;
+    if !animation.unconverged.is_empty() {
+        eprintln!(
+            "warning: the solver did not reach its tolerance on {} of {} frames ({:?}…); see report.json",
+            animation.unconverged.len(),
+            poses.len().saturating_sub(1),
+            &animation.unconverged[..animation.unconverged.len().min(8)]
+        );
+    }
+    println!(
+        "wrote {} frames to {} ({}; LBS {:.1} s, cloth {:.1} s, render {:.1} s: {:.2} frames/s)",
+        poses.len(),
+        args.out.display(),
+        if args.no_gif {
+            "frames/".to_string()
+        } else {
+            "frames/, animation.gif".to_string()
+        },
+        timings.lbs_seconds,
+        timings.cloth_seconds,
+        timings.render_seconds,
+        timings.animation_fps
+    );
+    Ok(())
+}
+
+/// Renders every frame (PNG into OUT/frames, PLY into OUT/ply with --ply); returns the 8-bit
+/// images for the GIF.
+#[allow(clippy::too_many_arguments)]
+fn render_frames(
+    args: &AnimateArgs,
+    loaded: &pica::train::run::LoadedRun,
+    animation: &Animation,
+    poses: &[BodyParams],
+    fixed_camera: Option<&Camera>,
+    (width, height): (u32, u32),
+    timings: &mut Timings,
+) -> anyhow::Result<Vec<image::RgbImage>> {
+    let frames_dir = args.out.join("frames");
+    pica::io::create_dir(&frames_dir)?;
+    if args.ply {
+        pica::io::create_dir(&args.out.join("ply"))?;
+    }
+    let n = animation.frames.len();
+    let bar = pica::train::progress::bar(n as u64, "render ");
+    let mut images = Vec::with_capacity(n);
+    // The orbit circles the first frame's body centre at 2.2 m.
+    let target = {
+        let b = &animation.frames[0].body;
+        let (lo, hi) = b.iter().fold(
+            (
+                glam::Vec3::splat(f32::INFINITY),
+                glam::Vec3::splat(f32::NEG_INFINITY),
+            ),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        0.5 * (lo + hi)
+    };
+    for (t, frame) in animation.frames.iter().enumerate() {
+        let camera = match fixed_camera {
+            Some(c) => *c,
+            None => orbit_camera(
+                target,
+                2.2,
+                0.2,
+                std::f32::consts::TAU * t as f32 / n as f32,
+                0.8,
+                width,
+                height,
+            )?,
+        };
+        let clothing = match animation.mode {
+            ClothMode::Lbs => None,
+            _ => frame.clothing.as_deref(),
+        };
+        let clock = Instant::now();
+        let r = loaded.avatar.render_pose_with_clothing(
+            &poses[t],
+            clothing,
+            &camera,
+            loaded.config.data.background,
+        )?;
+        let image = rgb8(&tensor_image(r.rgb)?)?;
+        timings.render_seconds += clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
+        let path = frames_dir.join(format!("{t:04}.png"));
+        let mut bytes = Vec::new();
+        image
+            .write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                image::ImageFormat::Png,
+            )
+            .with_context(|| format!("encoding {}", path.display()))?;
+        pica::io::write_atomic(&path, &bytes)?;
+        if args.ply {
+            let g = loaded.avatar.pose_gaussians(&poses[t], clothing, &camera)?;
+            let rgb = g.features.clone().narrow(1, 0, 3);
+            let cloud =
+                GaussianCloud::from_baked_tensors(g.means, g.scales, g.quats, g.opacities, rgb)?;
+            pica::export::write_gaussian_ply(
+                args.out.join("ply").join(format!("{t:04}.ply")),
+                &cloud,
+            )?;
+        }
+        timings.write_seconds += clock.elapsed().as_secs_f64();
+        images.push(image);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(images)
+}
+
+fn write_objs(dir: &Path, animation: &Animation) -> anyhow::Result<()> {
+    pica::io::create_dir(dir)?;
+    let faces32 =
+        |f: &[[usize; 3]]| -> Vec<[u32; 3]> { f.iter().map(|t| t.map(|v| v as u32)).collect() };
+    let body_faces = faces32(&animation.body_faces);
+    let cloth_faces = faces32(&animation.clothing_faces);
+    for (t, f) in animation.frames.iter().enumerate() {
+        let body = Mesh::new(f.body.clone(), body_faces.clone())?;
+        pica::geometry::write_mesh_obj(&dir.join(format!("body_{t:04}.obj")), &body)?;
+        if let Some(c) = &f.clothing {
+            let cloth = Mesh::new(c.clone(), cloth_faces.clone())?;
+            pica::geometry::write_mesh_obj(&dir.join(format!("clothing_{t:04}.obj")), &cloth)?;
+        }
+    }
+    Ok(())
+}
