@@ -6,8 +6,9 @@
 //! * **Body**: [`Avatar::posed_meshes_for`]: the motion's pose and translation, the trained β,
 //!   the deformer at the mean trained latent.
 //! * **Start** (PICA: `G_0` from eq. dfm at the motion's first frame): the clothing starts at its
-//!   LBS pose of frame 0 with zero velocity. `settle_frames` driver steps with the body held at
-//!   frame 0 let it hang before the motion starts (HOOD starts from rest the same way).
+//!   LBS pose of frame 0 with zero velocity. Optional `settle_frames` driver steps with the body
+//!   held at frame 0 let it hang before the motion starts; the CLI's default is none, because
+//!   the reconstruction is already draped and settling makes it sag and swing again.
 //! * **Pins**: the waistband — canonical clothing vertices within `pin_top` of the highest —
 //!   follows its LBS pose every frame (the rule `pica cloth fit --run` and the synthetic
 //!   captures use).
@@ -25,7 +26,6 @@ use crate::cloth::driver::{BodyFrame, ClothDriver, DriverReport};
 use crate::cloth::gnn::{ClothGnn, GnnDriver};
 use crate::cloth::sequence::{BodyMotion, ClothSequence};
 use crate::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
-use crate::config::{Checker, ConfigError, Validate};
 use crate::geometry::tensor_points;
 use crate::{Error, Result};
 use glam::{DVec3, Vec3};
@@ -68,20 +68,6 @@ impl std::str::FromStr for ClothMode {
                     format!("`{s}`; expected one of lbs, solver, gnn"),
                 )
             })
-    }
-}
-
-/// What `pica animate --set` and `pica eval --cloth … --set` override: the implicit solver's
-/// `[solver]` table (e.g. `--set solver.substeps=2`; its `fps` is always the motion's).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AnimateSettings {
-    pub solver: SolverConfig,
-}
-
-impl Validate for AnimateSettings {
-    fn validate(&self, check: &mut Checker) -> std::result::Result<(), ConfigError> {
-        check.nested("solver", &self.solver)
     }
 }
 

@@ -4,13 +4,13 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use pica::animate::output::{orbit_camera, rgb8, write_gif};
-use pica::animate::{AnimateSettings, Animation, ClothDrive, ClothMode, animate};
+use pica::animate::{Animation, ClothDrive, ClothMode, animate};
 use pica::body::{
     BodyModel, BodyParams, BodySequence, MotionFormat, detect_format, load_motion, load_smpl_params,
 };
 use pica::capture::Camera;
 use pica::cloth::Material;
-use pica::cloth::solver::SolverConfig;
+use pica::cloth::solver::{SolverConfig, SolverTable};
 use pica::export::gaussian_cloud::GaussianCloud;
 use pica::geometry::Mesh;
 use pica::synth::motion::{MotionKind, MotionSpec, generate};
@@ -61,8 +61,11 @@ pub struct AnimateArgs {
     /// pose (the waistband), m.
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
-    /// Driver steps with the body held at the first frame before the motion (the garment hangs).
-    #[arg(long, default_value_t = 10)]
+    /// Driver steps with the body held at the first frame before the motion. The default 0 starts
+    /// the motion from the reconstruction itself (PICA's G_0); settling lets the already-draped
+    /// reconstruction sag again and swing (on the A-line skirt 10 steps doubled the distance to
+    /// the ground truth over the first frames).
+    #[arg(long, default_value_t = 0)]
     pub settle_frames: usize,
     /// Also write each frame's Gaussians as a 3DGS PLY (ply/NNNN.ply; colours baked for the view).
     #[arg(long)]
@@ -182,7 +185,13 @@ pub(super) fn cloth_drive(
     settle_frames: usize,
     overrides: &[String],
 ) -> anyhow::Result<ClothDrive> {
-    let settings: AnimateSettings = pica::config::parse_config(Path::new("--set"), "", overrides)?;
+    if let Some(o) = overrides
+        .iter()
+        .find(|o| !o.trim_start().starts_with("solver."))
+    {
+        bail!("--set {o}: only solver.KEY=VALUE overrides apply here");
+    }
+    let solver = SolverTable::overridden(SolverConfig::default(), overrides, Path::new("--set"))?;
     if !(pin_top.is_finite() && pin_top >= 0.0) {
         bail!("--pin-top {pin_top}: expected a height ≥ 0 in metres");
     }
@@ -201,10 +210,7 @@ pub(super) fn cloth_drive(
     Ok(ClothDrive {
         mode,
         material,
-        solver: SolverConfig {
-            fps,
-            ..settings.solver
-        },
+        solver: SolverConfig { fps, ..solver },
         gnn,
         pin_top,
         settle_frames: if mode == ClothMode::Lbs {

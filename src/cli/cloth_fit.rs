@@ -7,7 +7,7 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pica::cloth::eval::EvalSequence;
 use pica::cloth::fit::{FitConfig, FitParameter, OneStepData, fit_material, reconstructed_motion};
-use pica::cloth::solver::{MATERIAL_PARAMETERS, SolverConfig};
+use pica::cloth::solver::{MATERIAL_PARAMETERS, SolverConfig, SolverTable};
 use pica::cloth::{MATERIAL_RANGES, Material};
 use std::path::{Path, PathBuf};
 
@@ -165,10 +165,14 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         (None, None) => bail!("give --sequence SEQ.npz or --run RUN"),
     };
     let (solver, source) = match capture_dir {
-        Some(dir) => (
-            solver_of_capture(&dir)?,
-            format!("{}", dir.join("synth.json").display()),
-        ),
+        // The capture's own settings, with any --set solver.* on top.
+        Some(dir) => {
+            let path = dir.join("synth.json");
+            (
+                SolverTable::overridden(solver_of_capture(&dir)?, &args.overrides, &path)?,
+                format!("{}", path.display()),
+            )
+        }
         None => (
             config.solver.clone(),
             args.config

@@ -80,7 +80,7 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
     /// Driver steps with the body held at the motion's first frame (as pica animate).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 0)]
     pub settle_frames: usize,
     /// Solver overrides for --cloth solver, e.g. --set solver.substeps=2 (as pica animate).
     #[arg(long = "set")]
@@ -141,7 +141,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             material: "default".into(),
             gnn: None,
             pin_top: 0.01,
-            settle_frames: 10,
+            settle_frames: 0,
             overrides: Vec::new(),
         })?;
     }

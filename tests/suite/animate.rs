@@ -332,6 +332,28 @@ fn bad_animation_inputs_give_one_clear_error() {
             vec!["--motion", "walk", "--frames", "2", "--material", "1,2"],
             "--material",
         ),
+        (
+            vec![
+                "--motion",
+                "walk",
+                "--frames",
+                "2",
+                "--set",
+                "train.iterations=3",
+            ],
+            "only solver",
+        ),
+        (
+            vec![
+                "--motion",
+                "walk",
+                "--frames",
+                "2",
+                "--set",
+                "solver.nosuch=3",
+            ],
+            "nosuch",
+        ),
     ];
     for (extra, needle) in cases {
         let mut args = vec!["animate".to_string(), s(double), "--out".into(), s(&out)];

@@ -527,3 +527,46 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
     assert!(!dir.join("bad").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn solver_overrides_apply_on_top_of_settings_from_elsewhere() {
+    use pica::cloth::solver::SolverTable;
+    let from_capture = SolverConfig {
+        substeps: 2,
+        friction: 0.3,
+        ..SolverConfig::default()
+    };
+    let source = std::path::Path::new("synth.json");
+    let o = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    // Only solver.* entries apply; everything else is the given table's.
+    let got = SolverTable::overridden(
+        from_capture.clone(),
+        &o(&[
+            "fit.iterations=3",
+            "solver.substeps=4",
+            "solver.max_substeps=16",
+        ]),
+        source,
+    )
+    .unwrap();
+    assert_eq!(
+        got,
+        SolverConfig {
+            substeps: 4,
+            max_substeps: 16,
+            ..from_capture.clone()
+        }
+    );
+    assert_eq!(
+        SolverTable::overridden(from_capture.clone(), &o(&["fit.iterations=3"]), source).unwrap(),
+        from_capture
+    );
+    let bad_key = SolverTable::overridden(from_capture.clone(), &o(&["solver.nosuch=1"]), source)
+        .unwrap_err()
+        .to_string();
+    assert!(bad_key.contains("nosuch"), "{bad_key}");
+    let bad_value = SolverTable::overridden(from_capture, &o(&["solver.substeps=0"]), source)
+        .unwrap_err()
+        .to_string();
+    assert!(bad_value.contains("substeps"), "{bad_value}");
+}

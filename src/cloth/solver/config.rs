@@ -125,3 +125,43 @@ impl Validate for ClothSimConfig {
         Ok(())
     }
 }
+
+/// A config of the `[solver]` table alone: what `--set solver.KEY=VALUE` overrides where a
+/// command's solver settings come from elsewhere (`pica animate`, `pica eval --cloth`, `pica
+/// cloth fit` on a capture's `synth.json`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverTable {
+    pub solver: SolverConfig,
+}
+
+impl Validate for SolverTable {
+    fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
+        check.nested("solver", &self.solver)
+    }
+}
+
+impl SolverTable {
+    /// `solver` with the `solver.*` entries of `overrides` applied (others are ignored);
+    /// `source` names where `solver` came from in errors.
+    pub fn overridden(
+        solver: SolverConfig,
+        overrides: &[String],
+        source: &std::path::Path,
+    ) -> Result<SolverConfig, ConfigError> {
+        let own: Vec<String> = overrides
+            .iter()
+            .filter(|o| o.trim_start().starts_with("solver."))
+            .cloned()
+            .collect();
+        if own.is_empty() {
+            return Ok(solver);
+        }
+        let text = toml::to_string(&SolverTable { solver }).map_err(|e| ConfigError::Parse {
+            path: source.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let table: SolverTable = crate::config::parse_config(source, &text, &own)?;
+        Ok(table.solver)
+    }
+}

@@ -40,7 +40,7 @@ mod simulator;
 pub mod stvk;
 pub mod topology;
 
-pub use config::{ClothSimConfig, SolverConfig};
+pub use config::{ClothSimConfig, SolverConfig, SolverTable};
 pub use model::{ClothModel, SolverMaterial};
 pub use potential::{EnergyTerms, StepProblem};
 pub use sensitivity::{MATERIAL_PARAMETERS, MaterialTangents, TangentReport};
