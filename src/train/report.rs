@@ -176,7 +176,15 @@ pub fn write_report(
             "<h2>Last snapshot</h2><p>ground truth | render</p><img src=\"snapshot.png\">\n",
         );
     }
-    for (title, sub) in [("Novel views", "novel_view"), ("Novel poses", "novel_pose")] {
+    for (title, sub) in [
+        ("Novel views", "novel_view"),
+        ("Novel poses", "novel_pose"),
+        (
+            "Novel poses, clothing by the implicit solver",
+            "novel_pose_solver",
+        ),
+        ("Novel poses, clothing by the cloth GNN", "novel_pose_gnn"),
+    ] {
         let imgs = pngs(&run.join("eval").join(sub), 8);
         if imgs.is_empty() {
             continue;
