@@ -161,7 +161,8 @@ fn faces_usize(faces: &[[u32; 3]]) -> Vec<[usize; 3]> {
     faces.iter().map(|f| f.map(|v| v as usize)).collect()
 }
 
-/// The pinned waistband: canonical vertices within `pin_top` of the highest.
+/// The pinned waistband: canonical vertices within `pin_top` of the highest (also the rule of
+/// [`crate::cloth::fit::reconstruction`]).
 pub fn waistband(canonical: &[Vec3], pin_top: f64) -> Vec<usize> {
     let top = canonical
         .iter()

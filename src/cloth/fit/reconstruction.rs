@@ -40,12 +40,13 @@ pub fn reconstructed_motion(
             "its avatar has no clothing layer (trained with data.clothing = \"none\"): there is no garment to fit",
         )
     })?;
-    let rest = points(&tensor_points(layer.vertices.val())?);
-    let faces = layer.faces().to_vec();
-    let top = rest.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
-    let pinned: Vec<u32> = (0..rest.len() as u32)
-        .filter(|&v| rest[v as usize].y >= top - pin_top)
+    let canonical = tensor_points(layer.vertices.val())?;
+    let pinned: Vec<u32> = crate::animate::waistband(&canonical, pin_top)
+        .into_iter()
+        .map(|v| v as u32)
         .collect();
+    let rest = points(&canonical);
+    let faces = layer.faces().to_vec();
     let mut cloth = Vec::with_capacity(avatar.frame_count());
     let mut body = Vec::with_capacity(avatar.frame_count());
     let mut body_faces = Vec::new();
