@@ -1,6 +1,6 @@
 //! `[avatar]`: the double-layer avatar's representation, deformation and appearance settings.
 
-use super::regularizers::CollisionPairing;
+use super::regularizers::{CollisionGradient, CollisionPairing};
 use super::skinning::SkinningConfig;
 use crate::config::{Checker, ConfigError, Validate};
 use crate::splat::CpuSimd;
@@ -79,6 +79,9 @@ pub struct AvatarConfig {
     /// Exponent of the collision penalty (PICA: 3). Lower powers keep a gradient at millimetre
     /// depths (3 ε² at the surface for the cube, 2 ε for the square).
     pub collision_power: i32,
+    /// Which layers the collision penalty moves: `"both"` (PICA's equation) or `"clothing"`
+    /// (the body held fixed in the term).
+    pub collision_gradient: CollisionGradient,
     /// Seed of the random initialisation (MLP weights, features, latents).
     pub init_seed: u64,
     /// SIMD lane groups in the CPU rasterizer: `"auto"` (8-wide AVX2 where the CPU has it) or
@@ -111,6 +114,7 @@ impl Default for AvatarConfig {
             collision_margin: 0.002,
             collision_pairing: CollisionPairing::NearestVertex,
             collision_power: 3,
+            collision_gradient: CollisionGradient::Both,
             init_seed: 0,
             cpu_simd: CpuSimd::Auto,
         }

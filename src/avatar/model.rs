@@ -23,7 +23,7 @@ use super::mesh_gaussians::{GaussianInit, Layer, LayerGaussians, MeshGaussians};
 use super::mlp::{part_rng, uniform};
 use super::pose_code::PoseProjection;
 use super::regularizers::{
-    HingePairs, LaplacianOperator, Regularizers, VertexNormals, collision_loss,
+    CollisionGradient, HingePairs, LaplacianOperator, Regularizers, VertexNormals, collision_loss,
 };
 use super::skinning::ClothSkinning;
 use crate::body::{BodyModel, BodyParams, BodySequence, BodyTensors, PoseBatch, lbs};
@@ -500,14 +500,26 @@ impl Avatar {
         camera: &Camera,
         background: [f32; 3],
     ) -> Result<AvatarRender> {
+        Ok(self
+            .render_pose_timed(pose, clothing, camera, background)?
+            .0)
+    }
+
+    /// [`Self::render_pose_with_clothing`] with the seconds of each stage (`deform`: the body
+    /// model, the non-rigid MLPs and LBS of both layers, and placing the given clothing).
+    pub fn render_pose_timed(
+        &self,
+        pose: &BodyParams,
+        clothing: Option<&[Vec3]>,
+        camera: &Camera,
+        background: [f32; 3],
+    ) -> Result<(AvatarRender, RenderTimings)> {
+        let mut timings = RenderTimings::default();
+        let start = Instant::now();
         let (posed, cond) = self.novel_pose_layers(pose, clothing)?;
-        self.splat(
-            &posed,
-            cond,
-            camera,
-            background,
-            &mut RenderTimings::default(),
-        )
+        timings.deform = start.elapsed().as_secs_f64();
+        let out = self.splat(&posed, cond, camera, background, &mut timings)?;
+        Ok((out, timings))
     }
 
     /// The Gaussians of [`Self::render_pose_with_clothing`] as the rasterizer sees them
@@ -725,9 +737,13 @@ impl Avatar {
                     .laplacian
                     .loss(canon.clone() - layer.initial_vertices.clone())?;
             normal = normal + geo.hinges.normal_consistency(canon, layer.face_index())?;
+            let body = match self.config.collision_gradient {
+                CollisionGradient::Both => posed.body.clone(),
+                CollisionGradient::Clothing => posed.body.clone().detach(),
+            };
             collision = collision_loss(
                 cloth,
-                &posed.body,
+                &body,
                 &self.body_normals,
                 self.config.collision_margin,
                 self.config.collision_pairing,

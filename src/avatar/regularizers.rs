@@ -203,6 +203,18 @@ pub enum CollisionPairing {
     ClosestPoint,
 }
 
+/// Which layer the collision penalty's gradient moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionGradient {
+    /// Both layers, as PICA's equation reads: the garment is pushed out and the body in.
+    #[default]
+    Both,
+    /// The clothing only: the posed body is a constant of the penalty, so a penetration cannot
+    /// deform the body (whose shape the images and the body model already fix).
+    Clothing,
+}
+
 /// The collision penalty `mean_i max(ε − d_i, 0)^power` of clothing vertices `cloth [Vc, 3]`
 /// against the posed body `body [Vb, 3]` (its triangles and vertex normals in `body_normals`),
 /// `[1]`. PICA §3.3 uses `power = 3` with [`CollisionPairing::NearestVertex`]; the pairing is

@@ -6,6 +6,7 @@
 //! previous checkpoint. Older checkpoints beyond `keep` are removed only after the new one is
 //! complete.
 
+use super::spike::SpikeGuard;
 use crate::io::write_atomic;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -20,6 +21,10 @@ pub struct TrainState {
     pub elapsed_s: f64,
     /// The pica version that wrote it.
     pub version: String,
+    /// The avatar trainer's gradient-spike guard (absent in older checkpoints and in the cloth
+    /// GNN's).
+    #[serde(default, skip_serializing_if = "SpikeGuard::is_unused")]
+    pub spike: SpikeGuard,
 }
 
 /// The bytes of one checkpoint.
@@ -152,6 +157,7 @@ mod tests {
                 iteration: it,
                 elapsed_s: it as f64 * 0.5,
                 version: "test".into(),
+                spike: SpikeGuard::default(),
             },
             avatar: vec![it as u8; 10],
             optimizer: vec![1, 2, 3],

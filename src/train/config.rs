@@ -93,6 +93,9 @@ pub struct TrainSection {
     /// Stop (with a checkpoint) once training has taken this many minutes in all, resumed
     /// sessions included; 0 = no limit. The learning-rate schedule still spans `iterations`.
     pub max_minutes: f64,
+    /// Clip the global gradient norm to this many times its moving average over the previous
+    /// iterations (a guard against the one-step shocks Adam amplifies, `super::spike`); 0 = off.
+    pub clip_spikes: f64,
 }
 
 impl Default for TrainSection {
@@ -105,6 +108,7 @@ impl Default for TrainSection {
             checkpoint_every: 500,
             keep_checkpoints: 2,
             max_minutes: 0.0,
+            clip_spikes: 0.0,
         }
     }
 }
@@ -296,7 +300,8 @@ impl Validate for TrainSection {
         check.range("iterations", self.iterations, 1, 10_000_000)?;
         check.range("log_every", self.log_every, 1, 10_000_000)?;
         check.range("keep_checkpoints", self.keep_checkpoints, 1, 1000)?;
-        check.range("max_minutes", self.max_minutes, 0.0, 1e7)
+        check.range("max_minutes", self.max_minutes, 0.0, 1e7)?;
+        check.range("clip_spikes", self.clip_spikes, 0.0, 1e6)
     }
 }
 

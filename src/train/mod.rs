@@ -14,6 +14,7 @@ pub mod report;
 pub mod run;
 pub mod sampler;
 pub mod schedule;
+pub mod spike;
 pub mod trainer;
 
 pub use config::TrainConfig;

@@ -13,6 +13,7 @@ use super::eval::{self, EvalSummary};
 use super::log::MetricsLog;
 use super::losses;
 use super::sampler::ViewSampler;
+use super::spike;
 use crate::avatar::{Avatar, AvatarInit};
 use crate::capture::Capture;
 use crate::metrics::Lpips;
@@ -41,6 +42,13 @@ pub struct StepStats {
     pub terms: Vec<(&'static str, f64)>,
     pub psnr: f64,
     pub seconds: f64,
+    /// The sample: training frame and camera index.
+    pub frame: usize,
+    pub camera: usize,
+    /// The global gradient norm before the spike guard, and the factor the guard scaled the
+    /// gradient by (1 = not clipped; [`super::spike`]).
+    pub grad_norm: f64,
+    pub grad_scale: f64,
 }
 
 impl StepStats {
@@ -51,6 +59,10 @@ impl StepStats {
         m.insert("loss".into(), json!(self.total));
         m.insert("psnr".into(), json!(self.psnr));
         m.insert("step_s".into(), json!(self.seconds));
+        m.insert("frame".into(), json!(self.frame));
+        m.insert("camera".into(), json!(self.camera));
+        m.insert("grad_norm".into(), json!(self.grad_norm));
+        m.insert("grad_scale".into(), json!(self.grad_scale));
         for (k, v) in &self.terms {
             m.insert((*k).into(), json!(v));
         }
@@ -115,6 +127,7 @@ impl Trainer {
             iteration: 0,
             elapsed_s: 0.0,
             version: env!("CARGO_PKG_VERSION").into(),
+            spike: Default::default(),
         };
         match (checkpoint::latest(run)?, resume) {
             (Some(dir), true) => {
@@ -306,9 +319,22 @@ impl Trainer {
         let t_backward = start.elapsed().as_secs_f64();
         let factor = self.config.lr.schedule.factor(it, iterations);
         let mut avatar = self.avatar.clone();
-        for (group, group_grads) in self.avatar.grouped_grads(&mut grads) {
+        let groups = self.avatar.grouped_grads(&mut grads);
+        let grad_norm = groups
+            .iter()
+            .map(|(_, g)| spike::grad_norm_squared(&self.avatar, g))
+            .sum::<f64>()
+            .sqrt();
+        let grad_scale = self
+            .state
+            .spike
+            .observe(grad_norm, self.config.train.clip_spikes);
+        for (group, mut group_grads) in groups {
             let lr = self.config.lr.base(group) * factor;
             if lr > 0.0 && !group_grads.is_empty() {
+                if grad_scale < 1.0 {
+                    group_grads = spike::scale_grads(&self.avatar, group_grads, grad_scale);
+                }
                 avatar = self.optim.step(lr, avatar, group_grads);
             }
         }
@@ -334,6 +360,10 @@ impl Trainer {
             terms: term_values,
             psnr: losses::psnr_from_mse(mse_value),
             seconds,
+            frame: s.frame,
+            camera: s.camera,
+            grad_norm,
+            grad_scale,
         })
     }
 

@@ -256,9 +256,12 @@ fn rollout_energy(gnn: ClothGnn, frames: usize) -> f64 {
 fn a_trained_tiny_model_beats_its_untrained_self_on_a_rollout() {
     let run = tmp("learn");
     let mut c = tiny_config();
-    c.train.iterations = 500;
+    // Five blocks instead of HOOD's fifteen (one per level and direction): the same graph,
+    // a third of the cost per iteration.
+    c.model.architecture = "f,c0|d:c0,c1|d:c1|u:c0,c1|u:f,c0".into();
+    c.train.iterations = 200;
     c.train.learning_rate = 1e-3;
-    c.train.increase_roll_every = 100;
+    c.train.increase_roll_every = 40;
     c.train.roll_max = 3;
     let mut t = trainer(c, &run, false);
     for _ in 0..3 {

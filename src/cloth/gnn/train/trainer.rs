@@ -261,6 +261,7 @@ impl GnnTrainer {
             iteration: 0,
             elapsed_s: 0.0,
             version: env!("CARGO_PKG_VERSION").into(),
+            spike: Default::default(),
         };
         let mut optim = adam();
         let gnn = match (checkpoint::latest(run)?, resume) {
