@@ -1,9 +1,13 @@
-//! `pica demo`: the whole stage-1 pipeline with no arguments — synthesise the embedded default
-//! capture, train the avatar, evaluate it (novel views, novel poses) and write an HTML report
-//! into a fresh folder. Rerunning with the same `--out` resumes where it stopped.
+//! `pica demo`: the whole pipeline with no arguments — synthesise the embedded default
+//! capture, train the avatar, evaluate it (novel views; novel poses with the clothing by LBS,
+//! the implicit solver and the cloth GNN, each with a GIF of the held-out motion and a PLY
+//! frame) and write an HTML report into a fresh folder. Rerunning with the same `--out` resumes
+//! where it stopped.
 
 use anyhow::Context;
 use clap::Args;
+use pica::animate::ClothMode;
+use pica::cloth::Material;
 use pica::synth::capture::{SynthConfig, generate};
 use pica::train::config::TrainConfig;
 use pica::train::run::{EvalOptions, evaluate_run, load_run};
@@ -95,10 +99,25 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     drop(trainer);
 
-    // 3. Evaluation and report.
-    eprintln!("[3/3] evaluating on held-out cameras and the held-out motion");
+    // 3. Evaluation and report: novel views, and the held-out motion with the clothing by LBS,
+    // the implicit solver and the shipped cloth GNN (a GIF and a PLY frame each).
+    eprintln!(
+        "[3/3] evaluating on held-out cameras and the held-out motion (clothing by LBS, the \
+         implicit solver and the cloth GNN)"
+    );
     let loaded = load_run(&run, Some(&capture))?;
-    let result = evaluate_run(&run, &loaded, &EvalOptions::default())?;
+    let drivers = [ClothMode::Solver, ClothMode::Gnn]
+        .into_iter()
+        .map(|mode| {
+            super::animate::cloth_drive(mode, Material::default(), None, 30.0, 0.01, 0, &[])
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let options = EvalOptions {
+        drivers,
+        motion_outputs: true,
+        ..EvalOptions::default()
+    };
+    let result = evaluate_run(&run, &loaded, &options)?;
     print!("{}", pica::train::run::markdown(&result));
     let intro = format!(
         "<p>Synthetic capture: <code>{}</code>; run: <code>{}</code>.</p>\n",

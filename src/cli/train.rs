@@ -65,6 +65,10 @@ pub struct EvalArgs {
     /// Output folder (default RUN/eval).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also write, per driver, the held-out motion as motion.gif (first held-out camera) and the
+    /// Gaussians of its middle frame as frame_NNNN.ply, next to the driver's panels.
+    #[arg(long)]
+    pub motion_outputs: bool,
     /// Also animate the held-out motion with these cloth drivers (comma-separated: solver, gnn)
     /// and score them beside LBS: images, label IoU, distance to the ground-truth garment.
     #[arg(long, value_delimiter = ',')]
@@ -143,6 +147,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             pin_top: 0.01,
             settle_frames: 0,
             overrides: Vec::new(),
+            motion_outputs: false,
         })?;
     }
     Ok(())
@@ -185,6 +190,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
         out: args.out.clone(),
         lpips: args.no_lpips.then_some(false),
         drivers: eval_drivers(&args)?,
+        motion_outputs: args.motion_outputs,
     };
     let result = evaluate_run(&args.run, &loaded, &options)?;
     print!("{}", pica::train::run::markdown(&result));

@@ -193,6 +193,15 @@ pub fn write_report(
             html,
             "<h2>{title}</h2><p>ground truth | render | error ×4</p>"
         );
+        let gif = run.join("eval").join(sub).join("motion.gif");
+        if gif.exists() {
+            let name = format!("{sub}_motion.gif");
+            copy(&gif, &dir.join(&name))?;
+            let _ = writeln!(
+                html,
+                "<p>The whole held-out motion from the first held-out camera:</p><img src=\"{name}\"><br>"
+            );
+        }
         for (i, p) in imgs.iter().enumerate() {
             let name = format!("{sub}_{i}.png");
             copy(p, &dir.join(&name))?;

@@ -127,6 +127,10 @@ pub struct EvalOptions {
     pub lpips: Option<bool>,
     /// Cloth drivers to animate the held-out motion with, besides LBS (`pica eval --cloth`).
     pub drivers: Vec<ClothDrive>,
+    /// Also write, per driver, the whole held-out motion as `motion.gif` from the first
+    /// held-out camera and the Gaussians of its middle frame as `frame_NNNN.ply`, next to the
+    /// driver's panels (`pica eval --motion-outputs`, `pica demo`).
+    pub motion_outputs: bool,
 }
 
 /// Evaluates a loaded run and writes `eval.json`, `eval.md` and images into the output folder.
@@ -199,7 +203,14 @@ pub fn evaluate_run(
                     ClothMode::Lbs => out.join("novel_pose"),
                     m => out.join(format!("novel_pose_{}", m.name())),
                 };
-                let r = held.evaluate(loaded, drive, &cfg, lpips.as_ref(), &images)?;
+                let r = held.evaluate(
+                    loaded,
+                    drive,
+                    &cfg,
+                    lpips.as_ref(),
+                    &images,
+                    options.motion_outputs,
+                )?;
                 if drive.mode == ClothMode::Lbs {
                     novel_pose = Some(r.summary.clone());
                 }
@@ -279,7 +290,8 @@ impl HeldOut {
 
     /// Animates the motion with `drive` ([`crate::animate::animate`]; LBS is what
     /// [`Avatar::render_pose`] renders) and scores every `frame_step`-th held-out frame from
-    /// every held-out camera, writing the first `cfg.images` panels into `images`.
+    /// every held-out camera, writing the first `cfg.images` panels into `images` (and with
+    /// `motion_outputs`, [`Self::write_motion`]).
     fn evaluate(
         &self,
         loaded: &LoadedRun,
@@ -287,6 +299,7 @@ impl HeldOut {
         cfg: &super::config::EvalSection,
         lpips: Option<&Lpips>,
         images: &Path,
+        motion_outputs: bool,
     ) -> Result<DriverNovelPose> {
         let held = &self.capture;
         let mut drive = drive.clone();
@@ -294,6 +307,9 @@ impl HeldOut {
             drive.solver.fps = fps;
         }
         let animation = crate::animate::animate(&loaded.avatar, &self.poses, &drive, |_, _| {})?;
+        if motion_outputs {
+            self.write_motion(loaded, &animation, images)?;
+        }
         let mut views = Vec::new();
         let mut distances: Vec<f64> = Vec::new();
         let mut inside = Vec::new();
@@ -371,6 +387,60 @@ impl HeldOut {
             unconverged_frames: animation.unconverged.clone(),
             cloth_seconds: animation.frames.iter().map(|f| f.cloth_seconds).sum(),
         })
+    }
+}
+
+impl HeldOut {
+    /// `dir/motion.gif`: every frame of `animation` rendered from the first held-out camera at
+    /// the motion's frame rate; `dir/frame_NNNN.ply`: the Gaussians of the middle frame (the
+    /// 3DGS PLY layout that Gaussian-splatting viewers read).
+    fn write_motion(
+        &self,
+        loaded: &LoadedRun,
+        animation: &crate::animate::Animation,
+        dir: &Path,
+    ) -> Result<()> {
+        let camera = self
+            .capture
+            .cameras()
+            .first()
+            .ok_or_else(|| Error::invalid("held-out motion", "it has no camera"))?
+            .camera;
+        crate::io::create_dir(dir)?;
+        let clothing_of = |f: &crate::animate::AnimatedFrame| match animation.mode {
+            ClothMode::Lbs => None,
+            _ => f.clothing.clone(),
+        };
+        let mut images = Vec::with_capacity(animation.frames.len());
+        for (t, frame) in animation.frames.iter().enumerate() {
+            let r = loaded.avatar.render_pose_with_clothing(
+                &self.poses[t],
+                clothing_of(frame).as_deref(),
+                &camera,
+                loaded.config.data.background,
+            )?;
+            images.push(crate::animate::output::rgb8(&eval::tensor_image(r.rgb)?)?);
+        }
+        crate::animate::output::write_gif(
+            &dir.join("motion.gif"),
+            &images,
+            self.fps.unwrap_or(30.0),
+        )?;
+        let middle = animation.frames.len() / 2;
+        let g = loaded.avatar.pose_gaussians(
+            &self.poses[middle],
+            clothing_of(&animation.frames[middle]).as_deref(),
+            &camera,
+        )?;
+        let rgb = g.features.clone().narrow(1, 0, 3);
+        let cloud = crate::export::GaussianCloud::from_baked_tensors(
+            g.means,
+            g.scales,
+            g.quats,
+            g.opacities,
+            rgb,
+        )?;
+        crate::export::write_gaussian_ply(dir.join(format!("frame_{middle:04}.ply")), &cloud)
     }
 }
 

@@ -11,7 +11,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use glam::{Mat3, Quat, Vec3};
 use ndarray::{Array2, Array3};
 use pica::avatar::regularizers::{
-    CollisionPairing, HingePairs, LaplacianOperator, VertexNormals, collision_loss,
+    CollisionGradient, CollisionPairing, HingePairs, LaplacianOperator, VertexNormals,
+    collision_loss,
 };
 use pica::avatar::{
     Avatar, AvatarConfig, AvatarInit, ColorMode, GaussianInit, Layer, MeshGaussians, ParamGroup,
@@ -824,6 +825,74 @@ fn avatar_regularisers_start_at_zero_and_measure_drift() {
         &device(),
     ));
     assert!(host(av2.regularizers(0).unwrap().collision)[0] > 1e-6);
+}
+
+/// `avatar.collision_gradient = "clothing"` holds the posed body fixed in the collision term:
+/// the same penalty, the same gradient on the clothing, none on the body's vertices, and with
+/// `"both"` (PICA's equation) the body is pushed in.
+#[test]
+fn collision_gradient_clothing_leaves_the_body_out() {
+    let penetrating = |gradient: CollisionGradient| {
+        let config = AvatarConfig {
+            collision_gradient: gradient,
+            collision_power: 2,
+            ..small_config()
+        };
+        let mut av = Avatar::new(&init(true), &config, &device()).unwrap();
+        let c = av.clothing.as_mut().unwrap();
+        let vc = c.vertex_count();
+        let shrunk: Vec<f32> = host(c.vertices.val()).iter().map(|x| 0.8 * x).collect();
+        c.vertices = Param::from_tensor(Tensor::from_data(
+            TensorData::new(shrunk, [vc, 3]),
+            &device(),
+        ));
+        av
+    };
+    let grads_of = |av: &Avatar| {
+        let collision = av.regularizers(0).unwrap().collision;
+        let value = host(collision.clone())[0];
+        let grads = collision.backward();
+        let body = av.body.vertices.grad(&grads).map(host);
+        let cloth = av
+            .clothing
+            .as_ref()
+            .unwrap()
+            .vertices
+            .grad(&grads)
+            .map(host);
+        (
+            value,
+            body,
+            cloth.expect("the clothing has a collision gradient"),
+        )
+    };
+    let norm = |g: &[f32]| g.iter().map(|x| (*x as f64).powi(2)).sum::<f64>().sqrt();
+    let (both, only) = (
+        penetrating(CollisionGradient::Both),
+        penetrating(CollisionGradient::Clothing),
+    );
+    let (v_both, body_both, cloth_both) = grads_of(&both);
+    let (v_only, body_only, cloth_only) = grads_of(&only);
+    assert!(v_both > 1e-6, "the shrunk clothing penetrates: {v_both}");
+    assert_eq!(
+        v_both, v_only,
+        "the penalty's value does not depend on the setting"
+    );
+    assert_eq!(
+        cloth_both, cloth_only,
+        "the clothing's gradient is the same"
+    );
+    assert!(norm(&cloth_only) > 0.0);
+    let body_both = body_both.expect("PICA's term pushes the body");
+    assert!(
+        norm(&body_both) > 1e-3 * norm(&cloth_both),
+        "{}",
+        norm(&body_both)
+    );
+    assert!(
+        body_only.is_none_or(|g| norm(&g) == 0.0),
+        "no gradient on the body with collision_gradient = clothing"
+    );
 }
 
 /// The training step's single posing pass gives what `render` and `regularizers` give as two

@@ -281,6 +281,48 @@ fn cli_demo_quick_then_eval_with_the_actorshq_protocol() {
     ] {
         assert!(out.join(f).exists(), "{f}");
     }
+    // The held-out motion with all three cloth drivers: scored, a GIF of every motion frame and
+    // a PLY of the middle one each, both embedded in / next to the report.
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run/eval/eval.json")).unwrap()).unwrap();
+    let drivers: Vec<&str> = eval["novel_pose_cloth"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["driver"].as_str().unwrap())
+        .collect();
+    assert_eq!(drivers, ["lbs", "solver", "gnn"]);
+    let gaussians = eval["gaussians"].as_u64().unwrap() as usize;
+    let index = std::fs::read_to_string(out.join("run/report/index.html")).unwrap();
+    let mut frame_counts = Vec::new();
+    for sub in ["novel_pose", "novel_pose_solver", "novel_pose_gnn"] {
+        let dir = out.join("run/eval").join(sub);
+        let gif = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+            std::fs::File::open(dir.join("motion.gif")).unwrap(),
+        ))
+        .unwrap();
+        use image::AnimationDecoder;
+        let frames = gif.into_frames().collect_frames().unwrap();
+        assert!(frames.len() > 1, "{sub}: {} GIF frames", frames.len());
+        frame_counts.push(frames.len());
+        let ply: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "ply"))
+            .collect();
+        assert_eq!(ply.len(), 1, "{sub}: one PLY frame");
+        let cloud = pica::export::read_gaussian_ply(&ply[0]).unwrap();
+        assert_eq!(cloud.len(), gaussians, "{sub}: every Gaussian in the PLY");
+        assert!(
+            index.contains(&format!("{sub}_motion.gif")),
+            "{sub}: GIF in the report"
+        );
+        assert!(out.join(format!("run/report/{sub}_motion.gif")).exists());
+    }
+    assert!(
+        frame_counts.windows(2).all(|w| w[0] == w[1]),
+        "{frame_counts:?}"
+    );
     // A second run reuses the capture and the finished training.
     let ckpt = checkpoint::latest(&out.join("run")).unwrap().unwrap();
     run(&["demo", "--quick", "--out", out_s]);

@@ -149,8 +149,9 @@ pub struct TemplateReport {
     pub template_faces: usize,
     pub clothing_vertices: usize,
     pub clothing_faces: usize,
-    /// Fraction of the posed body's vertices (moved one voxel inwards) inside the hull; well
-    /// below 1 means the masks, the calibration and the body fit disagree.
+    /// Fraction of the posed body's surface (vertices moved two voxels inwards, weighted by
+    /// their area) inside the hull; well below 1 means the masks, the calibration and the body
+    /// fit disagree.
     pub body_inside_hull: f64,
     pub touches_bounds: bool,
     pub contacts: Vec<LimbContact>,
@@ -300,21 +301,26 @@ pub fn reconstruct_template_with_progress(
                 format!("frame {frame} of {}: {e}", capture.root().display()),
             )
         })?;
+    // Area-weighted, two voxels inwards: a silhouette is about a pixel (≈ a voxel) off the
+    // true outline in some of the views, which carves the outer voxel of every limb, and a
+    // dense hand mesh must not outvote the torso.
     let body_normals = vertex_normals(&posed_body);
-    let inside = posed_body
+    let areas = crate::geometry::vertex_areas(&posed_body);
+    let (inside, total) = posed_body
         .positions
         .iter()
         .zip(&body_normals)
-        .filter(|&(&p, &n)| {
-            occupancy(
+        .zip(&areas)
+        .fold((0.0f64, 0.0f64), |(inside, total), ((&p, &n), &a)| {
+            let hit = occupancy(
                 &views,
-                p - settings.voxel_size * n,
+                p - 2.0 * settings.voxel_size * n,
                 options.max_misses,
                 options.min_views,
-            ) > visual_hull::HULL_LEVEL
-        })
-        .count();
-    let body_inside_hull = inside as f64 / posed_body.vertex_count().max(1) as f64;
+            ) > visual_hull::HULL_LEVEL;
+            (inside + if hit { a as f64 } else { 0.0 }, total + a as f64)
+        });
+    let body_inside_hull = if total > 0.0 { inside / total } else { 0.0 };
     timings.hull = clock.elapsed().as_secs_f64();
 
     // 2. Weights and the canonical template.
@@ -387,7 +393,7 @@ pub fn reconstruct_template_with_progress(
     }
     if body_inside_hull < 0.9 {
         warnings.push(format!(
-            "only {:.0}% of the posed body lies inside the hull: the masks, the calibration and \
+            "only {:.0}% of the posed body's surface lies inside the hull: the masks, the calibration and \
              smpl_params.npz disagree",
             body_inside_hull * 100.0
         ));
