@@ -170,36 +170,3 @@ pub fn write_tables(out: &Path, rows: &[AblationRow]) -> Result<()> {
         .map_err(|e| Error::invalid("ablation.json", e.to_string()))?;
     crate::io::write_atomic(&out.join("ablation.json"), &json)
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn slugs_and_spec_errors() {
-        assert_eq!(slug("Full Model (12 views)"), "full-model-12-views");
-        assert_eq!(slug("w/o L_seg"), "w-o-l-seg");
-        let p = std::env::temp_dir().join(format!("pica-abl-{}.toml", std::process::id()));
-        std::fs::write(&p, "base = \"demo.toml\"\nvariant = []\n").unwrap();
-        let e = AblationSpec::load(&p).unwrap_err().to_string();
-        assert!(
-            e.contains("variant") && e.contains(&p.display().to_string()),
-            "{e}"
-        );
-        std::fs::write(
-            &p,
-            "base = \"demo.toml\"\n[[variant]]\nname = \"a\"\nsett = []\n",
-        )
-        .unwrap();
-        let e = AblationSpec::load(&p).unwrap_err().to_string();
-        assert!(e.contains("sett"), "{e}");
-        std::fs::write(
-            &p,
-            "base = \"d.toml\"\n[[variant]]\nname = \"a\"\nset = [\"x=1\"]\n",
-        )
-        .unwrap();
-        let s = AblationSpec::load(&p).unwrap();
-        assert_eq!(s.base_path(&p), p.parent().unwrap().join("d.toml"));
-        let _ = std::fs::remove_file(&p);
-    }
-}

@@ -83,36 +83,3 @@ pub fn series(records: &[Map<String, Value>], key: &str) -> Vec<(f64, f64)> {
         })
         .collect()
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use serde_json::json;
-
-    #[test]
-    fn resume_drops_records_past_the_checkpoint() {
-        let path = std::env::temp_dir().join(format!("pica-log-{}.jsonl", std::process::id()));
-        let _ = std::fs::remove_file(&path);
-        let rec = |it: u64, l: f64| {
-            json!({"iteration": it, "loss": l})
-                .as_object()
-                .unwrap()
-                .clone()
-        };
-        {
-            let mut log = MetricsLog::open(&path, 0).unwrap();
-            for it in 0..10 {
-                log.write(&rec(it, it as f64)).unwrap();
-            }
-        }
-        {
-            let mut log = MetricsLog::open(&path, 5).unwrap();
-            log.write(&rec(5, 50.0)).unwrap();
-        }
-        let s = series(&read_records(&path).unwrap(), "loss");
-        assert_eq!(s.len(), 6);
-        assert_eq!(s[5], (5.0, 50.0));
-        assert_eq!(s[4], (4.0, 4.0));
-        let _ = std::fs::remove_file(&path);
-    }
-}

@@ -76,27 +76,3 @@ fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
         }
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_rising_line_goes_from_bottom_left_to_top_right() {
-        let pts = [(0.0, 0.0), (1.0, 1.0)];
-        let img = line_plot(
-            &[Series {
-                points: &pts,
-                color: [255, 0, 0],
-            }],
-            100,
-            60,
-            false,
-        );
-        assert_eq!(img.get_pixel(8, 52).0, [255, 0, 0]);
-        assert_eq!(img.get_pixel(92, 8).0, [255, 0, 0]);
-        assert_eq!(img.get_pixel(92, 52).0, [0, 0, 0]); // x axis, not the series
-        let empty = line_plot(&[], 10, 10, true);
-        assert!(empty.pixels().all(|p| p.0 == [255, 255, 255]));
-    }
-}

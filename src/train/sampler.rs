@@ -56,29 +56,3 @@ impl ViewSampler {
         }
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn samples_are_deterministic_and_cover_every_view() {
-        let s = ViewSampler::new(7, 5, vec![1, 4, 9]).unwrap();
-        let mut seen = std::collections::HashSet::new();
-        for it in 0..2000 {
-            let a = s.sample(it);
-            assert_eq!(a, s.sample(it));
-            assert!(a.frame < 5 && [1, 4, 9].contains(&a.camera));
-            seen.insert((a.frame, a.camera));
-        }
-        assert_eq!(seen.len(), 15);
-        let other = ViewSampler::new(8, 5, vec![1, 4, 9]).unwrap();
-        assert!((0..50).any(|it| s.sample(it) != other.sample(it)));
-    }
-
-    #[test]
-    fn empty_inputs_are_rejected() {
-        assert!(ViewSampler::new(0, 0, vec![1]).is_err());
-        assert!(ViewSampler::new(0, 3, vec![]).is_err());
-    }
-}

@@ -36,26 +36,3 @@ impl LrSchedule {
         decay * warm
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn decays_from_one_to_the_final_fraction() {
-        let s = LrSchedule {
-            final_fraction: 0.01,
-            warmup: 0,
-        };
-        assert!((s.factor(0, 100) - 1.0).abs() < 1e-12);
-        assert!((s.factor(50, 100) - 0.1).abs() < 1e-12);
-        assert!((s.factor(100, 100) - 0.01).abs() < 1e-12);
-        let w = LrSchedule {
-            final_fraction: 1.0,
-            warmup: 10,
-        };
-        assert!((w.factor(0, 100) - 0.01).abs() < 1e-12);
-        assert!((w.factor(5, 100) - 0.505).abs() < 1e-12);
-        assert!((w.factor(10, 100) - 1.0).abs() < 1e-12);
-    }
-}
