@@ -20,5 +20,6 @@ pub mod metrics;
 pub mod splat;
 pub mod synth;
 pub mod train;
+pub mod tryon;
 
 pub use error::{Error, Result};

@@ -168,6 +168,32 @@ impl MeshGaussians {
         })
     }
 
+    /// The same layer on new canonical vertices (`positions`, one per vertex, same faces): the
+    /// Gaussians keep their barycentrics, offsets, scales, opacities and features, so they ride on
+    /// the new mesh (what try-on does with a garment fitted to another body). The new positions
+    /// are also the layer's initial vertices.
+    pub fn with_vertices(&self, positions: &[glam::Vec3]) -> Result<Self> {
+        let what = format!("{:?} vertices", self.layer);
+        if positions.len() != self.vertex_count() {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "{} positions given, the layer has {} vertices",
+                    positions.len(),
+                    self.vertex_count()
+                ),
+            ));
+        }
+        if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+            return Err(Error::invalid(what, format!("vertex {i} is not finite")));
+        }
+        let vertices = points_tensor(positions, &self.initial_vertices.device());
+        let mut out = self.clone();
+        out.vertices = Param::from_tensor(vertices.clone());
+        out.initial_vertices = vertices;
+        Ok(out)
+    }
+
     pub fn layer(&self) -> Layer {
         self.layer
     }

@@ -58,7 +58,8 @@ pub use frame_params::FrameParams;
 pub use mesh_gaussians::{GaussianInit, Layer, LayerGaussians, MeshGaussians};
 pub use mlp::{ConditionedMlp, Dense, MlpShape};
 pub use model::{
-    Avatar, AvatarInit, AvatarRender, ParamGroup, PosedMeshes, RenderTimings, param_ids,
+    Avatar, AvatarInit, AvatarRender, GarmentAppearance, ParamGroup, PosedMeshes, RenderTimings,
+    param_ids,
 };
 pub use pose_code::{PoseProjection, symmetric_eigen};
 pub use regularizers::Regularizers;

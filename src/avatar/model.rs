@@ -164,6 +164,58 @@ struct Conditioning {
     pose_code: Option<Tensor<2>>,
     latent: Option<Tensor<2>>,
     anneal: f32,
+    /// The pose code for a borrowed garment's colour MLP ([`GarmentAppearance`]).
+    garment_pose_code: Option<Tensor<2>>,
+}
+
+/// The appearance of a garment taken from another avatar (virtual try-on,
+/// [`Avatar::wearing`]): that avatar's colour MLP (or its SH degree), pose projection and mean
+/// trained latent, so the garment's Gaussians are coloured as they were trained, with the
+/// wearer's pose projected onto the garment avatar's pose code.
+#[derive(Debug, Clone)]
+pub struct GarmentAppearance {
+    color: Option<ColorNet>,
+    sh_degree: u32,
+    projection: PoseProjection,
+    latent: Option<Tensor<2>>,
+}
+
+impl GarmentAppearance {
+    /// RGB `[N, 3]` of the garment's Gaussians.
+    fn rgb(
+        &self,
+        features: Tensor<2>,
+        dirs: Tensor<2>,
+        pose_code: Option<Tensor<2>>,
+    ) -> Result<Tensor<2>> {
+        match &self.color {
+            Some(net) => net.forward(features, dirs, pose_code, self.latent.clone(), 1.0),
+            None => sh_colors(ShDegree::new(self.sh_degree)?, features, dirs),
+        }
+    }
+
+    /// The clamped pose code of the flattened joint rotations `pose` (`None` when K = 0).
+    fn pose_code(&self, pose: &[f32], device: &Device) -> Result<Option<Tensor<2>>> {
+        let k = self.projection.code_dims();
+        if k == 0 {
+            return Ok(None);
+        }
+        if pose.len() != self.projection.pose_dims() {
+            return Err(Error::invalid(
+                "garment pose code",
+                format!(
+                    "{} pose values given, the garment's pose projection takes {}",
+                    pose.len(),
+                    self.projection.pose_dims()
+                ),
+            ));
+        }
+        let code = self.projection.clamp_novel(&self.projection.project(pose));
+        Ok(Some(Tensor::from_data(
+            TensorData::new(code, [1, k]),
+            device,
+        )))
+    }
 }
 
 /// Canonical (deformed) and posed vertices of both layers for one frame.
@@ -198,6 +250,10 @@ pub struct Avatar {
     clothing_geometry: Option<LayerGeometry>,
     #[module(skip)]
     body_normals: VertexNormals,
+    /// A borrowed garment's colour source (try-on); `None` for a trained avatar, whose one colour
+    /// MLP colours both layers.
+    #[module(skip)]
+    garment_appearance: Option<GarmentAppearance>,
 }
 
 /// Seeds of the initialisation parts.
@@ -334,7 +390,104 @@ impl Avatar {
             config: config.clone(),
             body_geometry,
             clothing_geometry,
+            garment_appearance: None,
         })
+    }
+
+    /// Virtual try-on (PICA §4 "Applications"): this avatar's body layer wearing `garment`'s
+    /// clothing layer. The garment's mesh-aligned Gaussians (offsets, scales, opacities,
+    /// features) ride on `fitted`, its canonical vertices moved onto this body's rest shape
+    /// ([`crate::tryon`]); `skinning` carries this body's weights to them; the garment's
+    /// non-rigid offsets are part of `fitted` (taken at its mean latent), so the clothing has no
+    /// deformer; and the garment's own colour MLP colours it ([`GarmentAppearance`]). This
+    /// avatar's clothing layer is dropped. Errors: a garment avatar without a clothing layer,
+    /// avatars on different body models (joints, vertices or faces), or `fitted`/`skinning` not
+    /// one per garment vertex.
+    pub fn wearing(
+        &self,
+        garment: &Avatar,
+        fitted: &[Vec3],
+        skinning: ClothSkinning,
+    ) -> Result<Avatar> {
+        let layer = garment.clothing.as_ref().ok_or_else(|| {
+            Error::invalid(
+                "try-on garment",
+                "the garment avatar has no clothing layer (it was trained with data.clothing = \"none\")",
+            )
+        })?;
+        self.check_same_body(garment)?;
+        let clothing = layer.with_vertices(fitted)?;
+        let rows = skinning.weights().dims()[0];
+        if rows != clothing.vertex_count() {
+            return Err(Error::invalid(
+                "try-on skinning",
+                format!(
+                    "{rows} weight rows for a garment of {} vertices",
+                    clothing.vertex_count()
+                ),
+            ));
+        }
+        Ok(Avatar {
+            body: self.body.clone(),
+            clothing: Some(clothing),
+            skinning: Some(skinning),
+            deformer: Deformer {
+                body: self.deformer.body.clone(),
+                clothing: None,
+            },
+            frames: self.frames.clone(),
+            embedding: self.embedding.clone(),
+            color: self.color.clone(),
+            body_model: self.body_model.clone(),
+            pose_projection: self.pose_projection.clone(),
+            config: self.config.clone(),
+            body_geometry: self.body_geometry.clone(),
+            clothing_geometry: None,
+            body_normals: self.body_normals.clone(),
+            garment_appearance: Some(GarmentAppearance {
+                color: garment.color.clone(),
+                sh_degree: garment.config.sh_degree,
+                projection: garment.pose_projection.clone(),
+                latent: garment.mean_latent(),
+            }),
+        })
+    }
+
+    /// An error unless `other` is on the same body model (joint count, vertex count, faces):
+    /// try-on maps a garment between two bodies through their shared topology.
+    pub fn check_same_body(&self, other: &Avatar) -> Result<()> {
+        let (ja, jb) = (
+            self.body_model.joint_count(),
+            other.body_model.joint_count(),
+        );
+        let (va, vb) = (self.body.vertex_count(), other.body.vertex_count());
+        if ja != jb || va != vb || self.body.faces() != other.body.faces() {
+            return Err(Error::invalid(
+                "try-on bodies",
+                format!(
+                    "the two avatars are on different body models ({ja} joints / {va} vertices vs \
+                     {jb} joints / {vb} vertices{}); try-on maps the garment through the body \
+                     model's shared topology, so both runs must use the same body model",
+                    if ja == jb && va == vb {
+                        ", other faces"
+                    } else {
+                        ""
+                    }
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Whether this avatar wears a garment borrowed from another ([`Self::wearing`]).
+    pub fn is_try_on(&self) -> bool {
+        self.garment_appearance.is_some()
+    }
+
+    /// Both layers in the rest pose (zero rotations and translation, the trained β, the mean
+    /// latent): the shaped canonical body and its clothing as they sit on it.
+    pub fn rest_meshes(&self) -> Result<PosedMeshes> {
+        self.posed_meshes_for(&BodyParams::rest(self.body_model.joint_count()))
     }
 
     pub fn config(&self) -> &AvatarConfig {
@@ -380,9 +533,13 @@ impl Avatar {
             .reshape([v, 3]);
         let (clothing_canonical, clothing) =
             match (&self.clothing, &self.skinning, &self.deformer.clothing) {
-                (Some(layer), Some(skin), Some(deform)) => {
+                (Some(layer), Some(skin), deform) => {
                     let vc = layer.vertex_count();
-                    let canonical = layer.vertices.val() + deform.forward(latent)?;
+                    let canonical = match deform {
+                        Some(d) => layer.vertices.val() + d.forward(latent)?,
+                        // A borrowed garment: its offsets are baked into its vertices.
+                        None => layer.vertices.val(),
+                    };
                     let posed = out
                         .skin(skin.weights(), canonical.clone().unsqueeze_dim(0))
                         .reshape([vc, 3]);
@@ -474,6 +631,7 @@ impl Avatar {
             pose_code,
             latent,
             anneal: self.config.anneal_weight(progress),
+            garment_pose_code: self.garment_frame_code(t)?,
         };
         let out = self.splat(&posed, cond, camera, background, &mut timings)?;
         Ok((out, timings, posed))
@@ -564,12 +722,34 @@ impl Avatar {
             }
             posed.clothing = Some(points_tensor(points, &posed.body.device()));
         }
+        let garment_pose_code = match &self.garment_appearance {
+            Some(g) => {
+                let flat: Vec<f32> = pose.pose.joints.iter().flatten().copied().collect();
+                g.pose_code(&flat, &posed.body.device())?
+            }
+            None => None,
+        };
         let cond = Conditioning {
             pose_code: self.novel_pose_code(pose)?,
             latent,
             anneal: 1.0,
+            garment_pose_code,
         };
         Ok((posed, cond))
+    }
+
+    /// The borrowed garment's pose code at training frame `t` (`None` without one).
+    fn garment_frame_code(&self, t: usize) -> Result<Option<Tensor<2>>> {
+        let Some(g) = &self.garment_appearance else {
+            return Ok(None);
+        };
+        let pose = self.frames.joint_pose(t)?;
+        let device = pose.device();
+        let flat = pose
+            .into_data()
+            .try_into_vec_as::<f32>()
+            .map_err(|e| Error::invalid("training pose", format!("{e:?}")))?;
+        g.pose_code(&flat, &device)
     }
 
     /// The clamped PCA code of a novel pose `[1, K]` (`None` when K = 0).
@@ -621,8 +801,6 @@ impl Avatar {
         let scales = cat2(&|g| g.scales.clone());
         let opacities: Tensor<1> =
             Tensor::cat(layers.iter().map(|(_, g)| g.opacities.clone()).collect(), 0);
-        let features: Tensor<2> =
-            Tensor::cat(layers.iter().map(|(l, _)| l.features.val()).collect(), 0);
         let labels: Tensor<2> = Tensor::cat(
             layers
                 .iter()
@@ -643,9 +821,37 @@ impl Avatar {
                 .collect(),
             0,
         );
-        let rgb = match &self.color {
-            Some(net) => net.forward(features, dirs, cond.pose_code, cond.latent, cond.anneal)?,
-            None => sh_colors(ShDegree::new(self.config.sh_degree)?, features, dirs)?,
+        let own_rgb = |features: Tensor<2>, dirs: Tensor<2>| match &self.color {
+            Some(net) => net.forward(
+                features,
+                dirs,
+                cond.pose_code.clone(),
+                cond.latent.clone(),
+                cond.anneal,
+            ),
+            None => sh_colors(ShDegree::new(self.config.sh_degree)?, features, dirs),
+        };
+        let rgb = match (&self.garment_appearance, layers.as_slice()) {
+            // A borrowed garment keeps its own colour MLP (features of its own width).
+            (Some(garment), [(body, _), (cloth, _)]) => {
+                let nb = body.gaussian_count();
+                let nc = cloth.gaussian_count();
+                Tensor::cat(
+                    vec![
+                        own_rgb(body.features.val(), dirs.clone().narrow(0, 0, nb))?,
+                        garment.rgb(
+                            cloth.features.val(),
+                            dirs.narrow(0, nb, nc),
+                            cond.garment_pose_code.clone(),
+                        )?,
+                    ],
+                    0,
+                )
+            }
+            _ => own_rgb(
+                Tensor::cat(layers.iter().map(|(l, _)| l.features.val()).collect(), 0),
+                dirs,
+            )?,
         };
         timings.color = start.elapsed().as_secs_f64();
         Ok(Gaussians {
@@ -700,6 +906,7 @@ impl Avatar {
             pose_code: self.pose_projection.code_tensor(self.frames.joint_pose(t)?),
             latent,
             anneal: self.config.anneal_weight(progress),
+            garment_pose_code: self.garment_frame_code(t)?,
         };
         self.gaussians(&posed, cond, camera, &mut RenderTimings::default())
     }

@@ -83,16 +83,16 @@ pub struct AnimateArgs {
 }
 
 #[derive(Serialize, Default)]
-struct Timings {
-    frames: usize,
-    load_seconds: f64,
-    lbs_seconds: f64,
-    cloth_seconds: f64,
-    render_seconds: f64,
-    write_seconds: f64,
-    total_seconds: f64,
+pub(super) struct Timings {
+    pub frames: usize,
+    pub load_seconds: f64,
+    pub lbs_seconds: f64,
+    pub cloth_seconds: f64,
+    pub render_seconds: f64,
+    pub write_seconds: f64,
+    pub total_seconds: f64,
     /// Frames per second of LBS + cloth + render (the animation itself, without file output).
-    animation_fps: f64,
+    pub animation_fps: f64,
 }
 
 #[derive(Serialize)]
@@ -112,7 +112,7 @@ struct Report<'a> {
     steps: Vec<&'a pica::cloth::driver::DriverReport>,
 }
 
-fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
+pub(super) fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
     let bad = || anyhow::anyhow!("--size {text:?}: expected WIDTHxHEIGHT, e.g. 256x256");
     let (w, h) = text.split_once('x').ok_or_else(bad)?;
     let w: u32 = w.trim().parse().map_err(|_| bad())?;
@@ -123,22 +123,27 @@ fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
     Ok((w, h))
 }
 
-/// The motion's poses for `body` and its frame rate.
-fn motion_poses(args: &AnimateArgs, body: &BodyModel) -> anyhow::Result<(Vec<BodyParams>, f64)> {
-    if args.frames == Some(0) {
+/// The poses of `motion` (a procedural kind or a file, `--motion`) for `body`, its first
+/// `frames` (`--frames`), and its frame rate.
+pub(super) fn motion_poses(
+    motion: &str,
+    frames: Option<usize>,
+    body: &BodyModel,
+) -> anyhow::Result<(Vec<BodyParams>, f64)> {
+    if frames == Some(0) {
         bail!("--frames 0: nothing to animate");
     }
-    let seq = match args.motion.parse::<MotionKind>() {
+    let seq = match motion.parse::<MotionKind>() {
         Ok(kind) => {
-            let spec = MotionSpec::new(kind, args.frames.unwrap_or(90));
-            generate(body, &spec).with_context(|| format!("--motion {}", args.motion))?
+            let spec = MotionSpec::new(kind, frames.unwrap_or(90));
+            generate(body, &spec).with_context(|| format!("--motion {motion}"))?
         }
         Err(_) => {
-            let path = Path::new(&args.motion);
+            let path = Path::new(motion);
             if !path.exists() {
                 bail!(
                     "--motion {}: neither a motion kind ({}) nor an existing file",
-                    args.motion,
+                    motion,
                     MotionKind::ALL.map(|k| k.name()).join(", ")
                 );
             }
@@ -157,20 +162,42 @@ fn motion_poses(args: &AnimateArgs, body: &BodyModel) -> anyhow::Result<(Vec<Bod
     };
     let fps = seq.fps().unwrap_or(30.0);
     let mut poses = seq.frames();
-    if let Some(n) = args.frames {
+    if let Some(n) = frames {
         if n > poses.len() {
             bail!(
-                "--frames {n}: the motion {} has {} frames",
-                args.motion,
+                "--frames {n}: the motion {motion} has {} frames",
                 poses.len()
             );
         }
         poses.truncate(n);
     }
     if poses.is_empty() {
-        bail!("--motion {}: the motion has no frames", args.motion);
+        bail!("--motion {motion}: the motion has no frames");
     }
     Ok((poses, fps))
+}
+
+/// `--camera NAME`: a camera of `capture`, or `None` for "orbit".
+pub(super) fn view_camera(
+    capture: &pica::capture::Capture,
+    name: &str,
+) -> anyhow::Result<Option<Camera>> {
+    if name == "orbit" {
+        return Ok(None);
+    }
+    let i = capture.camera_position(name).with_context(|| {
+        format!(
+            "--camera {name}: not a camera of the capture (its cameras: {}…) nor \"orbit\"",
+            capture
+                .cameras()
+                .iter()
+                .take(4)
+                .map(|c| c.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })?;
+    Ok(Some(capture.cameras()[i].camera))
 }
 
 /// The cloth driver `mode` with its settings: the solver at the motion's `fps`, the GNN from
@@ -253,32 +280,12 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
     let body_path = body_model_path(&loaded.capture, &loaded.config.data);
     let body = BodyModel::load_npz(&body_path)
         .with_context(|| format!("loading the body model {}", body_path.display()))?;
-    let (poses, fps) = motion_poses(&args, &body)?;
+    let (poses, fps) = motion_poses(&args.motion, args.frames, &body)?;
     let camera_name = args
         .camera
         .clone()
         .unwrap_or_else(|| loaded.capture.cameras()[0].name.clone());
-    let fixed_camera: Option<Camera> = if camera_name == "orbit" {
-        None
-    } else {
-        let i = loaded
-            .capture
-            .camera_position(&camera_name)
-            .with_context(|| {
-                format!(
-                    "--camera {camera_name}: not a camera of the capture (its cameras: {}…) nor \"orbit\"",
-                    loaded
-                        .capture
-                        .cameras()
-                        .iter()
-                        .take(4)
-                        .map(|c| c.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )
-            })?;
-        Some(loaded.capture.cameras()[i].camera)
-    };
+    let fixed_camera = view_camera(&loaded.capture, &camera_name)?;
     let drive = cloth_drive(
         mode,
         material,
@@ -314,15 +321,14 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
         cloth_seconds: animation.frames.iter().map(|f| f.cloth_seconds).sum(),
         ..Timings::default()
     };
-    let images = render_frames(
-        &args,
-        &loaded,
-        &animation,
-        &poses,
-        fixed_camera.as_ref(),
-        (width, height),
-        &mut timings,
-    )?;
+    let shot = Shot {
+        out: &args.out,
+        ply: args.ply,
+        camera: fixed_camera.as_ref(),
+        size: (width, height),
+        background: loaded.config.data.background,
+    };
+    let images = render_frames(&shot, &loaded.avatar, &animation, &poses, &mut timings)?;
     let write_clock = Instant::now();
     if !args.no_gif {
         write_gif(&args.out.join("animation.gif"), &images, fps)?;
@@ -388,22 +394,33 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Renders every frame (PNG into OUT/frames, PLY into OUT/ply with --ply); returns the 8-bit
-/// images for the GIF.
-#[allow(clippy::too_many_arguments)]
-fn render_frames(
-    args: &AnimateArgs,
-    loaded: &pica::train::run::LoadedRun,
+/// Where and how [`render_frames`] renders.
+pub(super) struct Shot<'a> {
+    pub out: &'a Path,
+    /// Also write OUT/ply/NNNN.ply.
+    pub ply: bool,
+    /// A fixed camera, or `None` for an orbit (one turn over the animation).
+    pub camera: Option<&'a Camera>,
+    /// The orbit camera's image size.
+    pub size: (u32, u32),
+    pub background: [f32; 3],
+}
+
+/// Renders every frame of `animation` of `avatar` (PNG into OUT/frames, PLY into OUT/ply with
+/// `ply`); returns the 8-bit images for the GIF.
+pub(super) fn render_frames(
+    shot: &Shot,
+    avatar: &pica::avatar::Avatar,
     animation: &Animation,
     poses: &[BodyParams],
-    fixed_camera: Option<&Camera>,
-    (width, height): (u32, u32),
     timings: &mut Timings,
 ) -> anyhow::Result<Vec<image::RgbImage>> {
-    let frames_dir = args.out.join("frames");
+    let (width, height) = shot.size;
+    let fixed_camera = shot.camera;
+    let frames_dir = shot.out.join("frames");
     pica::io::create_dir(&frames_dir)?;
-    if args.ply {
-        pica::io::create_dir(&args.out.join("ply"))?;
+    if shot.ply {
+        pica::io::create_dir(&shot.out.join("ply"))?;
     }
     let n = animation.frames.len();
     let bar = pica::train::progress::bar(n as u64, "render ");
@@ -438,12 +455,7 @@ fn render_frames(
             _ => frame.clothing.as_deref(),
         };
         let clock = Instant::now();
-        let r = loaded.avatar.render_pose_with_clothing(
-            &poses[t],
-            clothing,
-            &camera,
-            loaded.config.data.background,
-        )?;
+        let r = avatar.render_pose_with_clothing(&poses[t], clothing, &camera, shot.background)?;
         let image = rgb8(&tensor_image(r.rgb)?)?;
         timings.render_seconds += clock.elapsed().as_secs_f64();
         let clock = Instant::now();
@@ -456,13 +468,13 @@ fn render_frames(
             )
             .with_context(|| format!("encoding {}", path.display()))?;
         pica::io::write_atomic(&path, &bytes)?;
-        if args.ply {
-            let g = loaded.avatar.pose_gaussians(&poses[t], clothing, &camera)?;
+        if shot.ply {
+            let g = avatar.pose_gaussians(&poses[t], clothing, &camera)?;
             let rgb = g.features.clone().narrow(1, 0, 3);
             let cloud =
                 GaussianCloud::from_baked_tensors(g.means, g.scales, g.quats, g.opacities, rgb)?;
             pica::export::write_gaussian_ply(
-                args.out.join("ply").join(format!("{t:04}.ply")),
+                shot.out.join("ply").join(format!("{t:04}.ply")),
                 &cloud,
             )?;
         }
@@ -474,7 +486,7 @@ fn render_frames(
     Ok(images)
 }
 
-fn write_objs(dir: &Path, animation: &Animation) -> anyhow::Result<()> {
+pub(super) fn write_objs(dir: &Path, animation: &Animation) -> anyhow::Result<()> {
     pica::io::create_dir(dir)?;
     let faces32 =
         |f: &[[usize; 3]]| -> Vec<[u32; 3]> { f.iter().map(|t| t.map(|v| v as u32)).collect() };

@@ -12,6 +12,7 @@ mod makehuman;
 mod render;
 mod synth;
 mod train;
+mod tryon;
 
 use clap::{Parser, Subcommand};
 
@@ -56,6 +57,9 @@ pub enum Command {
     Eval(train::EvalArgs),
     /// Train and evaluate every variant of an ablation spec; one table shaped like PICA Table 2.
     Ablate(train::AblateArgs),
+    /// Virtual try-on: one avatar wearing another's garment, fitted to its body, in a motion or
+    /// a turntable; writes frames, a GIF, side_by_side.png (A | B | A wearing B's) and tryon.json.
+    Tryon(tryon::TryOnArgs),
     /// The whole pipeline with no arguments: synthesise the embedded capture, train, evaluate,
     /// write an HTML report into a fresh folder.
     Demo(demo::DemoArgs),
@@ -88,6 +92,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::train(args),
         Command::Eval(args) => train::eval(args),
         Command::Ablate(args) => train::ablate(args),
+        Command::Tryon(args) => tryon::run(args),
         Command::Demo(args) => demo::run(args),
     }
 }

@@ -34,3 +34,4 @@ mod synth_raster;
 mod template;
 mod train;
 mod train_wgpu;
+mod tryon;

@@ -24,9 +24,8 @@ use crate::cloth::gnn::{ClothGnn, NodeType, StepState, tensor_rows};
 use crate::train::checkpoint::{self, Checkpoint, TrainState};
 use crate::train::log::MetricsLog;
 use crate::{Error, Result};
-use burn::module::{ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{DType, Device, Tensor};
+use burn::tensor::{DType, Device};
 use glam::Vec3;
 use serde::Serialize;
 use serde_json::{Map, Value, json};
@@ -156,33 +155,6 @@ pub fn optimizer_steps_before(config: &GnnTrainConfig, it: usize) -> usize {
         .sum()
 }
 
-struct SquaredNorm<'a> {
-    grads: &'a GradientsParams,
-    sum: f64,
-}
-
-impl ModuleVisitor for SquaredNorm<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.get::<D>(param.id) {
-            let s: f32 = (g.clone() * g).sum().into_scalar();
-            self.sum += s as f64;
-        }
-    }
-}
-
-struct Scale<'a> {
-    grads: &'a mut GradientsParams,
-    factor: f32,
-}
-
-impl ModuleVisitor for Scale<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.remove::<D>(param.id) {
-            self.grads.register(param.id, g.mul_scalar(self.factor));
-        }
-    }
-}
-
 /// The global L2 norm of `grads` over `module`'s parameters; scales them down to `max_norm`
 /// when it is larger (torch `clip_grad_norm_`, HOOD's clipping; 0 = no clipping).
 pub fn clip_global_norm<M: burn::module::Module>(
@@ -190,15 +162,10 @@ pub fn clip_global_norm<M: burn::module::Module>(
     grads: &mut GradientsParams,
     max_norm: f64,
 ) -> f64 {
-    let mut n = SquaredNorm { grads, sum: 0.0 };
-    module.visit(&mut n);
-    let norm = n.sum.sqrt();
+    let norm = crate::train::spike::grad_norm_squared(module, grads).sqrt();
     if max_norm > 0.0 && norm > max_norm {
-        let mut s = Scale {
-            grads,
-            factor: (max_norm / (norm + 1e-6)) as f32,
-        };
-        module.visit(&mut s);
+        let all = std::mem::replace(grads, GradientsParams::new());
+        *grads = crate::train::spike::scale_grads(module, all, max_norm / (norm + 1e-6));
     }
     norm
 }
