@@ -36,3 +36,4 @@ mod template;
 mod train;
 mod train_parts;
 mod train_wgpu;
+mod tryon;
