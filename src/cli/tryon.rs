@@ -59,6 +59,11 @@ pub struct TryOnArgs {
     /// Clearance the fit leaves between the garment and the wearer's body, m.
     #[arg(long, default_value_t = 0.004)]
     pub margin: f32,
+    /// Jacobi smoothing steps of the transfer displacement over the garment (0 = none; see
+    /// `pica::tryon`: it evens out jumps across body creases but shrinks widening on curved
+    /// garments).
+    #[arg(long, default_value_t = 0)]
+    pub smoothing: usize,
     /// Pinned waistband height for the solver and the GNN, m (as `pica animate --pin-top`).
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
@@ -137,6 +142,7 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
     }
     let config = TryOnConfig {
         margin: args.margin,
+        smoothing: args.smoothing,
         ..TryOnConfig::default()
     };
     eprintln!(

@@ -16,10 +16,13 @@
 //!    turns with the surface, so a wider body widens a tight top and a taller one lengthens the
 //!    skirt's waist-to-hip span. Both avatars must be on the same body model (same joints,
 //!    vertices and faces); otherwise there is no correspondence and [`dress`] refuses.
-//! 2. *Smoothing.* The closest point jumps between faces across creases (between the legs, at
-//!    the armpits), so the transfer displacement `x' − x` (not the positions, which keeps the
-//!    garment's own folds) is smoothed over the garment's edges by `smoothing` Jacobi steps of
-//!    `d_v ← ½ d_v + ½ mean_{u∼v} d_u`.
+//! 2. *Optional smoothing* (`smoothing` steps, default none). The closest point jumps between
+//!    faces across creases (between the legs, at the armpits), where the transfer displacement
+//!    `x' − x` can jump too; `d_v ← ½ d_v + ½ mean_{u∼v} d_u` over the garment's edges smooths
+//!    it (the displacement, not the positions, so the garment's own folds survive). It is off by
+//!    default because on a curved garment it also shrinks the displacement: neighbouring radial
+//!    pushes average to a shorter vector (10 steps on a 100-vertex tube lost 16 % of a 4.5 cm
+//!    widening).
 //! 3. *Collision resolve.* The wearer's body may still cut through the garment (a larger body
 //!    under a tight top). Each iteration finds every garment vertex with signed distance
 //!    `s < margin` to `W` (closest point, outward interpolated vertex normal `n`), moves it by
@@ -42,11 +45,11 @@ use glam::{DVec3, Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// Settings of [`dress`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TryOnConfig {
     /// Clearance the resolve leaves between garment and body, m.
     pub margin: f32,
-    /// Jacobi smoothing steps of the transfer displacement.
+    /// Jacobi smoothing steps of the transfer displacement (module doc; 0 = none).
     pub smoothing: usize,
     /// Collision-resolve iterations at most.
     pub max_iterations: usize,
@@ -59,7 +62,7 @@ impl Default for TryOnConfig {
     fn default() -> Self {
         Self {
             margin: 0.004,
-            smoothing: 10,
+            smoothing: 0,
             max_iterations: 100,
             skinning: None,
         }
@@ -198,10 +201,7 @@ pub fn dress(
     let (transfer_mean, transfer_max) = dist(&moved, &cloth.positions);
     let (resolve_mean, resolve_max) = dist(&fitted, &moved);
     let garment_mesh = cloth.with_positions(fitted)?;
-    let skinning_config = config
-        .skinning
-        .clone()
-        .unwrap_or_else(|| wearer.config().skinning.clone());
+    let skinning_config = config.skinning.unwrap_or(wearer.config().skinning);
     let skinning = ClothSkinning::with_transfer(
         &garment_mesh,
         wearer_body,

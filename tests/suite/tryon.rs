@@ -30,7 +30,7 @@ fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 
 /// A three-joint icosphere body of radius 0.3 whose one shape direction grows it radially by
 /// 10 % per unit β (so β = 1.5 is a body 15 % wider), weights blending upper and lower halves.
-fn sphere_body(subdivisions: u32) -> BodyModel {
+fn sphere_body(subdivisions: usize) -> BodyModel {
     let mesh = icosphere(subdivisions, 0.3);
     let v = mesh.vertex_count();
     let mut v_template = Array2::zeros((v, 3));
@@ -344,9 +344,10 @@ fn a_garment_moves_onto_a_wider_wearer_and_stays_outside_in_motion() {
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
     assert!(
         (mean(&after) - mean(&before)).abs() < 3e-3,
-        "clearance {} m on the wearer, {} m on the source",
+        "clearance {} m on the wearer, {} m on the source ({:?})",
         mean(&after),
-        mean(&before)
+        mean(&before),
+        tried.report
     );
     // Posed through a motion by LBS with the wearer's weights: outside in every frame.
     let motion: Vec<BodyParams> = poses(0.0).frames();
