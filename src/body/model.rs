@@ -294,6 +294,51 @@ impl BodyModel {
         out
     }
 
+    /// Per-vertex shape offsets `Σ_s β_s S_vs`, (V, 3): what [`crate::body::lbs`] adds to the
+    /// template for shape `betas` (missing coefficients are zero). `betas` must be finite and
+    /// at most [`BodyModel::num_betas`] long; errors name the coefficients `betas`.
+    pub fn shape_offsets(&self, betas: &[f32]) -> Result<Array2<f32>> {
+        let ns = self.num_betas();
+        if betas.len() > ns {
+            return Err(Error::invalid(
+                "betas",
+                format!(
+                    "at most {ns} coefficients (the model's shape directions), got {}",
+                    betas.len()
+                ),
+            ));
+        }
+        if let Some(i) = betas.iter().position(|b| !b.is_finite()) {
+            return Err(Error::invalid(
+                "betas",
+                format!("finite coefficients, coefficient {i} is {}", betas[i]),
+            ));
+        }
+        let mut out = Array2::<f32>::zeros((self.vertex_count(), 3));
+        for (s, &b) in betas.iter().enumerate() {
+            if b != 0.0 {
+                out.scaled_add(b, &self.shapedirs.slice(s![.., .., s]));
+            }
+        }
+        Ok(out)
+    }
+
+    /// The model re-centred on shape `betas`: its template is the shaped rest body
+    /// `v_template + Σ_s β_s S_s` (so [`BodyModel::rest_joints`] and
+    /// [`BodyModel::template_mesh`] are the shaped rest joints `J_regressor · v_shaped` and
+    /// surface), everything else is unchanged. Shape coefficients `β'` on the result give the
+    /// body of `β + β'` on `self`, so pose it with zero betas. All-zero (or empty) `betas`
+    /// return an exact copy. Errors as [`BodyModel::shape_offsets`].
+    pub fn shaped(&self, betas: &[f32]) -> Result<BodyModel> {
+        let offsets = self.shape_offsets(betas)?;
+        let mut m = self.clone();
+        // Skipped for zero shape so that the copy is bit-exact (`-0.0 + 0.0` is `+0.0`).
+        if betas.iter().any(|&b| b != 0.0) {
+            m.v_template += &offsets;
+        }
+        Ok(m)
+    }
+
     /// The template as a [`crate::geometry::Mesh`].
     pub fn template_mesh(&self) -> crate::geometry::Mesh {
         let positions = self
