@@ -365,10 +365,28 @@ fn turn(skel: &Skeleton, c: &Clock, f: &mut Frame) {
     f.local[root] = DQuat::from_axis_angle(DVec3::Y, yaw) * f.local[root];
 }
 
-/// Makes the motion `spec` for `model` (see the module docs). Deterministic: the same inputs
-/// give the same bytes.
+/// Makes the motion `spec` for `model` (see the module docs) in its template shape (zero
+/// betas). Deterministic: the same inputs give the same bytes.
 pub fn generate(model: &BodyModel, spec: &MotionSpec) -> Result<BodySequence> {
+    generate_with_betas(model, spec, &[])
+}
+
+/// Makes the motion `spec` for `model` with shape `betas` (finite, at most
+/// [`BodyModel::num_betas`]; missing ones are zero): the joint rotations and the root
+/// translation (sole contact, planted ankles) are computed on the shaped skeleton
+/// ([`BodyModel::shaped`]), and the sequence carries the betas (padded to the model's shape
+/// directions), so posing `model` with it moves the shaped body. Zero betas give exactly
+/// [`generate`]'s sequence.
+pub fn generate_with_betas(
+    model: &BodyModel,
+    spec: &MotionSpec,
+    betas: &[f32],
+) -> Result<BodySequence> {
     spec.validate()?;
+    let shaped = model.shaped(betas)?;
+    let mut betas = betas.to_vec();
+    betas.resize(model.num_betas(), 0.0);
+    let model = &shaped;
     let skel = Skeleton::resolve(model)?;
     let soles = Soles::new(model, &skel);
     let nj = skel.joint_count();
@@ -433,7 +451,7 @@ pub fn generate(model: &BodyModel, spec: &MotionSpec) -> Result<BodySequence> {
     BodySequence::new(
         format!("procedural:{}", spec.kind.name()),
         Some(spec.fps),
-        vec![0.0; model.num_betas()],
+        betas,
         go,
         jp,
         Array2::zeros((t_n, model.num_expressions())),

@@ -43,6 +43,15 @@ pub struct SubjectConfig {
     pub underwear: [f32; 3],
     /// Texture resolution (texels per side).
     pub texture_size: usize,
+    /// Body shape: coefficients `β` of the body model's shape directions (`shapedirs`, in
+    /// their order; the shipped MakeHuman bodies have 4: gender, weight, muscle, height, ±1
+    /// about MakeHuman's extremes). The subject is the shaped body `v_template + Σ_s β_s S_s`
+    /// in every frame (its joints regressed from it): the written body parameters carry
+    /// these betas, and the garment is fitted to (or, for an OBJ, moved with) the shaped rest
+    /// body. Finite values, at most as many as the model has directions; missing ones are 0,
+    /// and the default (empty) is the unshaped template.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub betas: Vec<f32>,
 }
 
 impl Default for SubjectConfig {
@@ -53,6 +62,7 @@ impl Default for SubjectConfig {
             skin: [0.80, 0.58, 0.46],
             underwear: [0.12, 0.14, 0.30],
             texture_size: 256,
+            betas: Vec::new(),
         }
     }
 }
@@ -355,7 +365,15 @@ impl Validate for SubjectConfig {
         }
         check_colour(check, "skin", self.skin)?;
         check_colour(check, "underwear", self.underwear)?;
-        check.range("texture_size", self.texture_size, 8, 4096)
+        check.range("texture_size", self.texture_size, 8, 4096)?;
+        if let Some(i) = self.betas.iter().position(|b| !b.is_finite()) {
+            return Err(check.error(
+                "betas",
+                "a list of finite shape coefficients, e.g. [0.0, 1.0]",
+                format!("{} at index {i}", self.betas[i]),
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -21,7 +21,8 @@ use crate::geometry::ObjMesh;
 use crate::synth::motion::rig::{Role, Skeleton};
 use crate::{Error, Result};
 
-/// Builds the flared skirt of `config` for `body` (module docs).
+/// Builds the flared skirt of `config` for `body` (module docs), fitted to its template and rest
+/// joints: pass the subject's shaped model ([`BodyModel::shaped`]) for a shaped body.
 pub fn flared_skirt(body: &BodyModel, config: &GarmentConfig) -> Result<ObjMesh> {
     let skel = Skeleton::resolve(body)?;
     let hips = 0.5 * (skel.rest(Role::LeftHip).y + skel.rest(Role::RightHip).y) as f32;

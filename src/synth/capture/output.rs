@@ -15,7 +15,7 @@ use crate::capture::split::farthest_point_views;
 use crate::capture::{Calibration, Camera, CaptureWriter};
 use crate::synth::motion::limits::check_joint_limits;
 use crate::synth::motion::smpl_params::write_smpl_params;
-use crate::synth::motion::{MotionKind, MotionSpec, generate as generate_motion};
+use crate::synth::motion::{MotionKind, MotionSpec, generate_with_betas as generate_motion};
 use crate::{Error, Result};
 use glam::{DVec3, Vec3};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -185,17 +185,21 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
     timings.subject = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
+    // The model with its shape space, posed with the subject's betas in every frame (LBS
+    // shapes the body); the motions are made on the shaped skeleton.
     let model = &subject.body;
     let train_seq = generate_motion(
         model,
         &motion(config, train_kind, config.motion.train_frames),
+        &subject.betas,
     )?;
     let heldout_seq = generate_motion(
         model,
         &motion(config, heldout_kind, config.motion.heldout_frames),
+        &subject.betas,
     )?;
-    check_joint_limits(model, &train_seq)?;
-    check_joint_limits(model, &heldout_seq)?;
+    check_joint_limits(&subject.shaped, &train_seq)?;
+    check_joint_limits(&subject.shaped, &heldout_seq)?;
     #[allow(deprecated)]
     let device = burn::tensor::Device::ndarray();
     let train_body = posed_body_frames(model, &train_seq, &device)?;

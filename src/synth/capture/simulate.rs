@@ -4,7 +4,7 @@
 //! as `pica cloth simulate --pin-top`), with body contacts on.
 //!
 //! Pinned vertices follow the body: each is attached to its closest point on the rest body
-//! (face and barycentrics) and moved with it along the face normal at its initial signed offset.
+//! (the body of frame 0: the subject's shaped rest body; face and barycentrics) and moved with it along the face normal at its initial signed offset.
 //! Before the motion, `settle_frames` frames are simulated on the static rest body (the skirt
 //! drapes under gravity); only the motion's frames are kept. Frame 0 of the motion is the rest
 //! pose (the motions start there), so the settled drape is the state at frame 0.

@@ -8,9 +8,16 @@
 //! joints exactly ([`convex_vertex_combination`]), so the skeleton and the `smpl_params.npz`
 //! layout are unchanged.
 //!
+//! Body shape (`subject.betas`): the decimated model keeps its shape space and is written and
+//! posed as it is, with the subject's betas in every frame; the rest geometry the generator
+//! builds on (texture layout, procedural garments, the motions' skeleton) comes from the model
+//! re-centred on the betas ([`BodyModel::shaped`]: template `v_template + Σ_s β_s S_s`, rest
+//! joints regressed from it). An OBJ garment, given around the unshaped template, is moved
+//! with the body's shape offsets at its closest template points ([`garment_on_shape`]).
+//!
 //! Body appearance: the body has no UVs. Every face corner gets a cylindrical UV from its
-//! **rest-pose** position, `u = atan2(x − x̄, z − z̄)/2π + ½` about the vertical axis through the
-//! rest centre (seam-corrected per face), `v = 1 − (y − y_min)/(y_max − y_min)`; the UVs are
+//! **rest-pose** position on the shaped body, `u = atan2(x − x̄, z − z̄)/2π + ½` about the
+//! vertical axis through the rest centre (seam-corrected per face), `v = 1 − (y − y_min)/(y_max − y_min)`; the UVs are
 //! carried by the vertices, so the texture follows the skin as it moves. The texture is skin
 //! (blotches and pores, [`skin_texture`]) with an underwear band over the rest heights from
 //! 12 cm below the hip joints to 6 cm above the pelvis joint, striped so it is not flat.
@@ -52,7 +59,16 @@ pub struct GarmentAsset {
 /// Everything the generator needs about the subject.
 #[derive(Debug, Clone)]
 pub struct Subject {
+    /// The body model (decimated as configured) with its shape space: what is written as
+    /// `body_model.npz` and posed, with [`Subject::betas`], in every frame.
     pub body: BodyModel,
+    /// The subject's shape coefficients, one per shape direction of [`Subject::body`]
+    /// (`subject.betas` padded with zeros).
+    pub betas: Vec<f32>,
+    /// [`Subject::body`] re-centred on [`Subject::betas`] ([`BodyModel::shaped`]): its
+    /// template is the subject's shaped rest body, its rest joints the shaped skeleton. The
+    /// garment, the texture layout and the motions are built on it.
+    pub shaped: BodyModel,
     /// Faces of the body model as loaded, before decimation.
     pub source_faces: usize,
     pub body_look: BodyAppearance,
@@ -64,25 +80,86 @@ impl Subject {
     pub fn build(config: &SubjectConfig, garment: &GarmentConfig) -> Result<Self> {
         let model = BodyModel::load_npz(crate::io::resolve_asset(&config.body))?;
         let source_faces = model.faces.len();
+        let betas = subject_betas(&config.betas, &model)?;
         let body = if config.body_faces > 0 && config.body_faces < source_faces {
             decimate_body(&model, config.body_faces)?
         } else {
             model
         };
-        let body_look = body_appearance(&body, config)?;
+        let shaped = body.shaped(&betas)?;
+        let body_look = body_appearance(&shaped, config)?;
         let obj = match garment.kind {
-            GarmentKind::Obj => read_obj(&crate::io::resolve_asset(&garment.path))?,
-            GarmentKind::Flared => flared_skirt(&body, garment)?,
-            GarmentKind::Top => sleeveless_top(&body, garment)?,
+            GarmentKind::Obj => {
+                let obj = read_obj(&crate::io::resolve_asset(&garment.path))?;
+                garment_on_shape(obj, &body, &betas)?
+            }
+            GarmentKind::Flared => flared_skirt(&shaped, garment)?,
+            GarmentKind::Top => sleeveless_top(&shaped, garment)?,
         };
         let garment = textured_garment(obj, &garment.path, garment, config.texture_size)?;
         Ok(Self {
             body,
+            betas,
+            shaped,
             source_faces,
             body_look,
             garment,
         })
     }
+}
+
+/// `subject.betas` checked against `model` (finite, at most one per shape direction) and
+/// padded with zeros to the model's shape directions.
+pub fn subject_betas(betas: &[f32], model: &BodyModel) -> Result<Vec<f32>> {
+    let ns = model.num_betas();
+    if betas.len() > ns {
+        return Err(Error::invalid(
+            "subject.betas",
+            format!(
+                "a list of at most {ns} shape coefficients (the body model has {ns} shape \
+                 directions), got {}",
+                betas.len()
+            ),
+        ));
+    }
+    if let Some(i) = betas.iter().position(|b| !b.is_finite()) {
+        return Err(Error::invalid(
+            "subject.betas",
+            format!(
+                "a list of finite shape coefficients, got {} at index {i}",
+                betas[i]
+            ),
+        ));
+    }
+    let mut out = betas.to_vec();
+    out.resize(ns, 0.0);
+    Ok(out)
+}
+
+/// A garment given in the rest space of `body`'s template (β = 0) moved onto the shaped rest
+/// body of `betas`: every vertex is displaced by the shape offset `Σ_s β_s S_s` interpolated
+/// (barycentrically) at its closest point on the template, so it keeps its place over the
+/// skin (to first order, its gap to the body) as the body changes shape. Zero `betas` leave
+/// the garment untouched.
+pub fn garment_on_shape(mut obj: ObjMesh, body: &BodyModel, betas: &[f32]) -> Result<ObjMesh> {
+    if betas.iter().all(|&b| b == 0.0) {
+        return Ok(obj);
+    }
+    let offsets = body.shape_offsets(betas)?;
+    let offsets: Vec<Vec3> = offsets
+        .rows()
+        .into_iter()
+        .map(|r| Vec3::new(r[0], r[1], r[2]))
+        .collect();
+    let template = body.template_mesh();
+    let tree = TriangleBvh::new(&template)?;
+    for (v, p) in obj.mesh.positions.iter_mut().enumerate() {
+        let at = tree
+            .closest_point(*p)
+            .ok_or_else(|| Error::invalid("garment", format!("vertex {v} is not finite ({p})")))?;
+        *p += at.interpolate(&template.faces, &offsets);
+    }
+    Ok(obj)
 }
 
 /// A copy of `model` decimated to about `target_faces` faces (see the module docs).

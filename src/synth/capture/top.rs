@@ -84,7 +84,8 @@ pub fn top_heights(body: &BodyModel, config: &GarmentConfig, arm: &[bool]) -> Re
     Ok(TopHeights { armpit, top, hem })
 }
 
-/// Builds the sleeveless top of `config` for `body` (module docs).
+/// Builds the sleeveless top of `config` for `body` (module docs), fitted to its template and
+/// rest joints: pass the subject's shaped model ([`BodyModel::shaped`]) for a shaped body.
 pub fn sleeveless_top(body: &BodyModel, config: &GarmentConfig) -> Result<ObjMesh> {
     let arm = arm_vertices(body)?;
     let h = top_heights(body, config, &arm)?;
