@@ -31,6 +31,7 @@ mod splat_wgpu;
 mod synth_capture;
 mod synth_motion;
 mod synth_raster;
+mod synth_shape;
 mod template;
 mod train;
 mod train_wgpu;

@@ -19,21 +19,21 @@ use pica::synth::motion::smpl_params::smplx_to_model;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-const TINY: &str = "configs/synth-tiny.toml";
+pub(crate) const TINY: &str = "configs/synth-tiny.toml";
 
-fn scratch(name: &str) -> PathBuf {
+pub(crate) fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("pica-synth-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }
 
-fn tiny_config(overrides: &[&str]) -> SynthConfig {
+pub(crate) fn tiny_config(overrides: &[&str]) -> SynthConfig {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     SynthConfig::load(Some(Path::new(TINY)), &o).expect("tiny config loads")
 }
 
 /// The tiny capture, generated once for the whole file.
-fn tiny() -> &'static (PathBuf, SynthReport) {
+pub(crate) fn tiny() -> &'static (PathBuf, SynthReport) {
     static DIR: OnceLock<(PathBuf, SynthReport)> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = scratch("tiny");
@@ -364,7 +364,7 @@ fn generated_folders_open_with_the_capture_reader() {
     assert!(held.view(5, 0).is_ok());
 }
 
-fn without_timings(bytes: &[u8]) -> serde_json::Value {
+pub(crate) fn without_timings(bytes: &[u8]) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_slice(bytes).unwrap();
     v.as_object_mut().unwrap().remove("timings");
     v
