@@ -30,7 +30,9 @@
 //!    its moved neighbours' pushes, so the garment is pushed out as a sheet rather than spiked.
 //!    It stops when no vertex is closer than `margin / 2`, or after `max_iterations`.
 //! 4. *Skinning* is re-derived from the wearer's body ([`ClothSkinning::with_transfer`] with the
-//!    wearer's skinning settings), as training initialises it.
+//!    wearer's skinning settings, as training initialises it), looked up on the wearer's rest
+//!    body `W` rather than the body model's unshaped template, since that is where the garment
+//!    now sits.
 //!
 //! [`FitReport`] counts the garment vertices inside `W` (signed distance to the closest face
 //! below 0, the measure of `pica eval`'s "clothing inside the body") after the transfer and after
@@ -202,9 +204,16 @@ pub fn dress(
     let (resolve_mean, resolve_max) = dist(&fitted, &moved);
     let garment_mesh = cloth.with_positions(fitted)?;
     let skinning_config = config.skinning.unwrap_or(wearer.config().skinning);
+    // The weights are carried from the wearer's rest body as the garment was fitted to it (its
+    // trained shape and non-rigid offsets), not from the unshaped template.
+    let mut rest_body = wearer_body.clone();
+    rest_body.v_template =
+        ndarray::Array2::from_shape_fn((target_body.vertex_count(), 3), |(v, k)| {
+            target_body.positions[v][k]
+        });
     let skinning = ClothSkinning::with_transfer(
         &garment_mesh,
-        wearer_body,
+        &rest_body,
         &skinning_config,
         &wearer.body.initial_vertices.device(),
     )?;
