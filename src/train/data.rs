@@ -79,6 +79,71 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
 
 /// Everything [`crate::avatar::Avatar::new`] needs, read from `capture` and the config.
 pub fn avatar_init(capture: &Capture, data: &DataConfig) -> Result<AvatarInit> {
+    let (body, poses) = body_and_poses(capture, data)?;
+    let clothing = clothing_mesh(&body, &poses, capture, data)?;
+    Ok(AvatarInit {
+        body,
+        poses,
+        clothing,
+    })
+}
+
+/// The clothing mesh a run was initialised from, in the run folder: written when a run starts and
+/// read back whenever the run is loaded again (resume, `pica eval`, `pica animate`, `pica tryon`),
+/// so a clothed template or a cut is computed once per run. Rust writes each coordinate in its
+/// shortest round-trip form, so the mesh reads back bit for bit.
+pub const CLOTHING_INIT_FILE: &str = "clothing_init.obj";
+
+/// How [`avatar_init_for_run`] treats the run's [`CLOTHING_INIT_FILE`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ClothingInit {
+    /// A fresh run: compute the clothing and (over)write the file.
+    Compute,
+    /// A run being continued or loaded: read the file when there is one, else compute.
+    Reuse,
+}
+
+/// [`avatar_init`] for the run folder `run` (see [`CLOTHING_INIT_FILE`]).
+pub fn avatar_init_for_run(
+    capture: &Capture,
+    data: &DataConfig,
+    run: &Path,
+    mode: ClothingInit,
+) -> Result<AvatarInit> {
+    let (body, poses) = body_and_poses(capture, data)?;
+    let path = run.join(CLOTHING_INIT_FILE);
+    let clothing = match (&data.clothing, mode) {
+        (ClothingSource::None, _) => None,
+        (_, ClothingInit::Reuse) if path.exists() => Some(read_mesh(&path)?),
+        _ => {
+            let mesh = clothing_mesh(&body, &poses, capture, data)?;
+            if let Some(m) = &mesh {
+                let written = crate::io::create_dir(run)
+                    .and_then(|_| crate::geometry::write_mesh_obj(&path, m));
+                match (written, mode) {
+                    (Err(e), ClothingInit::Compute) => return Err(e),
+                    // An older run loaded again: the cache is a convenience, not a requirement.
+                    (Err(e), ClothingInit::Reuse) => {
+                        tracing::warn!(
+                            "could not cache the clothing mesh in {}: {e}",
+                            path.display()
+                        )
+                    }
+                    (Ok(()), _) => {}
+                }
+            }
+            mesh
+        }
+    };
+    Ok(AvatarInit {
+        body,
+        poses,
+        clothing,
+    })
+}
+
+/// The body model and the per-frame body parameters of the selected frames, fitted to it.
+fn body_and_poses(capture: &Capture, data: &DataConfig) -> Result<(BodyModel, BodySequence)> {
     let model_path = body_model_path(capture, data);
     let body = BodyModel::load_npz(&model_path)?;
     let seq = capture.body().ok_or_else(|| {
@@ -89,23 +154,28 @@ pub fn avatar_init(capture: &Capture, data: &DataConfig) -> Result<AvatarInit> {
         )
     })?;
     let poses = fit_sequence(&select_frames(seq, capture.frames())?, &body)?;
-    let clothing = match &data.clothing {
+    Ok((body, poses))
+}
+
+/// The clothing template of `data.clothing` (`None` for a single-layer avatar).
+fn clothing_mesh(
+    body: &BodyModel,
+    poses: &BodySequence,
+    capture: &Capture,
+    data: &DataConfig,
+) -> Result<Option<Mesh>> {
+    Ok(match &data.clothing {
         ClothingSource::None => None,
         ClothingSource::Capture => Some(read_mesh(&capture.root().join(CLOTHING_FILE))?),
         ClothingSource::File(p) => Some(read_mesh(p)?),
-        ClothingSource::Cut => Some(cut_clothing(&body, &poses, capture, &data.cut)?.mesh),
+        ClothingSource::Cut => Some(cut_clothing(body, poses, capture, &data.cut)?.mesh),
         ClothingSource::Template => {
-            let template = reconstruct_template(&body, &poses, capture, &data.template)?;
+            let template = reconstruct_template(body, poses, capture, &data.template)?;
             for warning in &template.report.warnings {
                 tracing::warn!("clothed template: {warning}");
             }
             Some(template.clothing.mesh)
         }
-    };
-    Ok(AvatarInit {
-        body,
-        poses,
-        clothing,
     })
 }
 

@@ -45,7 +45,7 @@ pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<LoadedRun> {
         }
     };
     let capture = data::open_capture(&capture_dir, &config.data)?;
-    let init = data::avatar_init(&capture, &config.data)?;
+    let init = data::avatar_init_for_run(&capture, &config.data, run, data::ClothingInit::Reuse)?;
     let device = crate::backend::device(config.runtime.backend)?;
     let dir = checkpoint::latest(run)?.ok_or_else(|| {
         Error::invalid(

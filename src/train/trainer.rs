@@ -120,7 +120,23 @@ impl Trainer {
         let device = crate::backend::device(config.runtime.backend)?.autodiff();
         let capture = data::open_capture(capture_dir, &config.data)?;
         decode_training_views(&capture)?;
-        let init = data::avatar_init(&capture, &config.data)?;
+        let existing = checkpoint::latest(run)?;
+        if let (Some(dir), false) = (&existing, resume) {
+            return Err(Error::invalid(
+                "run folder",
+                format!(
+                    "{} already holds checkpoint {}; pass --resume to continue it or choose a new --out",
+                    run.display(),
+                    dir.display()
+                ),
+            ));
+        }
+        let clothing_init = if existing.is_some() {
+            data::ClothingInit::Reuse
+        } else {
+            data::ClothingInit::Compute
+        };
+        let init = data::avatar_init_for_run(&capture, &config.data, run, clothing_init)?;
         let mut restored = None;
         let mut optim = adam();
         let mut state = TrainState {
@@ -129,7 +145,7 @@ impl Trainer {
             version: env!("CARGO_PKG_VERSION").into(),
             spike: Default::default(),
         };
-        match (checkpoint::latest(run)?, resume) {
+        match (existing, resume) {
             (Some(dir), true) => {
                 let ckpt = checkpoint::load(&dir)?;
                 restored = Some(Avatar::from_record_bytes(
@@ -151,17 +167,7 @@ impl Trainer {
                     state.iteration
                 );
             }
-            (Some(dir), false) => {
-                return Err(Error::invalid(
-                    "run folder",
-                    format!(
-                        "{} already holds checkpoint {}; pass --resume to continue it or choose a new --out",
-                        run.display(),
-                        dir.display()
-                    ),
-                ));
-            }
-            (None, _) => {}
+            _ => {}
         }
         let avatar = match restored {
             Some(a) => a,

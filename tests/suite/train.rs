@@ -613,3 +613,37 @@ fn a_sigkilled_train_resumes_to_the_uninterrupted_result() {
     let _ = std::fs::remove_dir_all(&straight);
     let _ = std::fs::remove_dir_all(&killed);
 }
+
+#[test]
+fn a_run_keeps_its_clothing_mesh_and_loads_reuse_it() {
+    let dir = std::env::temp_dir().join(format!("pica-clothing-init-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let capture = dir.join("capture");
+    crate::common::generate_tiny_capture(&capture);
+    let run = dir.join("run");
+    crate::common::train_tiny_run(&capture, &run, &[]);
+    let cached = run.join(pica::train::data::CLOTHING_INIT_FILE);
+    // The run's clothing mesh, bit for bit what training was initialised from.
+    let saved = pica::geometry::read_obj(&cached).unwrap().mesh;
+    let source = pica::geometry::read_obj(&capture.join("garment_template.obj"))
+        .unwrap()
+        .mesh;
+    assert_eq!(saved.faces, source.faces);
+    assert!(
+        saved
+            .positions
+            .iter()
+            .zip(&source.positions)
+            .all(|(a, b)| a.to_array().map(f32::to_bits) == b.to_array().map(f32::to_bits)),
+        "the cached clothing mesh is not bit-identical"
+    );
+    pica::train::run::load_run(&run, None).unwrap();
+    // Loading reads the cache: a damaged one is an error naming it.
+    std::fs::write(&cached, "v 0 0 0\nf 1 2 3\n").unwrap();
+    let e = pica::train::run::load_run(&run, None)
+        .err()
+        .expect("a damaged clothing_init.obj must not load")
+        .to_string();
+    assert!(e.contains("clothing_init.obj"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
