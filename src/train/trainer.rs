@@ -145,29 +145,26 @@ impl Trainer {
             version: env!("CARGO_PKG_VERSION").into(),
             spike: Default::default(),
         };
-        match (existing, resume) {
-            (Some(dir), true) => {
-                let ckpt = checkpoint::load(&dir)?;
-                restored = Some(Avatar::from_record_bytes(
-                    &init,
-                    &config.avatar,
-                    &device,
-                    ckpt.avatar.clone(),
-                    &dir.join("avatar.bpk"),
-                )?);
-                optim = optim
-                    .from_bytes(burn::tensor::Bytes::from_bytes_vec(ckpt.optimizer.clone()))
-                    .map_err(|e| {
-                        Error::format(dir.join("optimizer.bpk"), "optimizer", e.to_string())
-                    })?;
-                state = ckpt.state;
-                tracing::info!(
-                    "resuming {} at iteration {}",
-                    dir.display(),
-                    state.iteration
-                );
-            }
-            _ => {}
+        if let (Some(dir), true) = (existing, resume) {
+            let ckpt = checkpoint::load(&dir)?;
+            restored = Some(Avatar::from_record_bytes(
+                &init,
+                &config.avatar,
+                &device,
+                ckpt.avatar.clone(),
+                &dir.join("avatar.bpk"),
+            )?);
+            optim = optim
+                .from_bytes(burn::tensor::Bytes::from_bytes_vec(ckpt.optimizer.clone()))
+                .map_err(|e| {
+                    Error::format(dir.join("optimizer.bpk"), "optimizer", e.to_string())
+                })?;
+            state = ckpt.state;
+            tracing::info!(
+                "resuming {} at iteration {}",
+                dir.display(),
+                state.iteration
+            );
         }
         let avatar = match restored {
             Some(a) => a,
