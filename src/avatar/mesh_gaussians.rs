@@ -194,6 +194,53 @@ impl MeshGaussians {
         Ok(out)
     }
 
+    /// The same layer with each face's Gaussians given the features and opacity logits of
+    /// another face (`source[f]`, one per face; `f` itself keeps its own): try-on's inpainting of
+    /// the body the wearer's own garment hid ([`crate::tryon`]).
+    pub fn with_face_appearance_from(&self, source: &[usize]) -> Result<Self> {
+        let f = self.faces.len();
+        if source.len() != f || source.iter().any(|&s| s >= f) {
+            return Err(Error::invalid(
+                format!("{:?} face appearance", self.layer),
+                format!(
+                    "one source face in 0..{f} per face, got {} entries",
+                    source.len()
+                ),
+            ));
+        }
+        let k = self.per_face;
+        let device = self.initial_vertices.device();
+        let dims = self.feature_dims();
+        let host = |t: Tensor<2>| -> Result<Vec<f32>> {
+            t.into_data()
+                .try_into_vec_as::<f32>()
+                .map_err(|e| Error::invalid("layer parameters", format!("{e:?}")))
+        };
+        let features = host(self.features.val())?;
+        let opacity = host(self.opacity_logits.val().unsqueeze_dim(1))?;
+        let mut new_features = features.clone();
+        let mut new_opacity = opacity.clone();
+        for (face, &from) in source.iter().enumerate() {
+            for g in 0..k {
+                let (to_i, from_i) = (face * k + g, from * k + g);
+                new_features[to_i * dims..(to_i + 1) * dims]
+                    .copy_from_slice(&features[from_i * dims..(from_i + 1) * dims]);
+                new_opacity[to_i] = opacity[from_i];
+            }
+        }
+        let n = self.gaussian_count();
+        let mut out = self.clone();
+        out.features = Param::from_tensor(Tensor::from_data(
+            TensorData::new(new_features, [n, dims]),
+            &device,
+        ));
+        out.opacity_logits = Param::from_tensor(Tensor::from_data(
+            TensorData::new(new_opacity, [n]),
+            &device,
+        ));
+        Ok(out)
+    }
+
     pub fn layer(&self) -> Layer {
         self.layer
     }

@@ -64,6 +64,10 @@ pub struct TryOnArgs {
     /// garments).
     #[arg(long, default_value_t = 0)]
     pub smoothing: usize,
+    /// Keep the untrained look of the wearer's body under its own garment (by default those
+    /// faces take the look of the nearest visible body face).
+    #[arg(long)]
+    pub no_inpaint: bool,
     /// Pinned waistband height for the solver and the GNN, m (as `pica animate --pin-top`).
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
@@ -143,6 +147,7 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
     let config = TryOnConfig {
         margin: args.margin,
         smoothing: args.smoothing,
+        inpaint: !args.no_inpaint,
         ..TryOnConfig::default()
     };
     eprintln!(

@@ -34,6 +34,13 @@
 //!    body `W` rather than the body model's unshaped template, since that is where the garment
 //!    now sits.
 //!
+//! 5. *The body the wearer's own garment hid* was never seen in training, so its Gaussians
+//!    carry untrained colours that the new garment may not cover (a top's wearer in a skirt shows
+//!    its belly). With `inpaint` (the default), every body face hidden under the wearer's own
+//!    clothing layer — the ray from the face centre along its outward normal meets that garment
+//!    within `reach` in the rest pose — takes the features and opacities of the nearest visible
+//!    body face, breadth-first over shared edges ([`covered_faces`], [`nearest_visible_faces`]).
+//!
 //! [`FitReport`] counts the garment vertices inside `W` (signed distance to the closest face
 //! below 0, the measure of `pica eval`'s "clothing inside the body") after the transfer and after
 //! the resolve.
@@ -58,6 +65,11 @@ pub struct TryOnConfig {
     /// How the wearer's skinning weights are carried to the garment (`None`: the wearer's own
     /// `avatar.skinning` settings).
     pub skinning: Option<SkinningConfig>,
+    /// Give the body faces under the wearer's own garment the look of the nearest visible ones
+    /// (module doc, step 5).
+    pub inpaint: bool,
+    /// How far above a body face its own garment counts as hiding it, m.
+    pub reach: f32,
 }
 
 impl Default for TryOnConfig {
@@ -67,6 +79,8 @@ impl Default for TryOnConfig {
             smoothing: 0,
             max_iterations: 100,
             skinning: None,
+            inpaint: true,
+            reach: 0.3,
         }
     }
 }
@@ -100,6 +114,8 @@ pub struct FitReport {
     /// Mean (over all vertices) and largest distance moved by the resolve, m.
     pub resolve_mean: f64,
     pub resolve_max: f64,
+    /// Body faces hidden under the wearer's own garment that took a visible face's look.
+    pub inpainted_body_faces: usize,
 }
 
 /// A fitted garment on its wearer.
@@ -148,7 +164,8 @@ pub fn dress(
     let cloth = source
         .clothing
         .ok_or_else(|| Error::invalid("try-on garment", "its rest pose has no clothing"))?;
-    let target_body = wearer.rest_meshes()?.body;
+    let wearer_rest = wearer.rest_meshes()?;
+    let target_body = wearer_rest.body;
 
     let transferred = transfer(&cloth, &source_body, &target_body)?;
     let adjacency = vertex_vertex_adjacency(&cloth);
@@ -217,7 +234,14 @@ pub fn dress(
         &skinning_config,
         &wearer.body.initial_vertices.device(),
     )?;
-    let avatar = wearer.wearing(garment, &garment_mesh.positions, skinning)?;
+    let mut avatar = wearer.wearing(garment, &garment_mesh.positions, skinning)?;
+    let mut inpainted_body_faces = 0;
+    if let (true, Some(own)) = (config.inpaint, &wearer_rest.clothing) {
+        let covered = covered_faces(&target_body, own, config.reach);
+        inpainted_body_faces = covered.iter().filter(|&&c| c).count();
+        let source = nearest_visible_faces(&target_body, &covered);
+        avatar.body = avatar.body.with_face_appearance_from(&source)?;
+    }
     Ok(TryOn {
         avatar,
         report: FitReport {
@@ -230,6 +254,7 @@ pub fn dress(
             transfer_max,
             resolve_mean,
             resolve_max,
+            inpainted_body_faces,
         },
         garment: garment_mesh,
     })
@@ -334,4 +359,77 @@ pub fn inside_fraction(points: &[Vec3], body: &Mesh) -> Result<f64> {
     let corr = Correspondence::from_bvh(&pts, &bvh, surface)?;
     let d = corr.signed_distances(&pts, surface);
     Ok(d.iter().filter(|&&d| d < 0.0).count() as f64 / points.len() as f64)
+}
+
+/// Body faces hidden under `garment`: the ray from the face centre along its outward unit normal
+/// meets a garment triangle within `reach` (Möller–Trumbore, both faces of the triangle).
+pub fn covered_faces(body: &Mesh, garment: &Mesh, reach: f32) -> Vec<bool> {
+    use rayon::prelude::*;
+    let normals = body.face_normals();
+    let triangles: Vec<[Vec3; 3]> = (0..garment.face_count())
+        .map(|f| garment.triangle(f))
+        .collect();
+    (0..body.face_count())
+        .into_par_iter()
+        .map(|f| {
+            let [a, b, c] = body.triangle(f);
+            let origin = (a + b + c) / 3.0;
+            let dir = normals[f];
+            dir != Vec3::ZERO
+                && triangles
+                    .iter()
+                    .any(|t| ray_hit(origin, dir, t).is_some_and(|d| d > 0.0 && d <= reach))
+        })
+        .collect()
+}
+
+/// Distance along the unit `dir` from `origin` to triangle `t`, if the ray meets it.
+fn ray_hit(origin: Vec3, dir: Vec3, t: &[Vec3; 3]) -> Option<f32> {
+    let e1 = t[1] - t[0];
+    let e2 = t[2] - t[0];
+    let p = dir.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-12 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = origin - t[0];
+    let u = s.dot(p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = dir.dot(q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    Some(e2.dot(q) * inv)
+}
+
+/// For each face: itself when not `covered`, else the nearest uncovered face in breadth-first
+/// order over faces sharing an edge (ties broken in a fixed order); a covered face with no uncovered
+/// face in its component keeps itself.
+pub fn nearest_visible_faces(mesh: &Mesh, covered: &[bool]) -> Vec<usize> {
+    let adjacency = crate::geometry::face_adjacency(mesh);
+    let n = mesh.face_count();
+    let mut source: Vec<Option<usize>> = (0..n).map(|f| (!covered[f]).then_some(f)).collect();
+    let mut frontier: Vec<usize> = (0..n).filter(|&f| source[f].is_some()).collect();
+    while !frontier.is_empty() {
+        let mut next = Vec::new();
+        for &f in &frontier {
+            for &g in adjacency.row(f) {
+                let g = g as usize;
+                if source[g].is_none() {
+                    source[g] = source[f];
+                    next.push(g);
+                }
+            }
+        }
+        frontier = next;
+    }
+    source
+        .iter()
+        .enumerate()
+        .map(|(f, s)| s.unwrap_or(f))
+        .collect()
 }

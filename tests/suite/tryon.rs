@@ -13,7 +13,10 @@ use pica::avatar::{Avatar, AvatarConfig, AvatarInit};
 use pica::body::{BodyModel, BodyParams, BodySequence};
 use pica::capture::Camera;
 use pica::geometry::{Mesh, TriangleBvh, icosphere, vertex_vertex_adjacency};
-use pica::tryon::{TryOnConfig, dress, inside_fraction, resolve_collisions, transfer};
+use pica::tryon::{
+    TryOnConfig, covered_faces, dress, inside_fraction, nearest_visible_faces, resolve_collisions,
+    transfer,
+};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -249,7 +252,12 @@ fn the_dressed_avatar_has_the_wearers_body_and_the_garments_colours() {
     // shows what the wearer's colour MLP and features would give.
     let wearer = avatar(&body, 0.5, Some(garment.clone()), 1);
     let source = avatar(&body, 0.5, Some(garment.clone()), 2);
-    let tried = dress(&wearer, &body, &source, &TryOnConfig::default()).unwrap();
+    // No inpainting here: the wearer's body stays exactly its own (the next test covers it).
+    let plain = TryOnConfig {
+        inpaint: false,
+        ..TryOnConfig::default()
+    };
+    let tried = dress(&wearer, &body, &source, &plain).unwrap();
     assert!(tried.avatar.is_try_on());
     assert_eq!(tried.report.inside_after_resolve, 0.0);
     assert_eq!(tried.report.resolve_iterations, 0);
@@ -362,6 +370,71 @@ fn a_garment_moves_onto_a_wider_wearer_and_stays_outside_in_motion() {
         let inside = inside_fraction(f.clothing.as_ref().unwrap(), &posed).unwrap();
         assert!(inside <= 0.01, "frame {t}: {:.1}% inside", 100.0 * inside);
     }
+}
+
+#[test]
+fn the_body_under_the_wearers_own_garment_takes_the_look_of_visible_body() {
+    let body = sphere_body(2);
+    // The wearer's own garment: a tube over the middle of the body.
+    let mut wearer = avatar(&body, 0.0, Some(band(0.36, -0.1..0.2)), 1);
+    let rest = wearer.rest_meshes().unwrap();
+    let covered = covered_faces(&rest.body, rest.clothing.as_ref().unwrap(), 0.3);
+    // Radial rays from the r = 0.3 body meet the r = 0.36 tube where its heights scale down by
+    // 0.3 / 0.36; faces well inside that band are covered, faces well outside are not.
+    let centre_y = |f: usize| rest.body.triangle(f).iter().map(|p| p.y).sum::<f32>() / 3.0;
+    let (lo, hi) = (-0.1 * 0.3 / 0.36, 0.2 * 0.3 / 0.36);
+    for (f, &hidden) in covered.iter().enumerate() {
+        let y = centre_y(f);
+        if y > lo + 0.03 && y < hi - 0.03 {
+            assert!(hidden, "face {f} at y = {y} should be hidden");
+        }
+        if y < lo - 0.03 || y > hi + 0.03 {
+            assert!(!hidden, "face {f} at y = {y} should be visible");
+        }
+    }
+    let hidden = covered.iter().filter(|&&c| c).count();
+    assert!(hidden > 20, "{hidden} hidden faces");
+    let source = nearest_visible_faces(&rest.body, &covered);
+    for (f, &s) in source.iter().enumerate() {
+        assert!(!covered[s], "face {f} copies the hidden face {s}");
+        if !covered[f] {
+            assert_eq!(s, f);
+        }
+    }
+    // Mark every body Gaussian with its face index; the dressed avatar's hidden faces carry
+    // visible faces' marks, the visible ones their own.
+    let k = wearer.body.per_face();
+    let dims = wearer.body.feature_dims();
+    let n = wearer.body.gaussian_count();
+    let marks: Vec<f32> = (0..n).flat_map(|i| vec![(i / k) as f32; dims]).collect();
+    wearer.body.features = burn::module::Param::from_tensor(Tensor::from_data(
+        burn::tensor::TensorData::new(marks, [n, dims]),
+        &device(),
+    ));
+    let source_avatar = avatar(&body, 0.0, Some(band(0.34, -0.3..-0.1)), 2);
+    let tried = dress(&wearer, &body, &source_avatar, &TryOnConfig::default()).unwrap();
+    assert_eq!(tried.report.inpainted_body_faces, hidden);
+    let got = host(tried.avatar.body.features.val());
+    for f in 0..rest.body.face_count() {
+        let mark = got[f * k * dims] as usize;
+        assert_eq!(mark, source[f], "face {f}");
+    }
+    // Off: the wearer's body as it was.
+    let plain = dress(
+        &wearer,
+        &body,
+        &source_avatar,
+        &TryOnConfig {
+            inpaint: false,
+            ..TryOnConfig::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(plain.report.inpainted_body_faces, 0);
+    assert_eq!(
+        host(plain.avatar.body.features.val()),
+        host(wearer.body.features.val())
+    );
 }
 
 #[test]
