@@ -337,6 +337,15 @@ pub fn penetration_fraction(points: &[DVec3], body: BodySurface<'_>, eps: f64) -
     d.iter().filter(|&&d| d < eps).count() as f64 / points.len() as f64
 }
 
+/// [`penetration_fraction`] of f32 `points` against the mesh `body` at `eps = 0`: the share of
+/// clothing vertices inside the body, as `pica eval` and `pica tryon` report it.
+pub fn inside_fraction(points: &[glam::Vec3], body: &Mesh) -> Result<f64> {
+    let positions: Vec<DVec3> = body.positions.iter().map(|p| p.as_dvec3()).collect();
+    let surface = BodySurface::new(&positions, &body.faces)?;
+    let pts: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
+    Ok(penetration_fraction(&pts, surface, 0.0))
+}
+
 /// Evaluates `seq` frame by frame (`t = 2..T`) on the CPU in f64; `on_frame` is called after
 /// each frame (for progress bars).
 pub fn evaluate(

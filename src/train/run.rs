@@ -486,10 +486,7 @@ fn inside_fraction(avatar: &Avatar, frames: &[usize]) -> Result<Option<f64>> {
         let Some(cloth) = &m.clothing else {
             return Ok(None);
         };
-        let body_pos: Vec<DVec3> = m.body.positions.iter().map(|p| p.as_dvec3()).collect();
-        let surface = BodySurface::new(&body_pos, &m.body.faces)?;
-        let pts: Vec<DVec3> = cloth.positions.iter().map(|p| p.as_dvec3()).collect();
-        sum += crate::cloth::eval::penetration_fraction(&pts, surface, 0.0);
+        sum += crate::cloth::eval::inside_fraction(&cloth.positions, &m.body)?;
         n += 1;
     }
     Ok((n > 0).then(|| sum / n as f64))

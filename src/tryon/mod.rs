@@ -47,10 +47,10 @@
 
 use crate::avatar::{Avatar, ClothSkinning, SkinningConfig};
 use crate::body::BodyModel;
-use crate::cloth::energy::contact::{BodySurface, Correspondence};
+pub use crate::cloth::eval::inside_fraction;
 use crate::geometry::{Mesh, TriangleBvh, face_frame, vertex_vertex_adjacency};
 use crate::{Error, Result};
-use glam::{DVec3, Mat3, Vec3};
+use glam::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// Settings of [`dress`].
@@ -344,21 +344,6 @@ pub fn resolve_collisions(
         }
     }
     Ok((x, max_iterations))
-}
-
-/// Fraction of `points` inside `body`: signed distance to the closest face (its face normal)
-/// below 0, as `pica eval` measures clothing inside the body.
-pub fn inside_fraction(points: &[Vec3], body: &Mesh) -> Result<f64> {
-    if points.is_empty() {
-        return Ok(0.0);
-    }
-    let positions: Vec<DVec3> = body.positions.iter().map(|p| p.as_dvec3()).collect();
-    let surface = BodySurface::new(&positions, &body.faces)?;
-    let pts: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
-    let bvh = TriangleBvh::new(body)?;
-    let corr = Correspondence::from_bvh(&pts, &bvh, surface)?;
-    let d = corr.signed_distances(&pts, surface);
-    Ok(d.iter().filter(|&&d| d < 0.0).count() as f64 / points.len() as f64)
 }
 
 /// Body faces hidden under `garment`: the ray from the face centre along its outward unit normal
