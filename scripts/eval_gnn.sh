@@ -4,6 +4,7 @@
 # rollouts, speed), and writes OUT/summary.md.
 #
 #   scripts/eval_gnn.sh MODEL.bpk OUT [FRAMES]
+#   CASES="skirt-heldout" scripts/eval_gnn.sh ...   # a subset of the cases
 #
 # Cases (sequences by the implicit solver with one step per frame, via `pica synth` with a
 # token camera rig): the demo skirt on the demo body in the synthetic capture's held-out motion
@@ -26,7 +27,8 @@ declare -A EXTRA=(
   [skirt-squat]="--set motion.heldout=squat"
   [cc0skirt-heldout]="--set garment.kind=obj"
 )
-for case in skirt-heldout skirt-squat cc0skirt-heldout; do
+CASES=${CASES:-skirt-heldout skirt-squat cc0skirt-heldout}
+for case in $CASES; do
   cap="$OUT/$case/capture"
   mkdir -p "$OUT/$case"
   if [ ! -f "$cap/ground_truth/heldout/ground_truth/cloth.npz" ]; then
@@ -49,11 +51,11 @@ for case in skirt-heldout skirt-squat cc0skirt-heldout; do
   "$PICA" cloth eval "$OUT/$case/gnn/sequence.npz" --reference "$OUT/$case/solver/sequence.npz" \
     --json "$OUT/$case/gnn.eval.json" > /dev/null
 done
-python3 - "$OUT" <<'PY'
+python3 - "$OUT" $CASES <<'PY'
 import json, sys, os
 out = sys.argv[1]
 rows = []
-for case in ["skirt-heldout", "skirt-squat", "cc0skirt-heldout"]:
+for case in sys.argv[2:]:
     d = os.path.join(out, case)
     one = json.load(open(os.path.join(d, "one_step.json")))
     ev = {k: json.load(open(os.path.join(d, f"{k}.eval.json"))) for k in ["solver", "gnn"]}

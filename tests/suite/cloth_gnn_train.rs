@@ -279,6 +279,213 @@ fn a_trained_tiny_model_beats_its_untrained_self_on_a_rollout() {
     let _ = std::fs::remove_dir_all(&run);
 }
 
+/// The step potential of `rec`'s state, as the implicit solver writes it (no body: the square).
+fn record_problem<'a>(
+    rec: &pica::cloth::gnn::train::StepRecord,
+    model: &'a ClothModel,
+    pinned: &[usize],
+) -> StepProblem<'a> {
+    let x_t: Vec<DVec3> = rec.x_t.iter().map(|p| p.as_dvec3()).collect();
+    let x_prev: Vec<DVec3> = rec.x_prev.iter().map(|p| p.as_dvec3()).collect();
+    let n = x_t.len();
+    let mut free = vec![true; n];
+    for &p in pinned {
+        free[p] = false;
+    }
+    StepProblem {
+        model,
+        inertia_target: x_t
+            .iter()
+            .zip(&x_prev)
+            .map(|(a, b)| 2.0 * *a - *b)
+            .collect(),
+        dt: rec.timestep,
+        gravity: rec.params.gravity,
+        penalty: Penalty {
+            weight: rec.params.collision.weight,
+            margin: rec.params.collision.eps,
+        },
+        contacts: vec![None; n],
+        face_contacts: Vec::new(),
+        friction: vec![None; n],
+        free,
+    }
+}
+
+fn target_config() -> GnnTrainConfig {
+    let mut c = tiny_config();
+    c.loss.solver_target_weight = 1.0;
+    c.loss.energy_weight = 0.0;
+    c
+}
+
+#[test]
+fn the_solver_target_is_the_minimiser_of_the_steps_own_potential() {
+    // x* must be a stationary point of the very potential HOOD's loss evaluates (the free
+    // vertices' gradient ≈ 0, far below the network's), lower in energy than the prediction, and
+    // the pinned vertices must sit where the prediction puts them.
+    let run = tmp("teacher");
+    let mut t = trainer(target_config(), &run, false);
+    for _ in 0..4 {
+        t.iterate().unwrap();
+    }
+    let scene = square();
+    let mut checked = 0;
+    for it in [4, 5, 6] {
+        for rec in t.evaluate_sample(it).unwrap() {
+            let target = rec.solver_target.clone().expect("the target term is on");
+            let model = ClothModel::new(
+                scene.rest.clone(),
+                scene.faces.clone(),
+                &rec.material,
+                false,
+            )
+            .unwrap();
+            let problem = record_problem(&rec, &model, &scene.pinned);
+            let xs: Vec<DVec3> = target.iter().map(|p| p.as_dvec3()).collect();
+            let xp: Vec<DVec3> = rec.prediction.iter().map(|p| p.as_dvec3()).collect();
+            let free_norm = |x: &[DVec3]| {
+                let mut g = vec![DVec3::ZERO; x.len()];
+                problem.gradient(x, &mut g);
+                (0..x.len())
+                    .filter(|i| !scene.pinned.contains(i))
+                    .map(|i| g[i].length())
+                    .fold(0.0f64, f64::max)
+            };
+            let (g_star, g_pred) = (free_norm(&xs), free_norm(&xp));
+            assert!(
+                g_star < 1e-3 * g_pred && g_star < 1e-3,
+                "max free |∇E|: at x* {g_star:e} N, at the prediction {g_pred:e} N"
+            );
+            // x* is stored in f32: compare with a tolerance of its rounding.
+            assert!(
+                problem.energy(&xs) <= problem.energy(&xp) + 1e-6,
+                "E(x*) {} > E(prediction) {}",
+                problem.energy(&xs),
+                problem.energy(&xp)
+            );
+            for &p in &scene.pinned {
+                assert!((target[p] - rec.prediction[p]).length() < 1e-6);
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 3);
+    let _ = std::fs::remove_dir_all(&run);
+}
+
+fn mean_target_distance(records: &[pica::cloth::gnn::train::StepRecord], pinned: &[usize]) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for rec in records {
+        let target = rec.solver_target.as_ref().unwrap();
+        for (i, (a, b)) in rec.prediction.iter().zip(target).enumerate() {
+            if !pinned.contains(&i) {
+                sum += (*a - *b).length() as f64;
+                n += 1;
+            }
+        }
+    }
+    sum / n as f64
+}
+
+#[test]
+fn the_solver_target_term_moves_the_prediction_toward_the_minimiser() {
+    // With the potential's weight at 0 the loss is the target term alone: its reported value
+    // and distance match the sample, and a few Adam steps on one sample bring the prediction
+    // closer to x*.
+    let run = tmp("target-descent");
+    let mut c = target_config();
+    c.train.accumulate_after_warmup = false;
+    c.train.learning_rate = 3e-3;
+    let mut t = trainer(c, &run, false);
+    for _ in 0..3 {
+        t.iterate().unwrap();
+    }
+    let pinned = square().pinned;
+    let it = t.state.iteration;
+    let before = mean_target_distance(&t.evaluate_sample(it).unwrap(), &pinned);
+    let stats = t.iterate().unwrap();
+    assert!(stats.optimised && stats.target > 0.0);
+    assert!(
+        (stats.target_distance - before).abs() <= 1e-6 * before,
+        "reported {} vs {before}",
+        stats.target_distance
+    );
+    // The loss is the target term alone.
+    assert!((stats.total - stats.target).abs() <= 1e-9 * stats.target.max(1.0));
+    // Repeat the same sample: an optimiser step each time on the same state.
+    for _ in 0..11 {
+        t.state.iteration = it;
+        t.iterate().unwrap();
+    }
+    let after = mean_target_distance(&t.evaluate_sample(it).unwrap(), &pinned);
+    assert!(
+        after < 0.75 * before,
+        "mean distance to x*: {before:e} m → {after:e} m after 12 steps on the sample"
+    );
+    let _ = std::fs::remove_dir_all(&run);
+}
+
+#[test]
+fn a_run_can_start_from_a_saved_model_and_refuses_another_architecture() {
+    let run = tmp("init-src");
+    let mut t = trainer(tiny_config(), &run, false);
+    for _ in 0..4 {
+        t.iterate().unwrap();
+    }
+    let saved = run.join("init.bpk");
+    t.gnn.save(&saved).unwrap();
+    let reference = t.evaluate_sample(7).unwrap();
+
+    let mut c = tiny_config();
+    c.train.init_model = Some(saved.clone());
+    let run2 = tmp("init-dst");
+    let mut t2 = trainer(c.clone(), &run2, false);
+    let started = t2.evaluate_sample(7).unwrap();
+    assert_eq!(reference.len(), started.len());
+    for (a, b) in reference.iter().zip(&started) {
+        assert_eq!(
+            a.prediction, b.prediction,
+            "the same weights and normalisers"
+        );
+    }
+
+    c.model.latent_size = 16;
+    let run3 = tmp("init-bad");
+    let set = TrainingSet::from_scene(&square(), c.model.coarse_levels).unwrap();
+    let err = GnnTrainer::with_set(c, set, &run3, false)
+        .err()
+        .expect("a model of another width is refused")
+        .to_string();
+    assert!(
+        err.contains("init.bpk") && err.contains("init_model"),
+        "{err}"
+    );
+    for d in [run, run2, run3] {
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
+
+#[test]
+fn both_loss_weights_at_zero_are_refused() {
+    let text = "[loss]\nenergy_weight = 0.0\nsolver_target_weight = 0.0\n";
+    let path = std::path::Path::new("gnn-zero.toml");
+    let err = pica::config::parse_config::<GnnTrainConfig>(path, text, &[])
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        err.contains("gnn-zero.toml") && err.contains("energy_weight"),
+        "{err}"
+    );
+    let ok = pica::config::parse_config::<GnnTrainConfig>(
+        path,
+        text,
+        &["loss.solver_target_weight=1.0".into()],
+    );
+    assert!(ok.is_ok(), "{:?}", ok.err());
+}
+
 /// Training data on the CC0 test body: `shapes` shapes, one 16-frame walk, one small garment
 /// per family.
 fn small_cc0_config(shapes: usize) -> GnnTrainConfig {

@@ -78,6 +78,9 @@ pub struct GnnTrainSection {
     pub log_every: usize,
     /// Stop (with a checkpoint) after this many minutes of training in this process; 0 = none.
     pub max_minutes: f64,
+    /// A model (`.bpk`) whose weights and normalisers a fresh run starts from instead of random
+    /// weights (fine-tuning; its `[model]` must equal the run's). Empty: random (HOOD).
+    pub init_model: Option<PathBuf>,
 }
 
 impl Default for GnnTrainSection {
@@ -99,6 +102,7 @@ impl Default for GnnTrainSection {
             keep_checkpoints: 3,
             log_every: 10,
             max_minutes: 0.0,
+            init_model: None,
         }
     }
 }
@@ -282,6 +286,12 @@ pub struct GnnLossConfig {
     pub friction_radius: f64,
     /// Rest angles of the bending energy.
     pub bending_rest: BendingRest,
+    /// Weight of HOOD's loss, the incremental potential at the prediction (J; HOOD 1).
+    pub energy_weight: f64,
+    /// Weight of the solver-minimiser term ([`super::teacher`]): the mean squared normalised
+    /// distance of the predicted acceleration to the one that reaches the implicit solver's
+    /// minimiser of the same step (0 = off, HOOD).
+    pub solver_target_weight: f64,
 }
 
 impl Default for GnnLossConfig {
@@ -295,6 +305,8 @@ impl Default for GnnLossConfig {
             friction_mu: 0.5,
             friction_radius: 3e-3,
             bending_rest: BendingRest::RestMesh,
+            energy_weight: 1.0,
+            solver_target_weight: 0.0,
         }
     }
 }
@@ -316,7 +328,17 @@ impl Validate for GnnLossConfig {
         )?;
         check.positive("collision_eps", self.collision_eps)?;
         check.range("friction_mu", self.friction_mu, 0.0, 10.0)?;
-        check.range("friction_radius", self.friction_radius, 0.0, 1.0)
+        check.range("friction_radius", self.friction_radius, 0.0, 1.0)?;
+        check.range("energy_weight", self.energy_weight, 0.0, 1e12)?;
+        check.range("solver_target_weight", self.solver_target_weight, 0.0, 1e12)?;
+        if self.energy_weight == 0.0 && self.solver_target_weight == 0.0 {
+            return Err(check.error(
+                "energy_weight",
+                "energy_weight or solver_target_weight above 0",
+                "both 0 (nothing to train on)",
+            ));
+        }
+        Ok(())
     }
 }
 

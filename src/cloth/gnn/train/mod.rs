@@ -5,12 +5,14 @@
 //! * [`data`]: bodies, motions and garments without SMPL or AMASS, and per-iteration samples.
 //! * [`loss`]: the incremental potential of a prediction.
 //! * [`solver_states`]: start states with contact from the implicit solver.
+//! * [`teacher`]: the implicit solver's minimiser of a step as a target.
 //! * [`trainer`]: the loop, checkpoints, resume.
 
 pub mod config;
 pub mod data;
 pub mod loss;
 pub mod solver_states;
+pub mod teacher;
 pub mod trainer;
 
 pub use config::{GarmentFamily, GnnDataConfig, GnnLossConfig, GnnTrainConfig, GnnTrainSection};

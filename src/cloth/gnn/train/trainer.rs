@@ -17,15 +17,17 @@ use super::config::GnnTrainConfig;
 use super::data::{Sample, TrainingSet};
 use super::loss::{LossBody, prediction_potential};
 use super::solver_states::{add_solver_tracks, solver_case_indices};
+use super::teacher::{TeacherBody, solver_target};
 use crate::cloth::energy::{
-    CollisionParams, EnergyValues, FrictionParams, MaterialTensors, PotentialParams, TERM_NAMES,
+    BendingRest, CollisionParams, EnergyValues, FrictionParams, MaterialTensors, PotentialParams,
+    TERM_NAMES,
 };
 use crate::cloth::gnn::{ClothGnn, NodeType, StepState, tensor_rows};
 use crate::train::checkpoint::{self, Checkpoint, TrainState};
 use crate::train::log::MetricsLog;
 use crate::{Error, Result};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{DType, Device};
+use burn::tensor::{DType, Device, Tensor, TensorData};
 use glam::Vec3;
 use serde::Serialize;
 use serde_json::{Map, Value, json};
@@ -59,9 +61,16 @@ pub struct IterationStats {
     pub solver_start: bool,
     /// Whether an optimiser step was taken (false during the normaliser warm-up).
     pub optimised: bool,
-    /// Mean over the rollout steps of each term and of the total, J.
+    /// Mean over the rollout steps of each term of the potential at the prediction, J.
     pub terms: EnergyValues,
+    /// Mean over the rollout steps of the loss: `energy_weight · E + solver_target_weight ·
+    /// L_target`.
     pub total: f64,
+    /// Mean over the rollout steps of `L_target` ([`super::teacher`]; 0 when it is off).
+    pub target: f64,
+    /// Mean over the steps of the free vertices' mean distance from the prediction to the
+    /// solver's minimiser, m (0 when the term is off).
+    pub target_distance: f64,
     /// Global gradient norm before clipping, mean over the steps.
     pub grad_norm: f64,
     pub learning_rate: f64,
@@ -77,6 +86,8 @@ impl IterationStats {
         for (name, v) in TERM_NAMES.iter().zip(self.terms.to_array()) {
             m.insert((*name).into(), json!(v));
         }
+        m.insert("target".into(), json!(self.target));
+        m.insert("target_distance".into(), json!(self.target_distance));
         m.insert("grad_norm".into(), json!(self.grad_norm));
         m.insert("lr".into(), json!(self.learning_rate));
         m.insert("collision_weight".into(), json!(self.collision_weight));
@@ -106,6 +117,8 @@ pub struct StepRecord {
     /// The potential's settings and its terms at the prediction.
     pub params: PotentialParams,
     pub energy: EnergyValues,
+    /// The implicit solver's minimiser of the step (when `solver_target_weight > 0`).
+    pub solver_target: Option<Vec<Vec3>>,
 }
 
 /// Why [`GnnTrainer::run`] returned.
@@ -261,7 +274,24 @@ impl GnnTrainer {
                 gnn
             }
             (Some(dir), false) => return Err(already_holds(run, &dir)),
-            (None, _) => ClothGnn::new(config.model.clone(), &device)?,
+            (None, _) => match &config.train.init_model {
+                Some(path) => {
+                    let gnn = ClothGnn::load(path, &device)?;
+                    if gnn.config() != &config.model {
+                        return Err(Error::format(
+                            path,
+                            "config",
+                            format!(
+                                "the run's [model] ({:?}) for train.init_model; the file holds {:?}",
+                                config.model,
+                                gnn.config()
+                            ),
+                        ));
+                    }
+                    gnn
+                }
+                None => ClothGnn::new(config.model.clone(), &device)?,
+            },
         };
         crate::io::create_dir(run)?;
         crate::config::save_resolved(&config, run)?;
@@ -352,6 +382,14 @@ impl GnnTrainer {
         let mut velocity: Vec<Vec3> = pos.iter().zip(&prev).map(|(a, b)| *a - *b).collect();
         let mut sums = [0.0f64; 6];
         let mut total_sum = 0.0;
+        let (mut target_sum, mut distance_sum) = (0.0, 0.0);
+        let (energy_weight, target_weight) =
+            (cfg.loss.energy_weight, cfg.loss.solver_target_weight);
+        let body_faces_usize: Vec<[usize; 3]> = if target_weight > 0.0 {
+            body_faces.iter().map(|f| f.map(|v| v as usize)).collect()
+        } else {
+            Vec::new()
+        };
         let mut grad_sum = 0.0;
         let empty: Vec<Vec3> = Vec::new();
         let no_faces: &[[u32; 3]] = &[];
@@ -409,7 +447,43 @@ impl GnnTrainer {
             let terms =
                 prediction_potential(&garment_t, &material_t, &out, body, &params, &self.device)?;
             let values = terms.values();
-            let total = values.total();
+            let mut loss = terms.total() * energy_weight;
+            // In f64 from the terms' values (the HOOD-only loss keeps its exact figures).
+            let mut total = energy_weight * values.total();
+            let mut solver_x = None;
+            if target_weight > 0.0 {
+                let teacher = solver_target(
+                    tg,
+                    &material,
+                    cfg.loss.bending_rest == BendingRest::Flat,
+                    &out.features.cloth_prev,
+                    &out.features.cloth_pos,
+                    &velocity,
+                    &target,
+                    has_body.then_some(TeacherBody {
+                        y_prev: bp,
+                        y_t: bc,
+                        y_next: bn,
+                        faces: &body_faces_usize,
+                    }),
+                    sf.timestep,
+                )?;
+                let (term, distance) = target_term(
+                    &out,
+                    &teacher.positions,
+                    &velocity,
+                    &tg.pinned,
+                    &self.gnn.normalizers.output.std(),
+                    (model.regular_timestep / sf.timestep).powi(2),
+                    &self.device,
+                )?;
+                let term_value = scalar(&term);
+                target_sum += term_value;
+                total += target_weight * term_value;
+                distance_sum += distance;
+                loss = loss + term * target_weight;
+                solver_x = Some(teacher.positions);
+            }
             if !total.is_finite() {
                 return Err(Error::invalid(
                     "GNN training loss",
@@ -427,7 +501,7 @@ impl GnnTrainer {
             let next_vel = tensor_rows(out.velocity.clone().detach())?;
             if optimise {
                 let network = self.gnn.network.clone();
-                let mut grads = GradientsParams::from_grads(terms.total().backward(), &network);
+                let mut grads = GradientsParams::from_grads(loss.backward(), &network);
                 grad_sum += clip_global_norm(&network, &mut grads, cfg.train.grad_clip);
                 self.gnn.network = self.optim.step(lr, network, grads);
                 step_index += 1;
@@ -442,6 +516,7 @@ impl GnnTrainer {
                 material,
                 params,
                 energy: values,
+                solver_target: solver_x,
             });
             prev = out.features.cloth_pos.clone();
             pos = next_pos;
@@ -466,6 +541,8 @@ impl GnnTrainer {
                 optimised: optimise,
                 terms,
                 total: total_sum / n,
+                target: target_sum / n,
+                target_distance: distance_sum / n,
                 grad_norm: grad_sum / n,
                 learning_rate: lr,
                 collision_weight: weight,
@@ -582,4 +659,75 @@ impl GnnTrainer {
         crate::io::write_atomic(&self.run.join("summary.json"), &bytes)?;
         Ok(summary)
     }
+}
+
+fn scalar(t: &Tensor<1>) -> f64 {
+    t.to_data()
+        .convert::<f64>()
+        .try_to_vec::<f64>()
+        .ok()
+        .and_then(|v| v.first().copied())
+        .unwrap_or(f64::NAN)
+}
+
+/// `L_target = mean_{free i, k} (s (â_ik − a*_ik) / σ_k)²` with `a* = x* − x(t) − v(t)`
+/// ([`super::teacher`]), differentiable through `out.acceleration`; and the free vertices' mean
+/// distance `|x̂ − x*|`, m. `s = (Δt_regular / Δt)²` measures a step's error as a physical
+/// acceleration: a warm-start step (Δt = 1/3 s) moves the cloth by centimetres where a regular
+/// one moves it by millimetres, and unscaled, its hundredfold errors would make up the whole
+/// term.
+fn target_term(
+    out: &crate::cloth::gnn::GnnStepOutput,
+    solver_x: &[Vec3],
+    velocity: &[Vec3],
+    pinned: &[usize],
+    output_std: &[f32],
+    scale: f64,
+    device: &Device,
+) -> Result<(Tensor<1>, f64)> {
+    let x_t = &out.features.cloth_pos;
+    let n = x_t.len();
+    if solver_x.len() != n || velocity.len() != n || output_std.len() != 3 {
+        return Err(Error::invalid(
+            "solver target",
+            format!(
+                "{n} cloth vertices, got {} target and {} velocity rows and {} output scales",
+                solver_x.len(),
+                velocity.len(),
+                output_std.len()
+            ),
+        ));
+    }
+    let mut free = vec![1.0f32; n];
+    for &p in pinned {
+        if p < n {
+            free[p] = 0.0;
+        }
+    }
+    let free_count = free.iter().filter(|&&f| f > 0.0).count().max(1);
+    let scaled: Vec<f32> = (0..n)
+        .flat_map(|i| {
+            let a = solver_x[i] - x_t[i] - velocity[i];
+            [
+                a.x / output_std[0],
+                a.y / output_std[1],
+                a.z / output_std[2],
+            ]
+        })
+        .collect();
+    let scale = scale as f32;
+    let scaled: Vec<f32> = scaled.into_iter().map(|a| a * scale).collect();
+    let target = Tensor::<2>::from_data(TensorData::new(scaled, [n, 3]), device);
+    let inv_std: Vec<f32> = output_std.iter().map(|s| scale / s).collect();
+    let inv_std = Tensor::<2>::from_data(TensorData::new(inv_std, [1, 3]), device);
+    let mask = Tensor::<2>::from_data(TensorData::new(free.clone(), [n, 1]), device);
+    let diff = (out.acceleration.clone() * inv_std - target) * mask;
+    let term = (diff.clone() * diff).sum() / (3 * free_count) as f64;
+    let predicted = tensor_rows(out.positions.clone().detach())?;
+    let distance = (0..n)
+        .filter(|&i| free[i] > 0.0)
+        .map(|i| (predicted[i] - solver_x[i]).length() as f64)
+        .sum::<f64>()
+        / free_count as f64;
+    Ok((term, distance))
 }
