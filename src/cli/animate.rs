@@ -295,7 +295,6 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
         args.settle_frames,
         &args.overrides,
     )?;
-    pica::io::create_dir(&args.out)?;
     let load_seconds = clock.elapsed().as_secs_f64();
 
     eprintln!(
@@ -313,6 +312,8 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
         bar.inc(1);
     })?;
     bar.finish_and_clear();
+    // Only now: a driver that fails (no clothing layer, a diverging frame) leaves no output.
+    pica::io::create_dir(&args.out)?;
 
     let mut timings = Timings {
         frames: poses.len(),

@@ -1,6 +1,6 @@
 //! Bad inputs through the command line, as a user meets them: one table of damaged files and
 //! wrong arguments across `render`, `capture info`, `synth`, `train`, `eval`, `cloth simulate`,
-//! `cloth eval` and `cloth gnn eval|train`. For each: exit status 1 (2 for an argument clap
+//! `cloth eval`, `cloth fit`, `cloth gnn eval|train`, `animate` and `tryon`. For each: exit status 1 (2 for an argument clap
 //! rejects), no panic, one `error:` line naming the file (or argument) and the field, and no
 //! output left behind where the command had one to write.
 
@@ -644,6 +644,170 @@ fn bad_inputs_fail_with_one_line_naming_the_file_and_field() {
             "data.motions=[\"fly\"]",
         ],
         &["data.motions", "fly"],
+        Some(&o),
+    ));
+
+    // cloth fit
+    let bad_npz = work.join("bad.npz");
+    std::fs::write(&bad_npz, b"not a zip archive").unwrap();
+    let o = out("fit-npz");
+    cases.push(case(
+        "cloth fit: a sequence that is not an npz",
+        &["cloth", "fit", "--sequence", s(&bad_npz), "--out", s(&o)],
+        &["bad.npz", "archive"],
+        Some(&o),
+    ));
+    let o = out("fit-run");
+    cases.push(case(
+        "cloth fit: --run that is not a run",
+        &["cloth", "fit", "--run", s(&not_run), "--out", s(&o)],
+        &["--run", "not-a-run", "config.resolved.toml"],
+        Some(&o),
+    ));
+    let o = out("fit-param");
+    cases.push(case(
+        "cloth fit: an unknown parameter to fit",
+        &[
+            "cloth",
+            "fit",
+            "--sequence",
+            s(&sequence),
+            "--fit",
+            "density,bogus",
+            "--out",
+            s(&o),
+        ],
+        &["--fit", "bogus", "lame_mu"],
+        Some(&o),
+    ));
+
+    // animate and tryon, on real (two-iteration) runs
+    let run = work.join("tiny-run");
+    common::train_tiny_run(&cap, &run, &[]);
+    let bare = work.join("bare-run");
+    common::train_tiny_run(&cap, &bare, &["data.clothing=\"none\""]);
+    let animate = |extra: &[&str], o: &Path| -> Vec<String> {
+        let mut v: Vec<String> = ["animate", s(&run), "--out", s(o)]
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        v.extend(extra.iter().map(|x| x.to_string()));
+        v
+    };
+    let o = out("anim-notrun");
+    cases.push(case(
+        "animate: a folder that is not a run",
+        &["animate", s(&not_run), "--motion", "walk", "--out", s(&o)],
+        &["not-a-run", "config.resolved.toml"],
+        Some(&o),
+    ));
+    for (name, extra, expect, tag) in [
+        (
+            "animate: a motion file that is not an npz",
+            vec!["--motion", s(&bad_npz)],
+            vec!["bad.npz", "archive"],
+            "anim-npz",
+        ),
+        (
+            "animate: a GNN model that does not exist",
+            vec!["--motion", "walk", "--cloth", "gnn", "--gnn", "missing.bpk"],
+            vec!["missing.bpk"],
+            "anim-gnn",
+        ),
+        (
+            "animate: an unknown camera",
+            vec!["--motion", "walk", "--camera", "Cam999"],
+            vec!["--camera", "Cam999"],
+            "anim-cam",
+        ),
+        (
+            "animate: zero frames",
+            vec!["--motion", "walk", "--frames", "0"],
+            vec!["--frames 0"],
+            "anim-frames",
+        ),
+        (
+            "animate: a zero image size",
+            vec!["--motion", "walk", "--size", "0x10"],
+            vec!["--size", "1..=8192"],
+            "anim-size",
+        ),
+        (
+            "animate: a physics driver on an avatar without clothing",
+            vec!["--motion", "walk", "--cloth", "solver"],
+            vec!["--cloth solver", "clothing"],
+            "anim-bare",
+        ),
+    ] {
+        let o = out(tag);
+        let mut c = case(name, &[], &expect, Some(&o));
+        c.args = animate(&extra, &o);
+        if tag == "anim-bare" {
+            c.args[1] = s(&bare).to_string();
+        }
+        cases.push(c);
+    }
+    let o = out("tryon-notrun");
+    cases.push(case(
+        "tryon: a wearer that is not a run",
+        &[
+            "tryon",
+            "--avatar",
+            s(&not_run),
+            "--garment",
+            s(&run),
+            "--out",
+            s(&o),
+        ],
+        &["--avatar", "not-a-run", "config.resolved.toml"],
+        Some(&o),
+    ));
+    let o = out("tryon-bare");
+    cases.push(case(
+        "tryon: a garment run without a clothing layer",
+        &[
+            "tryon",
+            "--avatar",
+            s(&run),
+            "--garment",
+            s(&bare),
+            "--out",
+            s(&o),
+        ],
+        &["--garment", "clothing"],
+        Some(&o),
+    ));
+    let o = out("tryon-margin");
+    cases.push(case(
+        "tryon: a negative margin",
+        &[
+            "tryon",
+            "--avatar",
+            s(&run),
+            "--garment",
+            s(&run),
+            "--margin=-1",
+            "--out",
+            s(&o),
+        ],
+        &["margin", "[0, 0.1)"],
+        Some(&o),
+    ));
+    let o = out("tryon-solver");
+    cases.push(case(
+        "tryon: the solver without a motion",
+        &[
+            "tryon",
+            "--avatar",
+            s(&run),
+            "--garment",
+            s(&run),
+            "--cloth",
+            "solver",
+            "--out",
+            s(&o),
+        ],
+        &["--cloth solver", "--motion"],
         Some(&o),
     ));
 
