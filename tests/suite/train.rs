@@ -610,8 +610,42 @@ fn a_sigkilled_train_resumes_to_the_uninterrupted_result() {
         30,
         "one record per iteration, none twice"
     );
+    // ... and the final avatars hold the same parameters, bit for bit, in the same order (the
+    // record files differ: burn stores random parameter ids in them).
+    let (pa, pb) = (final_parameters(&straight), final_parameters(&killed));
+    assert!(pa.len() > 10, "{} parameter tensors", pa.len());
+    assert_eq!(pa.len(), pb.len());
+    for (k, (a, b)) in pa.iter().zip(&pb).enumerate() {
+        assert!(
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "parameter tensor {k} ({} values) differs after the kill and resume",
+            a.len()
+        );
+    }
     let _ = std::fs::remove_dir_all(&straight);
     let _ = std::fs::remove_dir_all(&killed);
+}
+
+/// Every float parameter of `run`'s final avatar, in the module's visiting order.
+fn final_parameters(run: &Path) -> Vec<Vec<f32>> {
+    use burn::module::{Module, ModuleVisitor, Param};
+    struct Collect(Vec<Vec<f32>>);
+    impl ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, param: &Param<burn::tensor::Tensor<D>>) {
+            self.0.push(
+                param
+                    .val()
+                    .into_data()
+                    .convert::<f32>()
+                    .try_to_vec::<f32>()
+                    .unwrap(),
+            );
+        }
+    }
+    let loaded = pica::train::run::load_run(run, Some(capture())).unwrap();
+    let mut c = Collect(Vec::new());
+    loaded.avatar.visit(&mut c);
+    c.0
 }
 
 #[test]
