@@ -36,6 +36,13 @@ pub struct AnimateArgs {
     /// Frames: a procedural motion's length (default 90); a file's first N frames.
     #[arg(long)]
     pub frames: Option<usize>,
+    /// A procedural motion's amplitude (multiplier of every joint angle, in (0, 1.25]; 1.25
+    /// keeps the deepest squat inside the joint limits) and speed (multiplier of every cycle's
+    /// frequency, in (0, 4]). Default 1 each.
+    #[arg(long)]
+    pub amplitude: Option<f64>,
+    #[arg(long)]
+    pub speed: Option<f64>,
     /// What moves the clothing: solver (the implicit cloth solver), gnn (the cloth GNN), lbs
     /// (LBS plus the non-rigid deformer, as in training).
     #[arg(long, default_value = "solver")]
@@ -125,9 +132,17 @@ pub(super) fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
 
 /// The poses of `motion` (a procedural kind or a file, `--motion`) for `body`, its first
 /// `frames` (`--frames`), and its frame rate.
+/// A procedural motion's `--amplitude` and `--speed` (default 1 each).
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct MotionScale {
+    pub amplitude: Option<f64>,
+    pub speed: Option<f64>,
+}
+
 pub(super) fn motion_poses(
     motion: &str,
     frames: Option<usize>,
+    scale: MotionScale,
     body: &BodyModel,
 ) -> anyhow::Result<(Vec<BodyParams>, f64)> {
     if frames == Some(0) {
@@ -135,8 +150,32 @@ pub(super) fn motion_poses(
     }
     let seq = match motion.parse::<MotionKind>() {
         Ok(kind) => {
-            let spec = MotionSpec::new(kind, frames.unwrap_or(90));
+            let mut spec = MotionSpec::new(kind, frames.unwrap_or(90));
+            if let Some(a) = scale.amplitude {
+                if !(a > 0.0 && a <= pica::synth::motion::MAX_AMPLITUDE) {
+                    bail!(
+                        "--amplitude {a}: expected a multiplier in (0, {}]",
+                        pica::synth::motion::MAX_AMPLITUDE
+                    );
+                }
+                spec.amplitude = a;
+            }
+            if let Some(v) = scale.speed {
+                if !(v > 0.0 && v <= pica::synth::motion::MAX_SPEED) {
+                    bail!(
+                        "--speed {v}: expected a multiplier in (0, {}]",
+                        pica::synth::motion::MAX_SPEED
+                    );
+                }
+                spec.speed = v;
+            }
             generate(body, &spec).with_context(|| format!("--motion {motion}"))?
+        }
+        Err(_) if scale.amplitude.is_some() || scale.speed.is_some() => {
+            bail!(
+                "--amplitude and --speed apply to a procedural motion ({}), not to the file {motion}",
+                MotionKind::ALL.map(|k| k.name()).join(", ")
+            );
         }
         Err(_) => {
             let path = Path::new(motion);
@@ -280,7 +319,11 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
     let body_path = body_model_path(&loaded.capture, &loaded.config.data);
     let body = BodyModel::load_npz(&body_path)
         .with_context(|| format!("loading the body model {}", body_path.display()))?;
-    let (poses, fps) = motion_poses(&args.motion, args.frames, &body)?;
+    let scale = MotionScale {
+        amplitude: args.amplitude,
+        speed: args.speed,
+    };
+    let (poses, fps) = motion_poses(&args.motion, args.frames, scale, &body)?;
     let camera_name = args
         .camera
         .clone()

@@ -3,8 +3,8 @@
 //! or as a turntable of the rest pose, with a side-by-side image A | B | A wearing B's garment.
 
 use super::animate::{
-    Shot, Timings, cloth_drive, material_arg, motion_poses, parse_size, render_frames, view_camera,
-    write_objs,
+    MotionScale, Shot, Timings, cloth_drive, material_arg, motion_poses, parse_size, render_frames,
+    view_camera, write_objs,
 };
 use anyhow::{Context, bail};
 use clap::Args;
@@ -40,6 +40,13 @@ pub struct TryOnArgs {
     /// turntable's (default 36).
     #[arg(long)]
     pub frames: Option<usize>,
+    /// A procedural motion's amplitude (multiplier of every joint angle, in (0, 1.25]; 1.25
+    /// keeps the deepest squat inside the joint limits) and speed (multiplier of every cycle's
+    /// frequency, in (0, 4]). Default 1 each.
+    #[arg(long)]
+    pub amplitude: Option<f64>,
+    #[arg(long)]
+    pub speed: Option<f64>,
     /// What moves the garment in a motion: solver, gnn or lbs (default solver; the turntable is
     /// always lbs: the body does not move).
     #[arg(long)]
@@ -181,8 +188,21 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
     )?;
 
     let (poses, fps) = match &args.motion {
-        Some(m) => motion_poses(m, args.frames, &wearer_body)?,
+        Some(m) => motion_poses(
+            m,
+            args.frames,
+            MotionScale {
+                amplitude: args.amplitude,
+                speed: args.speed,
+            },
+            &wearer_body,
+        )?,
         None => {
+            if args.amplitude.is_some() || args.speed.is_some() {
+                bail!(
+                    "--amplitude and --speed scale a procedural --motion; the turntable has none"
+                );
+            }
             let n = args.frames.unwrap_or(36);
             if n == 0 {
                 bail!("--frames 0: nothing to render");

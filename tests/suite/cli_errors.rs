@@ -733,6 +733,18 @@ fn bad_inputs_fail_with_one_line_naming_the_file_and_field() {
             "anim-size",
         ),
         (
+            "animate: an amplitude past the joint limits",
+            vec!["--motion", "squat", "--amplitude", "1.5"],
+            vec!["--amplitude 1.5", "(0, 1.25]"],
+            "anim-amp",
+        ),
+        (
+            "animate: a speed for a motion file",
+            vec!["--motion", s(&sequence), "--speed", "2"],
+            vec!["--speed", "procedural motion", "cloth.npz"],
+            "anim-speed",
+        ),
+        (
             "animate: a physics driver on an avatar without clothing",
             vec!["--motion", "walk", "--cloth", "solver"],
             vec!["--cloth solver", "clothing"],
