@@ -151,24 +151,25 @@ pub(super) fn motion_poses(
     let seq = match motion.parse::<MotionKind>() {
         Ok(kind) => {
             let mut spec = MotionSpec::new(kind, frames.unwrap_or(90));
-            if let Some(a) = scale.amplitude {
-                if !(a > 0.0 && a <= pica::synth::motion::MAX_AMPLITUDE) {
-                    bail!(
-                        "--amplitude {a}: expected a multiplier in (0, {}]",
-                        pica::synth::motion::MAX_AMPLITUDE
-                    );
+            let multiplier = |flag: &str, value: Option<f64>, max: f64, default: f64| match value {
+                Some(v) if !(v > 0.0 && v <= max) => {
+                    bail!("{flag} {v}: expected a multiplier in (0, {max}]")
                 }
-                spec.amplitude = a;
-            }
-            if let Some(v) = scale.speed {
-                if !(v > 0.0 && v <= pica::synth::motion::MAX_SPEED) {
-                    bail!(
-                        "--speed {v}: expected a multiplier in (0, {}]",
-                        pica::synth::motion::MAX_SPEED
-                    );
-                }
-                spec.speed = v;
-            }
+                Some(v) => Ok(v),
+                None => Ok(default),
+            };
+            spec.amplitude = multiplier(
+                "--amplitude",
+                scale.amplitude,
+                pica::synth::motion::MAX_AMPLITUDE,
+                spec.amplitude,
+            )?;
+            spec.speed = multiplier(
+                "--speed",
+                scale.speed,
+                pica::synth::motion::MAX_SPEED,
+                spec.speed,
+            )?;
             generate(body, &spec).with_context(|| format!("--motion {motion}"))?
         }
         Err(_) if scale.amplitude.is_some() || scale.speed.is_some() => {

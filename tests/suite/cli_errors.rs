@@ -759,69 +759,46 @@ fn bad_inputs_fail_with_one_line_naming_the_file_and_field() {
         }
         cases.push(c);
     }
-    let o = out("tryon-notrun");
-    cases.push(case(
-        "tryon: a wearer that is not a run",
-        &[
-            "tryon",
-            "--avatar",
-            s(&not_run),
-            "--garment",
-            s(&run),
-            "--out",
-            s(&o),
-        ],
-        &["--avatar", "not-a-run", "config.resolved.toml"],
-        Some(&o),
-    ));
-    let o = out("tryon-bare");
-    cases.push(case(
-        "tryon: a garment run without a clothing layer",
-        &[
-            "tryon",
-            "--avatar",
-            s(&run),
-            "--garment",
-            s(&bare),
-            "--out",
-            s(&o),
-        ],
-        &["--garment", "clothing"],
-        Some(&o),
-    ));
-    let o = out("tryon-margin");
-    cases.push(case(
-        "tryon: a negative margin",
-        &[
-            "tryon",
-            "--avatar",
-            s(&run),
-            "--garment",
-            s(&run),
-            "--margin=-1",
-            "--out",
-            s(&o),
-        ],
-        &["margin", "[0, 0.1)"],
-        Some(&o),
-    ));
-    let o = out("tryon-solver");
-    cases.push(case(
-        "tryon: the solver without a motion",
-        &[
-            "tryon",
-            "--avatar",
-            s(&run),
-            "--garment",
-            s(&run),
-            "--cloth",
-            "solver",
-            "--out",
-            s(&o),
-        ],
-        &["--cloth solver", "--motion"],
-        Some(&o),
-    ));
+    for (name, wearer, garment, extra, expect, tag) in [
+        (
+            "tryon: a wearer that is not a run",
+            &not_run,
+            &run,
+            vec![],
+            vec!["--avatar", "not-a-run", "config.resolved.toml"],
+            "tryon-notrun",
+        ),
+        (
+            "tryon: a garment run without a clothing layer",
+            &run,
+            &bare,
+            vec![],
+            vec!["--garment", "clothing"],
+            "tryon-bare",
+        ),
+        (
+            "tryon: a negative margin",
+            &run,
+            &run,
+            vec!["--margin=-1"],
+            vec!["margin", "[0, 0.1)"],
+            "tryon-margin",
+        ),
+        (
+            "tryon: the solver without a motion",
+            &run,
+            &run,
+            vec!["--cloth", "solver"],
+            vec!["--cloth solver", "--motion"],
+            "tryon-solver",
+        ),
+    ] {
+        let o = out(tag);
+        let mut args = vec!["tryon", "--avatar", s(wearer), "--garment", s(garment)];
+        args.extend(extra);
+        args.extend(["--out", s(&o)]);
+        cases.push(case(name, &args, &expect, Some(&o)));
+    }
 
     assert!(cases.len() >= 30, "{} cases", cases.len());
     let mut failures = Vec::new();

@@ -63,8 +63,6 @@ fn loss_is_the_implicit_solvers_potential_at_the_prediction() {
     for it in [3, 4] {
         for rec in t.evaluate_sample(it).unwrap() {
             let x: Vec<DVec3> = rec.prediction.iter().map(|p| p.as_dvec3()).collect();
-            let x_t: Vec<DVec3> = rec.x_t.iter().map(|p| p.as_dvec3()).collect();
-            let x_prev: Vec<DVec3> = rec.x_prev.iter().map(|p| p.as_dvec3()).collect();
             let model = ClothModel::new(
                 scene.rest.clone(),
                 scene.faces.clone(),
@@ -72,25 +70,8 @@ fn loss_is_the_implicit_solvers_potential_at_the_prediction() {
                 false,
             )
             .unwrap();
-            let n = x.len();
-            let problem = StepProblem {
-                model: &model,
-                inertia_target: x_t
-                    .iter()
-                    .zip(&x_prev)
-                    .map(|(a, b)| 2.0 * *a - *b)
-                    .collect(),
-                dt: rec.timestep,
-                gravity: rec.params.gravity,
-                penalty: Penalty {
-                    weight: rec.params.collision.weight,
-                    margin: rec.params.collision.eps,
-                },
-                contacts: vec![None; n],
-                face_contacts: Vec::new(),
-                friction: vec![None; n],
-                free: vec![true; n],
-            };
+            // Every vertex free, as the trainer's potential scores them.
+            let problem = record_problem(&rec, &model, &[]);
             let solver = problem.terms(&x);
             let ours = rec.energy;
             // Gravity is absolute height (≈ 1 J here); the rest are small: compare each term.

@@ -183,7 +183,8 @@ impl EnergyValues {
     }
 }
 
-fn scalar(t: &Tensor<1>) -> f64 {
+/// The value of a one-element tensor (NaN if it cannot be read).
+pub(crate) fn scalar(t: &Tensor<1>) -> f64 {
     t.to_data()
         .convert::<f64>()
         .try_to_vec::<f64>()

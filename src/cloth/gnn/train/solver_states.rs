@@ -53,7 +53,7 @@ pub fn solver_case_indices(cases: usize, count: usize, seed: u64) -> Vec<usize> 
     all
 }
 
-fn dvec(p: &[Vec3]) -> Vec<DVec3> {
+pub(super) fn dvec(p: &[Vec3]) -> Vec<DVec3> {
     p.iter().map(|q| q.as_dvec3()).collect()
 }
 

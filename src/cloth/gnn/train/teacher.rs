@@ -21,6 +21,7 @@
 //! default settings (one implicit step of `Δt`, the collision weight at its final 5e5).
 
 use super::data::TrainingGarment;
+use super::solver_states::dvec;
 use crate::Result;
 use crate::cloth::Material;
 use crate::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
@@ -45,20 +46,31 @@ pub struct SolverTarget {
     pub newton_iterations: usize,
 }
 
-fn dvec(p: &[Vec3]) -> Vec<DVec3> {
-    p.iter().map(|q| q.as_dvec3()).collect()
+/// The solver's model of `garment` in `material` (its rest state and element data), built once
+/// per sample and shared by the sample's steps. `flat_bending`: HOOD's flat rest angles
+/// (`[loss] bending_rest`).
+pub fn teacher_model(
+    garment: &TrainingGarment,
+    material: &Material,
+    flat_bending: bool,
+) -> Result<ClothModel> {
+    ClothModel::new(
+        garment.garment.rest.clone(),
+        garment.faces.clone(),
+        material,
+        flat_bending,
+    )
 }
 
 /// `x*` of one step of length `timestep` from `x_t` with per-step displacement `v_t` (the
 /// previous step started at `x_prev`, which places friction's lagged normal force as the
 /// simulator carries it from frame to frame), the pinned vertices moving to their positions in
 /// `target`. One implicit step: no substep refinement, so `x*` minimises exactly the potential
-/// of the step the network took. `flat_bending`: HOOD's flat rest angles (`[loss] bending_rest`).
+/// of the step the network took. `model` is [`teacher_model`] of the garment.
 #[allow(clippy::too_many_arguments)]
 pub fn solver_target(
-    garment: &TrainingGarment,
-    material: &Material,
-    flat_bending: bool,
+    model: &ClothModel,
+    pinned: &[usize],
     x_prev: &[Vec3],
     x_t: &[Vec3],
     v_t: &[Vec3],
@@ -66,19 +78,13 @@ pub fn solver_target(
     body: Option<TeacherBody<'_>>,
     timestep: f64,
 ) -> Result<SolverTarget> {
-    let model = ClothModel::new(
-        garment.garment.rest.clone(),
-        garment.faces.clone(),
-        material,
-        flat_bending,
-    )?;
     let config = SolverConfig {
         fps: 1.0 / timestep,
         substeps: 1,
         max_substeps: 1,
         ..SolverConfig::default()
     };
-    let mut sim = ClothSimulator::new(model, config, garment.pinned.clone())?;
+    let mut sim = ClothSimulator::new(model.clone(), config, pinned.to_vec())?;
     let (x_prev, x_t) = (dvec(x_prev), dvec(x_t));
     let body_d = body.map(|b| (dvec(b.y_prev), dvec(b.y_t), dvec(b.y_next), b.faces));
     let lagged = body_d.as_ref().map(|(p, t, _, faces)| BodyStep {
@@ -87,11 +93,7 @@ pub fn solver_target(
         end: t,
     });
     sim.set_teacher_state(&x_t, dvec(v_t), &x_prev, lagged)?;
-    let pins: Vec<DVec3> = garment
-        .pinned
-        .iter()
-        .map(|&v| target[v].as_dvec3())
-        .collect();
+    let pins: Vec<DVec3> = pinned.iter().map(|&v| target[v].as_dvec3()).collect();
     let step = body_d.as_ref().map(|(_, t, n, faces)| BodyStep {
         faces,
         start: t,

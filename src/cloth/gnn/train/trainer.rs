@@ -17,10 +17,10 @@ use super::config::GnnTrainConfig;
 use super::data::{Sample, TrainingSet};
 use super::loss::{LossBody, prediction_potential};
 use super::solver_states::{add_solver_tracks, solver_case_indices};
-use super::teacher::{TeacherBody, solver_target};
+use super::teacher::{TeacherBody, solver_target, teacher_model};
 use crate::cloth::energy::{
     BendingRest, CollisionParams, EnergyValues, FrictionParams, MaterialTensors, PotentialParams,
-    TERM_NAMES,
+    TERM_NAMES, scalar,
 };
 use crate::cloth::gnn::{ClothGnn, NodeType, StepState, tensor_rows};
 use crate::train::checkpoint::{self, Checkpoint, TrainState};
@@ -46,6 +46,23 @@ fn already_holds(run: &Path, dir: &Path) -> Error {
             dir.display()
         ),
     )
+}
+
+/// `gnn`, read from `path`, was built for the run's `[model]` (`holder` words the error).
+fn same_model(
+    gnn: &ClothGnn,
+    model: &crate::cloth::gnn::GnnConfig,
+    path: &Path,
+    holder: &str,
+) -> Result<()> {
+    if gnn.config() == model {
+        return Ok(());
+    }
+    Err(Error::format(
+        path,
+        "config",
+        format!("the run's [model] ({model:?}){holder} {:?}", gnn.config()),
+    ))
 }
 
 /// Name of the model record inside a checkpoint folder.
@@ -249,17 +266,7 @@ impl GnnTrainer {
                 let ckpt = checkpoint::load_as(&dir, CHECKPOINT_MODEL)?;
                 let path = dir.join(CHECKPOINT_MODEL);
                 let gnn = ClothGnn::from_bytes(ckpt.avatar, &path, &device)?;
-                if gnn.config() != &config.model {
-                    return Err(Error::format(
-                        &path,
-                        "config",
-                        format!(
-                            "the run's [model] ({:?}); the checkpoint holds {:?}",
-                            config.model,
-                            gnn.config()
-                        ),
-                    ));
-                }
+                same_model(&gnn, &config.model, &path, "; the checkpoint holds")?;
                 optim = optim
                     .from_bytes(burn::tensor::Bytes::from_bytes_vec(ckpt.optimizer))
                     .map_err(|e| {
@@ -277,17 +284,12 @@ impl GnnTrainer {
             (None, _) => match &config.train.init_model {
                 Some(path) => {
                     let gnn = ClothGnn::load(path, &device)?;
-                    if gnn.config() != &config.model {
-                        return Err(Error::format(
-                            path,
-                            "config",
-                            format!(
-                                "the run's [model] ({:?}) for train.init_model; the file holds {:?}",
-                                config.model,
-                                gnn.config()
-                            ),
-                        ));
-                    }
+                    same_model(
+                        &gnn,
+                        &config.model,
+                        path,
+                        " for train.init_model; the file holds",
+                    )?;
                     gnn
                 }
                 None => ClothGnn::new(config.model.clone(), &device)?,
@@ -390,6 +392,12 @@ impl GnnTrainer {
         } else {
             Vec::new()
         };
+        let teacher = if target_weight > 0.0 {
+            let flat = cfg.loss.bending_rest == BendingRest::Flat;
+            Some(teacher_model(tg, &material, flat)?)
+        } else {
+            None
+        };
         let mut grad_sum = 0.0;
         let empty: Vec<Vec3> = Vec::new();
         let no_faces: &[[u32; 3]] = &[];
@@ -450,12 +458,12 @@ impl GnnTrainer {
             let mut loss = terms.total() * energy_weight;
             // In f64 from the terms' values (the HOOD-only loss keeps its exact figures).
             let mut total = energy_weight * values.total();
+            let next_pos = tensor_rows(out.positions.clone().detach())?;
             let mut solver_x = None;
-            if target_weight > 0.0 {
-                let teacher = solver_target(
-                    tg,
-                    &material,
-                    cfg.loss.bending_rest == BendingRest::Flat,
+            if let Some(teacher) = &teacher {
+                let x_star = solver_target(
+                    teacher,
+                    &tg.pinned,
                     &out.features.cloth_prev,
                     &out.features.cloth_pos,
                     &velocity,
@@ -467,10 +475,11 @@ impl GnnTrainer {
                         faces: &body_faces_usize,
                     }),
                     sf.timestep,
-                )?;
-                let (term, distance) = target_term(
+                )?
+                .positions;
+                let term = target_term(
                     &out,
-                    &teacher.positions,
+                    &x_star,
                     &velocity,
                     &tg.pinned,
                     &self.gnn.normalizers.output.std(),
@@ -480,9 +489,9 @@ impl GnnTrainer {
                 let term_value = scalar(&term);
                 target_sum += term_value;
                 total += target_weight * term_value;
-                distance_sum += distance;
+                distance_sum += free_mean_distance(&next_pos, &x_star, &tg.pinned);
                 loss = loss + term * target_weight;
-                solver_x = Some(teacher.positions);
+                solver_x = Some(x_star);
             }
             if !total.is_finite() {
                 return Err(Error::invalid(
@@ -497,7 +506,6 @@ impl GnnTrainer {
                 *s += v;
             }
             total_sum += total;
-            let next_pos = tensor_rows(out.positions.clone().detach())?;
             let next_vel = tensor_rows(out.velocity.clone().detach())?;
             if optimise {
                 let network = self.gnn.network.clone();
@@ -661,18 +669,8 @@ impl GnnTrainer {
     }
 }
 
-fn scalar(t: &Tensor<1>) -> f64 {
-    t.to_data()
-        .convert::<f64>()
-        .try_to_vec::<f64>()
-        .ok()
-        .and_then(|v| v.first().copied())
-        .unwrap_or(f64::NAN)
-}
-
 /// `L_target = mean_{free i, k} (s (â_ik − a*_ik) / σ_k)²` with `a* = x* − x(t) − v(t)`
-/// ([`super::teacher`]), differentiable through `out.acceleration`; and the free vertices' mean
-/// distance `|x̂ − x*|`, m. `s = (Δt_regular / Δt)²` measures a step's error as a physical
+/// ([`super::teacher`]), differentiable through `out.acceleration`. `s = (Δt_regular / Δt)²` measures a step's error as a physical
 /// acceleration: a warm-start step (Δt = 1/3 s) moves the cloth by centimetres where a regular
 /// one moves it by millimetres, and unscaled, its hundredfold errors would make up the whole
 /// term.
@@ -684,7 +682,7 @@ fn target_term(
     output_std: &[f32],
     scale: f64,
     device: &Device,
-) -> Result<(Tensor<1>, f64)> {
+) -> Result<Tensor<1>> {
     let x_t = &out.features.cloth_pos;
     let n = x_t.len();
     if solver_x.len() != n || velocity.len() != n || output_std.len() != 3 {
@@ -722,12 +720,23 @@ fn target_term(
     let inv_std = Tensor::<2>::from_data(TensorData::new(inv_std, [1, 3]), device);
     let mask = Tensor::<2>::from_data(TensorData::new(free.clone(), [n, 1]), device);
     let diff = (out.acceleration.clone() * inv_std - target) * mask;
-    let term = (diff.clone() * diff).sum() / (3 * free_count) as f64;
-    let predicted = tensor_rows(out.positions.clone().detach())?;
-    let distance = (0..n)
-        .filter(|&i| free[i] > 0.0)
-        .map(|i| (predicted[i] - solver_x[i]).length() as f64)
+    Ok((diff.clone() * diff).sum() / (3 * free_count) as f64)
+}
+
+/// Mean `|a − b|` over the vertices not in `pinned`, m.
+fn free_mean_distance(a: &[Vec3], b: &[Vec3], pinned: &[usize]) -> f64 {
+    let mut free = vec![true; a.len()];
+    for &p in pinned {
+        if p < free.len() {
+            free[p] = false;
+        }
+    }
+    let count = free.iter().filter(|&&f| f).count().max(1);
+    a.iter()
+        .zip(b)
+        .zip(&free)
+        .filter(|(_, f)| **f)
+        .map(|((p, q), _)| (*p - *q).length() as f64)
         .sum::<f64>()
-        / free_count as f64;
-    Ok((term, distance))
+        / count as f64
 }
