@@ -864,3 +864,96 @@ fn gnn_step_integrates_like_hood() {
         }
     }
 }
+
+/// `[model] global_node` (pica's extension): in a one-block schedule on fine edges, a free
+/// vertex's velocity reaches a vertex four mesh hops away only through the global node; the
+/// global MLP gets gradients; the `.bpk` round trip keeps its outputs; HOOD export refuses it.
+#[test]
+fn global_node_reaches_the_whole_garment_in_one_block() {
+    let t = tiny();
+    let device = burn::tensor::Device::ndarray();
+    // The body 1 m below the cloth: no body edges, so mesh edges are the only local path.
+    let far: Vec<Vec3> = t.body[0].iter().map(|p| *p - Vec3::Y).collect();
+    let types = vec![NodeType::Obstacle; far.len()];
+    let n = t.cloth.len();
+    // Grid vertices (1, 1) and (5, 5) of the 7 × 7 square: free, and four mesh hops apart.
+    let (a, b) = (7 + 1, 5 * 7 + 5);
+    assert!(!t.graph.is_pinned(a) && !t.graph.is_pinned(b));
+    let model = |global: bool, device: &burn::tensor::Device| {
+        let config = GnnConfig {
+            architecture: "f".into(),
+            global_node: global,
+            ..tiny_config(8)
+        };
+        let mut gnn = ClothGnn::new(config, device).unwrap();
+        gnn.normalizers = identity_normalizers();
+        gnn
+    };
+    let run = |gnn: &ClothGnn, vel: &[Vec3]| {
+        let s = StepState {
+            cloth_prev: &t.cloth,
+            cloth_pos: &t.cloth,
+            cloth_target: &t.cloth,
+            cloth_velocity: vel,
+            body_prev: &far,
+            body_pos: &far,
+            body_next: &far,
+            body_faces: &t.body_faces,
+            body_type: &types,
+            timestep: 1.0 / 30.0,
+            material: Material::default(),
+        };
+        gnn.step(&t.graph, &s).unwrap()
+    };
+    let still = vec![Vec3::ZERO; n];
+    let mut kicked = still.clone();
+    kicked[a] = Vec3::new(0.0, -0.05, 0.0);
+    for global in [false, true] {
+        let gnn = model(global, &device);
+        assert!(run(&gnn, &still).features.body_edges.cloth.is_empty());
+        let x = host(run(&gnn, &still).acceleration);
+        let y = host(run(&gnn, &kicked).acceleration);
+        let moved = |v: usize| (0..3).any(|k| x[3 * v + k] != y[3 * v + k]);
+        assert!(
+            moved(a),
+            "global_node {global}: the kicked vertex's own output is unchanged"
+        );
+        assert_eq!(
+            moved(b),
+            global,
+            "global_node {global}: the far vertex {} the kick",
+            if moved(b) { "sees" } else { "does not see" }
+        );
+    }
+
+    let gnn = model(true, &device);
+    let ad = burn::tensor::Device::ndarray().autodiff();
+    let trained = model(true, &ad);
+    let grads = run(&trained, &kicked).acceleration.sum().backward();
+    let g = host(
+        trained.network.blocks[0]
+            .global_mlp
+            .as_ref()
+            .unwrap()
+            .layers[0]
+            .weight
+            .val()
+            .grad(&grads)
+            .expect("the global MLP gets a gradient"),
+    );
+    assert!(g.iter().any(|v| *v != 0.0) && g.iter().all(|v| v.is_finite()));
+
+    let dir = std::env::temp_dir().join(format!("pica-gnn-global-{}", std::process::id()));
+    let path = dir.join("m.bpk");
+    gnn.save(&path).unwrap();
+    let loaded = ClothGnn::load(&path, &device).unwrap();
+    assert!(loaded.config().global_node);
+    assert_eq!(
+        host(run(&gnn, &kicked).acceleration),
+        host(run(&loaded, &kicked).acceleration),
+        ".bpk round trip changes a global-node model's outputs"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    let e = to_hood_state_dict(&gnn).unwrap_err().to_string();
+    assert!(e.contains("global_node"), "{e}");
+}

@@ -31,6 +31,12 @@ pub struct GnnConfig {
     pub regular_timestep: f64,
     /// Seed of the initial weights.
     pub seed: u64,
+    /// A pica extension, not in HOOD: a global node. Every processor block's node MLP also
+    /// reads `g = f_global([mean_free h, mean_pinned h])`, an MLP of the mean latents of the free
+    /// and of the pinned cloth nodes, so one block can move the whole garment against its pins
+    /// (the mode HOOD's local messages learn slowest). `false` is HOOD's network exactly, which
+    /// HOOD checkpoints need.
+    pub global_node: bool,
 }
 
 impl Default for GnnConfig {
@@ -52,6 +58,7 @@ impl GnnConfig {
             initial_timestep: 1.0 / 3.0,
             regular_timestep: 1.0 / 30.0,
             seed: 0,
+            global_node: false,
         }
     }
 

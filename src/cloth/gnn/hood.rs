@@ -259,6 +259,7 @@ pub fn from_hood_state_dict(
         blocks.push(ProcessorBlock {
             edge_mlps,
             node_mlp,
+            global_mlp: None,
         });
     }
     let decoder = r.mlp(
@@ -381,8 +382,15 @@ impl Writer {
 }
 
 /// The model in HOOD's state-dict layout (keys with the `model.` prefix), e.g. to write a
-/// checkpoint HOOD's code can load, or to test [`from_hood_state_dict`].
+/// checkpoint HOOD's code can load, or to test [`from_hood_state_dict`]. A model with
+/// `global_node` is refused (HOOD has no such parameters).
 pub fn to_hood_state_dict(gnn: &ClothGnn) -> Result<StateDict> {
+    if gnn.config().global_node {
+        return Err(Error::invalid(
+            "GNN model",
+            "a model with `[model] global_node = true` has no HOOD state dict (HOOD has no global node)",
+        ));
+    }
     let net = &gnn.network;
     let mut w = Writer {
         sd: StateDict::new(),

@@ -10,9 +10,12 @@
 //!   `h ← h + f_node([h, agg_key…])` with every edge reading the block's input latents.
 //! * The schedule ([`Schedule`]) with its body-edge down/up sampling, then the decoder (w → 3) on
 //!   the cloth nodes.
+//! * Optionally (`[model] global_node`, not HOOD's) a global node per block: its node MLP reads
+//!   `[h, agg…, g]` with `g = f_global([mean_{free cloth} h, mean_{pinned cloth} h])` broadcast to
+//!   every node (a zero mean for an empty group).
 
 use super::features::StepFeatures;
-use super::graph::NODE_TYPE_COUNT;
+use super::graph::{NODE_TYPE_COUNT, NodeType};
 use super::normalizer::NODE_NORMALIZED;
 use super::schedule::{BlockSpec, EdgeKey, LevelChange, Schedule};
 use crate::{Error, Result};
@@ -161,11 +164,12 @@ impl Mlp {
 }
 
 /// One `GraphNetBlock`: an edge MLP per edge key (in [`BlockSpec::sorted_keys`] order) and the
-/// node MLP.
+/// node MLP; with a global node, the global MLP (`2w → w`) whose output the node MLP also reads.
 #[derive(Module, Debug)]
 pub struct ProcessorBlock {
     pub edge_mlps: Vec<Mlp>,
     pub node_mlp: Mlp,
+    pub global_mlp: Option<Mlp>,
 }
 
 /// The learned part of HOOD's `Model`: embeddings, encoders, processor blocks and decoder.
@@ -250,18 +254,22 @@ impl GnnNetwork {
             config.coarse_levels,
             schedule,
             config.seed,
+            config.global_node,
             device,
         )
     }
 
     /// A randomly initialised network (PyTorch's default inits, seeded) for `schedule` at
-    /// `width` with `hidden` hidden layers per MLP and `coarse_levels` coarse encoders.
+    /// `width` with `hidden` hidden layers per MLP, `coarse_levels` coarse encoders and, when
+    /// `global_node`, a global MLP per block (drawn after all of HOOD's parameters, so the rest
+    /// of the network is the same as without it).
     pub fn new(
         width: usize,
         hidden: usize,
         coarse_levels: usize,
         schedule: &Schedule,
         seed: u64,
+        global_node: bool,
         device: &Device,
     ) -> Self {
         let mut rng = StdRng::seed_from_u64(seed);
@@ -284,7 +292,8 @@ impl GnnNetwork {
         let coarse_encoders = (0..coarse_levels)
             .map(|_| mlp(MESH_EDGE_FEATURES, width, true, &mut rng))
             .collect();
-        let blocks = schedule
+        let extra = usize::from(global_node);
+        let mut blocks: Vec<ProcessorBlock> = schedule
             .blocks
             .iter()
             .map(|b| ProcessorBlock {
@@ -293,10 +302,16 @@ impl GnnNetwork {
                     .iter()
                     .map(|_| mlp(3 * width, width, true, &mut rng))
                     .collect(),
-                node_mlp: mlp(b.node_inputs() * width, width, true, &mut rng),
+                node_mlp: mlp((b.node_inputs() + extra) * width, width, true, &mut rng),
+                global_mlp: None,
             })
             .collect();
         let decoder = mlp(width, 3, false, &mut rng);
+        if global_node {
+            for b in &mut blocks {
+                b.global_mlp = Some(mlp(2 * width, width, true, &mut rng));
+            }
+        }
         Self {
             node_type_embedding,
             vertex_level_embedding,
@@ -396,6 +411,11 @@ impl GnnNetwork {
             .collect();
         let mut world = encode(&f.world, &self.world_encoder);
 
+        let pooling = self
+            .blocks
+            .iter()
+            .any(|b| b.global_mlp.is_some())
+            .then(|| global_pooling(f, device));
         let mut stashes: Vec<Stash> = Vec::new();
         for (spec, block) in schedule.blocks.iter().zip(&self.blocks) {
             match spec.change {
@@ -476,11 +496,34 @@ impl GnnNetwork {
                 };
                 inputs.push(agg);
             }
+            if let (Some(g), Some(p)) = (&block.global_mlp, &pooling) {
+                let means = p.clone().matmul(h.clone()).reshape([1, 2 * width]);
+                inputs.push(g.forward(means).repeat_dim(0, n));
+            }
             h = h + block.node_mlp.forward(Tensor::cat(inputs, 1));
         }
         let cloth = h.slice([0..f.cloth_count, 0..width]);
         Ok(self.decoder.forward(cloth))
     }
+}
+
+/// The global node's pooling matrix `[2, N]`: row 0 averages the free cloth nodes, row 1 the
+/// pinned ones (a zero row for an empty group); body nodes get weight 0.
+fn global_pooling(f: &StepFeatures, device: &Device) -> Tensor<2> {
+    let n = f.node_count();
+    let pinned = NodeType::Handle.index() as u32;
+    let is_pinned = |i: usize| f.node_type[i] == pinned;
+    let n_pinned = (0..f.cloth_count).filter(|&i| is_pinned(i)).count();
+    let n_free = f.cloth_count - n_pinned;
+    let mut w = vec![0.0f32; 2 * n];
+    for i in 0..f.cloth_count {
+        if is_pinned(i) {
+            w[n + i] = 1.0 / n_pinned as f32;
+        } else {
+            w[i] = 1.0 / n_free as f32;
+        }
+    }
+    float_tensor(&w, n, device)
 }
 
 /// Cloth nodes touched by the block's edge sets (HOOD `DownSample.get_remaining_node_mask`).
