@@ -1,6 +1,7 @@
 //! One frame of physics-driven animation (PICA §3.4, issue #15), per stage: the body's pose
-//! (body model, non-rigid MLPs at the mean latent, LBS), one cloth step against that body (the
-//! implicit solver, the cloth GNN, or none for LBS clothing), and the render: the pose again
+//! (body model, non-rigid MLPs at the mean latent, LBS), one cloth frame against that body (the
+//! implicit solver with `pica animate`'s settings, [`animation_solver`]: 4 implicit steps per
+//! frame; one cloth-GNN step; or none for LBS clothing), and the render: the pose again
 //! for the render's layers with the driven clothing placed, Gaussians from the meshes, the
 //! colour MLP, the rasterizer. PICA reports 12 frames per second on an A100.
 //!
@@ -17,11 +18,12 @@
 use burn::tensor::Device;
 use glam::Vec3;
 use ndarray::{Array2, Array3};
-use pica::animate::{AnimatedFrame, ClothDrive, ClothMode, animate, output::orbit_camera};
+use pica::animate::{
+    AnimatedFrame, ClothDrive, ClothMode, animate, animation_solver, output::orbit_camera,
+};
 use pica::avatar::{Avatar, AvatarInit, RenderTimings};
 use pica::body::{BodyModel, BodySequence};
 use pica::cloth::Material;
-use pica::cloth::solver::SolverConfig;
 use pica::geometry::read_obj;
 use pica::synth::motion::{MotionKind, MotionSpec, generate};
 use pica::train::TrainConfig;
@@ -155,10 +157,7 @@ fn main() {
         let drive = ClothDrive {
             mode,
             material: Material::default(),
-            solver: SolverConfig {
-                fps: spec.fps,
-                ..SolverConfig::default()
-            },
+            solver: animation_solver(spec.fps),
             gnn: if mode == ClothMode::Gnn {
                 gnn.clone()
             } else {

@@ -71,6 +71,24 @@ impl std::str::FromStr for ClothMode {
     }
 }
 
+/// Implicit steps per frame of the solver driving an animation. One step per frame (the
+/// simulator's default, with doubling on failure) lets fast limbs tunnel through a skirt: in
+/// `scripts/measure_robustness.sh` a walk at amplitude 1.25 and speed 1.5 left 17% of the
+/// skirt inside the legs at worst with 36 of 60 frames unconverged (210 s of cloth); at 4 steps
+/// 0.67% with 1 unconverged (17 s), and the demo's held-out motion took 7.4 s instead of 9.0 s.
+pub const ANIMATION_SUBSTEPS: usize = 4;
+
+/// The solver settings of `pica animate`, `pica tryon`, `pica eval --cloth`, the demo and
+/// `benches/animate.rs`: HOOD's defaults with [`ANIMATION_SUBSTEPS`] steps per frame at `fps`.
+pub fn animation_solver(fps: f64) -> SolverConfig {
+    SolverConfig {
+        fps,
+        substeps: ANIMATION_SUBSTEPS,
+        max_substeps: SolverConfig::default().max_substeps.max(ANIMATION_SUBSTEPS),
+        ..SolverConfig::default()
+    }
+}
+
 /// How the clothing is driven ([`animate`]).
 #[derive(Debug, Clone)]
 pub struct ClothDrive {

@@ -4,7 +4,7 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use pica::animate::output::{orbit_camera, rgb8, write_gif};
-use pica::animate::{Animation, ClothDrive, ClothMode, animate};
+use pica::animate::{Animation, ClothDrive, ClothMode, animate, animation_solver};
 use pica::body::{
     BodyModel, BodyParams, BodySequence, MotionFormat, detect_format, load_motion, load_smpl_params,
 };
@@ -243,23 +243,6 @@ pub(super) fn view_camera(
 /// The cloth driver `mode` with its settings: the solver at the motion's `fps`, the GNN from
 /// `gnn` (default the shipped model); LBS ignores the rest.
 #[allow(clippy::too_many_arguments)]
-/// Implicit steps per frame of the solver driving an animation. One step per frame (the
-/// simulator's default, with doubling on failure) lets fast limbs tunnel through a skirt: in
-/// `scripts/measure_robustness.sh` a walk at amplitude 1.25 and speed 1.5 left 17% of the
-/// skirt inside the legs at worst with 36 of 60 frames unconverged (210 s of cloth); at 4 steps
-/// 0.67% with 1 unconverged (17 s), and the demo's held-out motion took 7.4 s instead of 9.0 s.
-pub(super) const ANIMATION_SUBSTEPS: usize = 4;
-
-/// The solver settings of `pica animate`, `pica tryon`, `pica eval --cloth` and the demo:
-/// HOOD's defaults with [`ANIMATION_SUBSTEPS`] steps per frame (`--set solver.substeps=N`).
-pub(super) fn animation_solver() -> SolverConfig {
-    SolverConfig {
-        substeps: ANIMATION_SUBSTEPS,
-        max_substeps: SolverConfig::default().max_substeps.max(ANIMATION_SUBSTEPS),
-        ..SolverConfig::default()
-    }
-}
-
 pub(super) fn cloth_drive(
     mode: ClothMode,
     material: Material,
@@ -275,7 +258,7 @@ pub(super) fn cloth_drive(
     {
         bail!("--set {o}: only solver.KEY=VALUE overrides apply here");
     }
-    let solver = SolverTable::overridden(animation_solver(), overrides, Path::new("--set"))?;
+    let solver = SolverTable::overridden(animation_solver(fps), overrides, Path::new("--set"))?;
     if !(pin_top.is_finite() && pin_top >= 0.0) {
         bail!("--pin-top {pin_top}: expected a height ≥ 0 in metres");
     }
