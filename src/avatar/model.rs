@@ -319,9 +319,21 @@ impl Avatar {
                 )
             })
             .transpose()?;
-        let skinning = clothing_mesh
-            .map(|m| ClothSkinning::with_transfer(m, &init.body, &config.skinning, device))
-            .transpose()?;
+        // The clothing sits on the shaped rest body (the canonical space,
+        // `clothing_cut::shaped_rest`), so its weights are carried from that body, not from the
+        // unshaped template (the same for β = 0: `shaped` is then an exact copy).
+        let skinning = match clothing_mesh {
+            Some(m) => {
+                let shaped = init.body.shaped(init.poses.betas())?;
+                Some(ClothSkinning::with_transfer(
+                    m,
+                    &shaped,
+                    &config.skinning,
+                    device,
+                )?)
+            }
+            None => None,
+        };
         let shape = NonRigidShape {
             frequencies: config.deform_frequencies,
             latent_dims: config.latent_dims,

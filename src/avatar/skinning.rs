@@ -201,7 +201,8 @@ impl ClothSkinning {
         softmax(self.logits.val(), 1)
     }
 
-    /// The template-body vertex nearest to each clothing vertex's initial position.
+    /// The vertex of the body the weights were carried from (the template of the `body` given to
+    /// [`Self::with_transfer`]) nearest to each clothing vertex's initial position.
     pub fn initial_nearest(&self) -> &[u32] {
         &self.nearest
     }

@@ -372,12 +372,14 @@ fn rest_pose_reproduces_the_templates_and_poses_match_body_lbs() {
 #[test]
 fn clothing_weights_are_a_partition_of_unity_equal_to_the_nearest_body_vertex() {
     let init = init(true);
+    // The weights come from the rest body at the sequence's shape (β = 0.1 here).
+    let shaped = init.body.shaped(init.poses.betas()).unwrap();
     // The smoothed initialisation is `transfer_weights` of the config.
     let mut smoothed_config = small_config();
     smoothed_config.skinning.transfer = SkinningTransfer::Smoothed;
     let smoothed = Avatar::new(&init, &smoothed_config, &device()).unwrap();
     let want = transfer_weights(
-        &init.body,
+        &shaped,
         &test_clothing().positions,
         &smoothed_config.skinning,
     )
@@ -392,7 +394,7 @@ fn clothing_weights_are_a_partition_of_unity_equal_to_the_nearest_body_vertex() 
     let skin = av.skinning.as_ref().unwrap();
     let w = host(skin.weights());
     let cloth = test_clothing();
-    let tree = PointTree::new(&init.body.template_mesh().positions).unwrap();
+    let tree = PointTree::new(&shaped.template_mesh().positions).unwrap();
     for (i, p) in cloth.positions.iter().enumerate() {
         let row = &w[3 * i..3 * i + 3];
         assert!(
@@ -403,7 +405,7 @@ fn clothing_weights_are_a_partition_of_unity_equal_to_the_nearest_body_vertex() 
         assert_eq!(skin.initial_nearest()[i] as usize, v);
         assert_close(
             row,
-            &init.body.weights.row(v).to_vec(),
+            &shaped.weights.row(v).to_vec(),
             1e-6,
             "nearest weights",
         );
@@ -1472,4 +1474,67 @@ fn minimal_networks_without_latents_or_pose_code_still_render_and_train() {
         .render_pose(&training_sequence().frame(1).unwrap(), &front(), [0.0; 3])
         .unwrap();
     assert_eq!(novel.rgb.dims(), [32, 32, 3]);
+}
+
+/// The clothing's skinning is carried from the shaped rest body (the canonical space the
+/// clothing sits on), not from the unshaped template: with a shear shape direction at β = 1,
+/// each vertex of a garment made by pushing the shaped body 5% outward gets the weights of the
+/// body vertex it came from, while the unshaped template would give many of them other weights.
+#[test]
+fn clothing_skinning_comes_from_the_shaped_rest_body() {
+    let mut body = test_body();
+    for i in 0..body.vertex_count() {
+        let x = body.v_template[[i, 0]];
+        body.shapedirs[[i, 0, 0]] = 0.0;
+        body.shapedirs[[i, 1, 0]] = 0.6 * x; // y += β · 0.6 x: a shear
+        body.shapedirs[[i, 2, 0]] = 0.0;
+    }
+    let base = training_sequence();
+    let betas = vec![1.0];
+    let poses = BodySequence::new(
+        "poses.npz",
+        None,
+        betas.clone(),
+        base.global_orient().to_owned(),
+        base.joint_pose().to_owned(),
+        Array2::zeros((base.frame_count(), 0)),
+        base.transl().to_owned(),
+    )
+    .unwrap();
+    let shaped = body.shaped(&betas).unwrap().template_mesh();
+    let clothing = shaped
+        .with_positions(shaped.positions.iter().map(|p| *p * 1.05).collect())
+        .unwrap();
+    let init = AvatarInit {
+        body: body.clone(),
+        poses,
+        clothing: Some(clothing.clone()),
+    };
+    let av = Avatar::new(&init, &nearest_skinning_config(), &device()).unwrap();
+    let skin = av.skinning.as_ref().unwrap();
+    let w = host(skin.weights());
+    for i in 0..clothing.vertex_count() {
+        assert_eq!(skin.initial_nearest()[i] as usize, i, "vertex {i}'s source");
+        assert_close(
+            &w[3 * i..3 * i + 3],
+            &body.weights.row(i).to_vec(),
+            1e-6,
+            "weights of the shaped body",
+        );
+    }
+    // The unshaped template would have given other weights to a good part of the garment.
+    let tree = PointTree::new(&body.template_mesh().positions).unwrap();
+    let differ = clothing
+        .positions
+        .iter()
+        .enumerate()
+        .filter(|(i, p)| {
+            let v = tree.nearest(**p).unwrap().index as usize;
+            (0..3).any(|k| (body.weights[[v, k]] - body.weights[[*i, k]]).abs() > 1e-3)
+        })
+        .count();
+    assert!(
+        differ * 5 > clothing.vertex_count(),
+        "the shear moves too few vertices to test anything: {differ}"
+    );
 }
