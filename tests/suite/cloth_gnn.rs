@@ -957,3 +957,51 @@ fn global_node_reaches_the_whole_garment_in_one_block() {
     let e = to_hood_state_dict(&gnn).unwrap_err().to_string();
     assert!(e.contains("global_node"), "{e}");
 }
+
+/// `[model] pin_velocity` (pica's extension): a pinned node's velocity feature is its motion over
+/// the step, `target − pos`; free nodes keep the given velocity; HOOD's features (off) keep the
+/// given velocity everywhere; HOOD export refuses the extension.
+#[test]
+fn pin_velocity_feeds_the_pins_motion() {
+    let t = tiny();
+    let device = burn::tensor::Device::ndarray();
+    let types = vec![NodeType::Obstacle; t.body[0].len()];
+    let n = t.cloth.len();
+    let lift = Vec3::new(0.001, 0.004, -0.002);
+    let target: Vec<Vec3> = t.cloth.iter().map(|p| *p + lift).collect();
+    let vel: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(0.0, -0.001 * (i % 3) as f32, 0.0005))
+        .collect();
+    let pinned: Vec<usize> = (0..n).filter(|&v| t.graph.is_pinned(v)).collect();
+    assert!(!pinned.is_empty() && pinned.len() < n);
+    for on in [false, true] {
+        let mut gnn = ClothGnn::new(
+            GnnConfig {
+                pin_velocity: on,
+                ..tiny_config(8)
+            },
+            &device,
+        )
+        .unwrap();
+        gnn.normalizers = identity_normalizers();
+        let mut state = step_state(&t, &t.cloth, &vel, &types, 0);
+        state.cloth_target = &target;
+        let f = gnn.step(&t.graph, &state).unwrap().features;
+        for (v, given) in vel.iter().enumerate() {
+            let got = Vec3::from_slice(&f.node_velocity[3 * v..3 * v + 3]);
+            let want = if on && t.graph.is_pinned(v) {
+                lift
+            } else {
+                *given
+            };
+            assert!(
+                (got - want).length() < 1e-7,
+                "pin_velocity {on}, vertex {v}: {got} against {want}"
+            );
+        }
+        if on {
+            let e = to_hood_state_dict(&gnn).unwrap_err().to_string();
+            assert!(e.contains("pin_velocity = true"), "{e}");
+        }
+    }
+}

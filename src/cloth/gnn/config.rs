@@ -37,6 +37,12 @@ pub struct GnnConfig {
     /// (the mode HOOD's local messages learn slowest). `false` is HOOD's network exactly, which
     /// HOOD checkpoints need.
     pub global_node: bool,
+    /// A pica extension, not in HOOD: the velocity feature of a pinned cloth node is its motion
+    /// over the step, `target − pos` (where the pin is about to go). HOOD feeds the previous
+    /// step's predicted velocity, which is `target − target = 0` for a pinned vertex after the
+    /// first step, so its network sees the pins' motion only through stretched edges. `false`
+    /// is HOOD's features exactly.
+    pub pin_velocity: bool,
 }
 
 impl Default for GnnConfig {
@@ -59,6 +65,7 @@ impl GnnConfig {
             regular_timestep: 1.0 / 30.0,
             seed: 0,
             global_node: false,
+            pin_velocity: false,
         }
     }
 

@@ -383,12 +383,17 @@ impl Writer {
 
 /// The model in HOOD's state-dict layout (keys with the `model.` prefix), e.g. to write a
 /// checkpoint HOOD's code can load, or to test [`from_hood_state_dict`]. A model with
-/// `global_node` is refused (HOOD has no such parameters).
+/// `global_node` or `pin_velocity` is refused (HOOD has no such parameters or features).
 pub fn to_hood_state_dict(gnn: &ClothGnn) -> Result<StateDict> {
-    if gnn.config().global_node {
+    let c = gnn.config();
+    if c.global_node || c.pin_velocity {
         return Err(Error::invalid(
             "GNN model",
-            "a model with `[model] global_node = true` has no HOOD state dict (HOOD has no global node)",
+            format!(
+                "a model with `[model] global_node = {}, pin_velocity = {}` has no HOOD state dict \
+                 (HOOD has neither a global node nor pinned-node velocities)",
+                c.global_node, c.pin_velocity
+            ),
         ));
     }
     let net = &gnn.network;

@@ -164,6 +164,32 @@ impl ClothGnn {
             ));
         }
         let device = &self.device;
+        let pin_velocity: Vec<Vec3>;
+        let pinned_state;
+        let nc = graph.vertex_count();
+        let sized = [state.cloth_pos, state.cloth_target, state.cloth_velocity]
+            .iter()
+            .all(|v| v.len() == nc);
+        // `[model] pin_velocity`: a pinned node's velocity is its motion over the step (a
+        // wrongly sized state is left to `build_features` to refuse).
+        let state = if self.config.pin_velocity && sized {
+            pin_velocity = (0..nc)
+                .map(|v| {
+                    if graph.is_pinned(v) {
+                        state.cloth_target[v] - state.cloth_pos[v]
+                    } else {
+                        state.cloth_velocity[v]
+                    }
+                })
+                .collect();
+            pinned_state = StepState {
+                cloth_velocity: &pin_velocity,
+                ..*state
+            };
+            &pinned_state
+        } else {
+            state
+        };
         let f = build_features(
             graph,
             state,
@@ -191,7 +217,6 @@ impl ClothGnn {
         let acceleration = out * row_tensor(&norms.output.std(), device)
             + row_tensor(&norms.output.mean(), device);
 
-        let nc = graph.vertex_count();
         let pinned: Vec<f32> = (0..nc)
             .map(|v| if graph.is_pinned(v) { 1.0 } else { 0.0 })
             .collect();
