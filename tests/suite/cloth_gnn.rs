@@ -1001,7 +1001,72 @@ fn pin_velocity_feeds_the_pins_motion() {
         }
         if on {
             let e = to_hood_state_dict(&gnn).unwrap_err().to_string();
-            assert!(e.contains("pin_velocity = true"), "{e}");
+            assert!(e.contains("pin_velocity"), "{e}");
         }
+    }
+}
+
+/// `[model] physical_acceleration` (pica's extension): with the same weights, features and
+/// normalisers, the step's second difference is HOOD's times Δt² (the output is in m/s²), and
+/// the output normaliser accumulates the target second differences divided by Δt².
+#[test]
+fn physical_acceleration_scales_the_output_by_the_timestep_squared() {
+    let t = tiny();
+    let device = burn::tensor::Device::ndarray();
+    let types = vec![NodeType::Obstacle; t.body[0].len()];
+    let vel = vec![Vec3::new(0.0005, -0.001, 0.0); t.cloth.len()];
+    let hood = warmed(&t, 8, &device);
+    let mut physical = ClothGnn::new(
+        GnnConfig {
+            physical_acceleration: true,
+            ..tiny_config(8)
+        },
+        &device,
+    )
+    .unwrap();
+    physical.normalizers = hood.normalizers.clone();
+    assert_eq!(
+        physical.config().extensions(),
+        vec!["physical_acceleration"]
+    );
+    for dt in [1.0f32 / 30.0, 1.0 / 3.0] {
+        let mut state = step_state(&t, &t.cloth, &vel, &types, 0);
+        state.timestep = dt;
+        let a = host(hood.step(&t.graph, &state).unwrap().acceleration);
+        let b = host(physical.step(&t.graph, &state).unwrap().acceleration);
+        let scaled: Vec<f32> = a.iter().map(|x| x * dt * dt).collect();
+        assert_close_rel(&b, &scaled, 1e-5);
+        assert!(
+            a.iter().any(|x| x.abs() > 1e-6),
+            "a zero output tests nothing"
+        );
+
+        let (mut h, mut p) = (hood.clone(), physical.clone());
+        let target: Vec<Vec3> = t.cloth.iter().map(|q| *q + Vec3::Y * 0.003).collect();
+        state.cloth_target = &target;
+        let before = h.normalizers.output.clone();
+        h.step_accumulating(&t.graph, &state).unwrap();
+        p.step_accumulating(&t.graph, &state).unwrap();
+        for k in 0..3 {
+            let dh = (h.normalizers.output.acc_sum[k] - before.acc_sum[k]) as f64;
+            let dp = (p.normalizers.output.acc_sum[k] - before.acc_sum[k]) as f64;
+            let want = dh / (dt as f64 * dt as f64);
+            assert!(
+                (dp - want).abs() <= 1e-3 * want.abs().max(1e-6),
+                "Δt {dt}, column {k}: accumulated {dp}, want {want}"
+            );
+        }
+    }
+    let e = to_hood_state_dict(&physical).unwrap_err().to_string();
+    assert!(e.contains("physical_acceleration"), "{e}");
+}
+
+fn assert_close_rel(a: &[f32], b: &[f32], rel: f32) {
+    assert_eq!(a.len(), b.len());
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!(
+            (x - y).abs() <= rel * y.abs().max(1e-9) + 1e-12,
+            "element {i}: {x} against {y}"
+        );
     }
 }

@@ -43,6 +43,14 @@ pub struct GnnConfig {
     /// first step, so its network sees the pins' motion only through stretched edges. `false`
     /// is HOOD's features exactly.
     pub pin_velocity: bool,
+    /// A pica extension, not in HOOD: the decoder predicts the physical acceleration `A`
+    /// (m/s², through the output normaliser, which then accumulates `(x_target − 2x + x_prev)/Δt²`)
+    /// and the step's second difference is `A Δt²`. HOOD predicts the second difference itself,
+    /// so one output scale serves steps of Δt = 1/3 s (the warm start) and 1/30 s whose
+    /// accelerations differ by 100× for the same physics: the warm-start residuals set the
+    /// normaliser (σ ≈ 16–36 mm on the shipped recipe) and a regular step's few millimetres are
+    /// a tenth of it. `false` is HOOD's output exactly.
+    pub physical_acceleration: bool,
 }
 
 impl Default for GnnConfig {
@@ -66,6 +74,7 @@ impl GnnConfig {
             seed: 0,
             global_node: false,
             pin_velocity: false,
+            physical_acceleration: false,
         }
     }
 
@@ -75,6 +84,19 @@ impl GnnConfig {
             latent_size,
             ..Self::hood_postcvpr()
         }
+    }
+
+    /// The `[model]` keys of pica's extensions to HOOD that are switched on (empty: HOOD's
+    /// network, features and output exactly).
+    pub fn extensions(&self) -> Vec<&'static str> {
+        [
+            ("global_node", self.global_node),
+            ("pin_velocity", self.pin_velocity),
+            ("physical_acceleration", self.physical_acceleration),
+        ]
+        .into_iter()
+        .filter_map(|(k, on)| on.then_some(k))
+        .collect()
     }
 
     /// The parsed schedule.

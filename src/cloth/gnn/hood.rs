@@ -383,16 +383,16 @@ impl Writer {
 
 /// The model in HOOD's state-dict layout (keys with the `model.` prefix), e.g. to write a
 /// checkpoint HOOD's code can load, or to test [`from_hood_state_dict`]. A model with
-/// `global_node` or `pin_velocity` is refused (HOOD has no such parameters or features).
+/// any of pica's extensions ([`GnnConfig::extensions`]) is refused.
 pub fn to_hood_state_dict(gnn: &ClothGnn) -> Result<StateDict> {
-    let c = gnn.config();
-    if c.global_node || c.pin_velocity {
+    let extensions = gnn.config().extensions();
+    if !extensions.is_empty() {
         return Err(Error::invalid(
             "GNN model",
             format!(
-                "a model with `[model] global_node = {}, pin_velocity = {}` has no HOOD state dict \
-                 (HOOD has neither a global node nor pinned-node velocities)",
-                c.global_node, c.pin_velocity
+                "a model with pica's extensions ({}) has no HOOD state dict: HOOD's network has \
+                 none of them",
+                extensions.join(", ")
             ),
         ));
     }

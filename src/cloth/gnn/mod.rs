@@ -126,6 +126,16 @@ impl ClothGnn {
         &self.device
     }
 
+    /// What one unit of the de-normalised network output is in a step of `timestep` seconds,
+    /// as a per-step second difference: 1 (HOOD), or `Δt²` with `physical_acceleration`.
+    pub fn output_unit(&self, timestep: f64) -> f64 {
+        if self.config.physical_acceleration {
+            timestep * timestep
+        } else {
+            1.0
+        }
+    }
+
     /// One step with frozen normalisers (inference).
     pub fn step(&self, graph: &ClothGraph, state: &StepState<'_>) -> Result<GnnStepOutput> {
         let mut norms = self.normalizers.clone();
@@ -214,8 +224,11 @@ impl ClothGnn {
             .network
             .node_features(&f, &norms.node.mean(), &norms.node.std(), device);
         let out = self.network.forward(&self.schedule, &f, nodes, device)?;
-        let acceleration = out * row_tensor(&norms.output.std(), device)
-            + row_tensor(&norms.output.mean(), device);
+        // `[model] physical_acceleration`: the de-normalised output is in m/s², times Δt².
+        let unit = self.output_unit(state.timestep as f64) as f32;
+        let acceleration = (out * row_tensor(&norms.output.std(), device)
+            + row_tensor(&norms.output.mean(), device))
+            * unit;
 
         let pinned: Vec<f32> = (0..nc)
             .map(|v| if graph.is_pinned(v) { 1.0 } else { 0.0 })
@@ -231,7 +244,8 @@ impl ClothGnn {
         if accumulate {
             let target_acc: Vec<f32> = (0..nc)
                 .flat_map(|v| {
-                    (state.cloth_target[v] - 2.0 * f.cloth_pos[v] + f.cloth_prev[v]).to_array()
+                    ((state.cloth_target[v] - 2.0 * f.cloth_pos[v] + f.cloth_prev[v]) / unit)
+                        .to_array()
                 })
                 .collect();
             norms.output.accumulate(&target_acc);

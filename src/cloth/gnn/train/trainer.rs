@@ -477,12 +477,22 @@ impl GnnTrainer {
                     sf.timestep,
                 )?
                 .positions;
+                // The output scale of a regular step, as a per-step second difference.
+                let unit = self.gnn.output_unit(model.regular_timestep) as f32;
+                let output_std: Vec<f32> = self
+                    .gnn
+                    .normalizers
+                    .output
+                    .std()
+                    .iter()
+                    .map(|s| s * unit)
+                    .collect();
                 let term = target_term(
                     &out,
                     &x_star,
                     &velocity,
                     &tg.pinned,
-                    &self.gnn.normalizers.output.std(),
+                    &output_std,
                     (model.regular_timestep / sf.timestep).powi(2),
                     &self.device,
                 )?;
