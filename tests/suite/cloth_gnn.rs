@@ -1070,3 +1070,67 @@ fn assert_close_rel(a: &[f32], b: &[f32], rel: f32) {
         );
     }
 }
+
+/// `[model] settle_warm_start` in the driver: the first regular step is the network's step from
+/// the warm-start result at rest (previous = current positions, velocity 0); without it the
+/// warm step's predicted velocity is carried and the step differs.
+#[test]
+fn settle_warm_start_starts_the_driver_at_rest() {
+    use pica::cloth::driver::ClothDriver;
+    use pica::cloth::gnn::GnnDriver;
+    let s = pinned_square(6, 0.2, 0.01);
+    let mut out = Vec::new();
+    for settle in [false, true] {
+        let mut gnn = ClothGnn::new(
+            GnnConfig {
+                settle_warm_start: settle,
+                ..tiny_config(8)
+            },
+            &burn::tensor::Device::ndarray(),
+        )
+        .unwrap();
+        gnn.normalizers = identity_normalizers();
+        gnn.normalizers.output.acc_sum_squared = vec![1e-6; 3]; // outputs of about 1 mm
+        let reference = gnn.clone();
+        let mut d = GnnDriver::new(
+            gnn,
+            s.rest.clone(),
+            &s.faces,
+            s.pinned.clone(),
+            Material::default(),
+        )
+        .unwrap();
+        d.start(None, None).unwrap();
+        let warm: Vec<Vec3> = d.positions().iter().map(|p| p.as_vec3()).collect();
+        d.step(None, None).unwrap();
+        let got: Vec<Vec3> = d.positions().iter().map(|p| p.as_vec3()).collect();
+        let graph = ClothGraph::new(&garment_of(&s.rest, &s.faces), &s.pinned, 3).unwrap();
+        let zero = vec![Vec3::ZERO; warm.len()];
+        let at_rest = StepState {
+            cloth_prev: &warm,
+            cloth_pos: &warm,
+            cloth_target: &warm,
+            cloth_velocity: &zero,
+            body_prev: &[],
+            body_pos: &[],
+            body_next: &[],
+            body_faces: &[],
+            body_type: &[],
+            timestep: 1.0 / 30.0,
+            material: Material::default(),
+        };
+        let want = tensor_rows(reference.step(&graph, &at_rest).unwrap().positions).unwrap();
+        let gap = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0f32, f32::max);
+        out.push(gap);
+    }
+    assert!(out[1] < 1e-6, "settled: {} from the at-rest step", out[1]);
+    assert!(
+        out[0] > 1e-5,
+        "HOOD's convention is the same step: {}",
+        out[0]
+    );
+}

@@ -803,3 +803,50 @@ fn a_sigkilled_gnn_training_resumes_to_the_uninterrupted_weights() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `[model] settle_warm_start`: the step after a warm start begins at rest (its previous
+/// positions are its positions, so its velocity is 0); HOOD's convention (off) carries the warm
+/// step's displacement into it.
+#[test]
+fn settle_warm_start_leaves_the_cloth_at_rest_after_the_warm_step() {
+    for settle in [false, true] {
+        let mut c = tiny_config();
+        c.model.settle_warm_start = settle;
+        c.train.increase_roll_every = 1;
+        c.train.roll_max = 2;
+        c.train.noise = 0.0;
+        let run = tmp(&format!("settle-{settle}"));
+        let mut t = trainer(c, &run, false);
+        for _ in 0..3 {
+            t.iterate().unwrap(); // the normaliser warm-up
+        }
+        // The static square's target accelerations are 0; an output scale of 1 mm instead.
+        t.gnn.normalizers.output.acc_sum = vec![0.0; 3];
+        t.gnn.normalizers.output.acc_sum_squared =
+            vec![1e-6 * t.gnn.normalizers.output.acc_count; 3];
+        let recs = t.evaluate_sample(5).unwrap();
+        assert_eq!(recs.len(), 2, "a warm step and a regular one");
+        assert!(
+            recs[0].timestep > recs[1].timestep,
+            "the first step is the warm start"
+        );
+        let pinned = square().pinned;
+        let moved = recs[1]
+            .x_t
+            .iter()
+            .zip(&recs[1].x_prev)
+            .enumerate()
+            .filter(|(v, _)| !pinned.contains(v))
+            .map(|(_, (a, b))| (*a - *b).length())
+            .fold(0.0f32, f32::max);
+        if settle {
+            assert_eq!(moved, 0.0, "the regular step starts with a velocity");
+        } else {
+            assert!(
+                moved > 1e-6,
+                "HOOD's convention carries the warm step: {moved}"
+            );
+        }
+        let _ = std::fs::remove_dir_all(&run);
+    }
+}

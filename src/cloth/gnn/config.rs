@@ -51,6 +51,11 @@ pub struct GnnConfig {
     /// normaliser (σ ≈ 16–36 mm on the shipped recipe) and a regular step's few millimetres are
     /// a tenth of it. `false` is HOOD's output exactly.
     pub physical_acceleration: bool,
+    /// A pica extension, not in HOOD: the warm-start step (Δt = `initial_timestep`, the static
+    /// settle of the first state) leaves the cloth at rest, velocity 0, in training and in
+    /// [`super::GnnDriver`]. HOOD carries the warm step's displacement, centimetres over 1/3 s,
+    /// as the next 1/30-s step's velocity, a state no other step resembles. `false` is HOOD's.
+    pub settle_warm_start: bool,
 }
 
 impl Default for GnnConfig {
@@ -75,6 +80,7 @@ impl GnnConfig {
             global_node: false,
             pin_velocity: false,
             physical_acceleration: false,
+            settle_warm_start: false,
         }
     }
 
@@ -93,6 +99,7 @@ impl GnnConfig {
             ("global_node", self.global_node),
             ("pin_velocity", self.pin_velocity),
             ("physical_acceleration", self.physical_acceleration),
+            ("settle_warm_start", self.settle_warm_start),
         ]
         .into_iter()
         .filter_map(|(k, on)| on.then_some(k))

@@ -5,8 +5,8 @@
 //!   at the given garment with zero velocity, pins at their first positions, Δt =
 //!   `initial_timestep` (1/3 s). Its prediction is frame 0 of the output.
 //! * The first [`ClothDriver::step`] (HOOD's step 1): body velocity zero (`prev = pos`), cloth
-//!   velocity = the warm start's predicted velocity, Δt = `regular_timestep`; later steps use
-//!   the body's previous frame.
+//!   velocity = the warm start's predicted velocity (zero with `[model] settle_warm_start`),
+//!   Δt = `regular_timestep`; later steps use the body's previous frame.
 //!
 //! The garment as given is the rest state ("from any pose", `datasets/from_any_pose.py`). Not
 //! reproduced: HOOD's one-off collision pre-solve before step 0 (`runners/utils/collision.py`).
@@ -205,6 +205,11 @@ impl ClothDriver for GnnDriver {
         let targets = self.targets(pins)?;
         let dt = self.gnn.config().initial_timestep;
         let r = self.advance(&b, &b, &b, &faces, targets, dt)?;
+        if self.gnn.config().settle_warm_start {
+            // `[model] settle_warm_start`: the warm step leaves the cloth at rest.
+            self.prev = self.pos.clone();
+            self.velocity = vec![Vec3::ZERO; self.pos.len()];
+        }
         self.body_prev = Some(b);
         Ok(Some(r))
     }

@@ -536,9 +536,19 @@ impl GnnTrainer {
                 energy: values,
                 solver_target: solver_x,
             });
-            prev = out.features.cloth_pos.clone();
+            // `[model] settle_warm_start`: the warm step leaves the cloth at rest.
+            let settled = model.settle_warm_start && sf.target.is_none();
+            prev = if settled {
+                next_pos.clone()
+            } else {
+                out.features.cloth_pos.clone()
+            };
             pos = next_pos;
-            velocity = next_vel;
+            velocity = if settled {
+                vec![Vec3::ZERO; pos.len()]
+            } else {
+                next_vel
+            };
         }
         let n = sample.steps.len().max(1) as f64;
         let terms = EnergyValues {
