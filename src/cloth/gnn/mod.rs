@@ -14,6 +14,12 @@
 //! the body edges and features, run the network, de-normalise the output and integrate
 //! (`get_position`): `v' = v + a`, `x' = x + v + a`; pinned vertices go to their target with
 //! velocity `target − x` (which is 0, since `x` was already replaced by the target).
+//!
+//! Four optional extensions to HOOD, all off by default ([`GnnConfig::extensions`]): a global
+//! node (`global_node`, [`model`]), pinned nodes' motion as their velocity feature
+//! (`pin_velocity`), the output in m/s² (`physical_acceleration`, [`ClothGnn::output_unit`]) and
+//! the cloth at rest after the warm-start step (`settle_warm_start`, training and
+//! [`GnnDriver`]). With none of them the model is HOOD's and maps to a HOOD checkpoint.
 
 pub mod checkpoint;
 pub mod config;
