@@ -294,7 +294,7 @@ impl BodyModel {
         out
     }
 
-    /// Per-vertex shape offsets `Σ_s β_s S_vs`, (V, 3): what [`crate::body::lbs`] adds to the
+    /// Per-vertex shape offsets `Σ_s β_s S_vs`, (V, 3): what [`crate::body::lbs()`] adds to the
     /// template for shape `betas` (missing coefficients are zero). `betas` must be finite and
     /// at most [`BodyModel::num_betas`] long; errors name the coefficients `betas`.
     pub fn shape_offsets(&self, betas: &[f32]) -> Result<Array2<f32>> {

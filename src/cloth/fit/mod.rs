@@ -4,7 +4,7 @@
 //!
 //! - The forward model ([`teacher`]) is the implicit solver's frame, with its Jacobian by the
 //!   implicit function theorem ([`crate::cloth::solver::sensitivity`]).
-//! - [`optimise`]: Levenberg–Marquardt in log space, clamped to HOOD's training ranges.
+//! - [`optimise()`]: Levenberg–Marquardt in log space, clamped to HOOD's training ranges.
 //! - What motion can determine: inertia, gravity and stretching scale with density, μ and λ,
 //!   bending with k, while contact and friction do not scale with ρ. Away from contact
 //!   `E(x; cρ) = c E(x; ρ)` and the minimiser does not move, so motion fixes the ratios μ/ρ_A,

@@ -1,4 +1,4 @@
-//! Ground-truth body and cloth over a motion: the LBS-posed body per frame ([`crate::body::lbs`])
+//! Ground-truth body and cloth over a motion: the LBS-posed body per frame ([`crate::body::lbs()`])
 //! and the garment simulated on it by the implicit solver ([`ClothSimulator`]), starting at
 //! rest, pinned at the waistband (every vertex within `pin_top` of the garment's highest vertex,
 //! as `pica cloth simulate --pin-top`), with body contacts on.
@@ -29,7 +29,7 @@ use serde::Serialize;
 /// Frames posed per LBS batch.
 const LBS_BATCH: usize = 16;
 
-/// The body surface at every frame of `seq` (host f64), through the library's [`lbs`].
+/// The body surface at every frame of `seq` (host f64), through the library's [`lbs()`].
 pub fn posed_body_frames(
     model: &BodyModel,
     seq: &BodySequence,

@@ -7,9 +7,9 @@
 //! iterations the collision term was non-zero in under 5% of samples, with a mean depth four
 //! orders of magnitude below what the model then met on a solver sequence (a skirt resting on
 //! the hips): the model had never learnt to resolve contact. So some cases are simulated once
-//! by the implicit solver ([`crate::cloth::ClothSimulator`], the default material, one implicit
+//! by the implicit solver ([`crate::cloth::solver::ClothSimulator`], the default material, one implicit
 //! step per frame; the pinned waistband on its LBS targets, the body moving), and a share of the
-//! samples ([`crate::cloth::gnn::train::GnnDataConfig::solver_start_probability`]) start from
+//! samples ([`crate::cloth::gnn::train::config::GnnTrainSection::solver_start_probability`]) start from
 //! those states instead of the LBS garment. The loss is unchanged (the incremental potential at
 //! the prediction): the solver supplies start states, never targets.
 //!
