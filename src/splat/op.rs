@@ -1,6 +1,7 @@
 //! The rasterizer as a Burn backend extension: one trait, a host-Rust implementation for the
 //! ndarray backend (here), an `Autodiff<B, C>` implementation with the `Backward` node
-//! (`splat::autodiff`), and the CubeCL implementation for `Cube` (wgpu, `splat::cube` with the `wgpu` feature).
+//! (`splat::autodiff`), and the CubeCL implementation for `Cube` (wgpu, `splat::cube` with the
+//! `wgpu` feature).
 //!
 //! The forward op returns its intermediate buffers (projected records, tile intersections,
 //! final transmittance, per-pixel end index) next to the image so that the backward op reuses
