@@ -106,11 +106,22 @@ pub fn transfer_weights(
     points: &[Vec3],
     config: &SkinningConfig,
 ) -> Result<Array2<f32>> {
+    Ok(transfer(body, points, config, "skinning transfer points")?.0)
+}
+
+/// [`transfer_weights`] and each point's nearest template vertex, from one kd-tree; `what`
+/// names the points in errors.
+fn transfer(
+    body: &BodyModel,
+    points: &[Vec3],
+    config: &SkinningConfig,
+    what: &str,
+) -> Result<(Array2<f32>, Vec<u32>)> {
     let template = body.template_mesh();
     let tree = PointTree::new(&template.positions)?;
     let nearest = tree
         .nearest_batch(points)
-        .map_err(|e| Error::invalid("skinning transfer points", format!("{e}")))?;
+        .map_err(|e| Error::invalid(what, format!("{e}")))?;
     let j = body.joint_count();
     let mut out = Array2::<f32>::zeros((points.len(), j));
     match config.transfer {
@@ -150,7 +161,7 @@ pub fn transfer_weights(
             }
         }
     }
-    Ok(out)
+    Ok((out, nearest.iter().map(|n| n.index).collect()))
 }
 
 #[derive(Module, Debug)]
@@ -179,15 +190,7 @@ impl ClothSkinning {
         config: &SkinningConfig,
         device: &Device,
     ) -> Result<Self> {
-        let template = body.template_mesh();
-        let tree = PointTree::new(&template.positions)?;
-        let nearest: Vec<u32> = tree
-            .nearest_batch(&clothing.positions)
-            .map_err(|e| Error::invalid("clothing template", format!("{e}")))?
-            .into_iter()
-            .map(|n| n.index)
-            .collect();
-        let weights = transfer_weights(body, &clothing.positions, config)?;
+        let (weights, nearest) = transfer(body, &clothing.positions, config, "clothing template")?;
         let [v, j] = [weights.nrows(), weights.ncols()];
         let logits: Vec<f32> = weights.iter().map(|&w| w.max(WEIGHT_FLOOR).ln()).collect();
         Ok(Self {

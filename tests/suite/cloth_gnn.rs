@@ -500,6 +500,13 @@ fn tiny() -> Tiny {
     }
 }
 
+/// An untrained model of `config` with identity normalisers (every extension test's start).
+fn identity_model(config: GnnConfig, device: &burn::tensor::Device) -> ClothGnn {
+    let mut gnn = ClothGnn::new(config, device).unwrap();
+    gnn.normalizers = identity_normalizers();
+    gnn
+}
+
 fn tiny_config(width: usize) -> GnnConfig {
     GnnConfig {
         latent_size: width,
@@ -885,9 +892,7 @@ fn global_node_reaches_the_whole_garment_in_one_block() {
             global_node: global,
             ..tiny_config(8)
         };
-        let mut gnn = ClothGnn::new(config, device).unwrap();
-        gnn.normalizers = identity_normalizers();
-        gnn
+        identity_model(config, device)
     };
     let run = |gnn: &ClothGnn, vel: &[Vec3]| {
         let s = StepState {
@@ -975,15 +980,13 @@ fn pin_velocity_feeds_the_pins_motion() {
     let pinned: Vec<usize> = (0..n).filter(|&v| t.graph.is_pinned(v)).collect();
     assert!(!pinned.is_empty() && pinned.len() < n);
     for on in [false, true] {
-        let mut gnn = ClothGnn::new(
+        let gnn = identity_model(
             GnnConfig {
                 pin_velocity: on,
                 ..tiny_config(8)
             },
             &device,
-        )
-        .unwrap();
-        gnn.normalizers = identity_normalizers();
+        );
         let mut state = step_state(&t, &t.cloth, &vel, &types, 0);
         state.cloth_target = &target;
         let f = gnn.step(&t.graph, &state).unwrap().features;
@@ -1081,15 +1084,13 @@ fn settle_warm_start_starts_the_driver_at_rest() {
     let s = pinned_square(6, 0.2, 0.01);
     let mut out = Vec::new();
     for settle in [false, true] {
-        let mut gnn = ClothGnn::new(
+        let mut gnn = identity_model(
             GnnConfig {
                 settle_warm_start: settle,
                 ..tiny_config(8)
             },
             &burn::tensor::Device::ndarray(),
-        )
-        .unwrap();
-        gnn.normalizers = identity_normalizers();
+        );
         gnn.normalizers.output.acc_sum_squared = vec![1e-6; 3]; // outputs of about 1 mm
         let reference = gnn.clone();
         let mut d = GnnDriver::new(
