@@ -194,9 +194,13 @@ impl MeshGaussians {
         Ok(out)
     }
 
-    /// The same layer with each face's Gaussians given the features and opacity logits of
-    /// another face (`source[f]`, one per face; `f` itself keeps its own): try-on's inpainting of
-    /// the body the wearer's own garment hid ([`crate::tryon`]).
+    /// The same layer with each face's Gaussians given the look of another face's (`source[f]`,
+    /// one per face; `f` itself keeps its own): Gaussian `g` of face `f` takes the features,
+    /// opacity logit, normal offset δ and log-scales of Gaussian `g` of the source face (every
+    /// face has the same barycentric layout). Try-on's inpainting of the body the wearer's own
+    /// garment hid ([`crate::tryon`]): under a loose garment, training is free to push hidden body
+    /// Gaussians off the skin along the normal and grow them into the garment, so the offsets and
+    /// scales go with the colour.
     pub fn with_face_appearance_from(&self, source: &[usize]) -> Result<Self> {
         let f = self.faces.len();
         if source.len() != f || source.iter().any(|&s| s >= f) {
@@ -210,34 +214,30 @@ impl MeshGaussians {
         }
         let k = self.per_face;
         let device = self.initial_vertices.device();
-        let dims = self.feature_dims();
-        let host = |t: Tensor<2>| -> Result<Vec<f32>> {
-            t.into_data()
-                .try_into_vec_as::<f32>()
-                .map_err(|e| Error::invalid("layer parameters", format!("{e:?}")))
-        };
-        let features = host(self.features.val())?;
-        let opacity = host(self.opacity_logits.val().unsqueeze_dim(1))?;
-        let mut new_features = features.clone();
-        let mut new_opacity = opacity.clone();
-        for (face, &from) in source.iter().enumerate() {
-            for g in 0..k {
-                let (to_i, from_i) = (face * k + g, from * k + g);
-                new_features[to_i * dims..(to_i + 1) * dims]
-                    .copy_from_slice(&features[from_i * dims..(from_i + 1) * dims]);
-                new_opacity[to_i] = opacity[from_i];
-            }
-        }
         let n = self.gaussian_count();
+        // Copies whole rows of a `[N, C]` parameter from the source faces' Gaussians.
+        let remap = |t: Tensor<2>| -> Result<Tensor<2>> {
+            let cols = t.dims()[1];
+            let old = t
+                .into_data()
+                .try_into_vec_as::<f32>()
+                .map_err(|e| Error::invalid("layer parameters", format!("{e:?}")))?;
+            let mut new = old.clone();
+            for (face, &from) in source.iter().enumerate() {
+                for g in 0..k {
+                    let (to_i, from_i) = (face * k + g, from * k + g);
+                    new[to_i * cols..(to_i + 1) * cols]
+                        .copy_from_slice(&old[from_i * cols..(from_i + 1) * cols]);
+                }
+            }
+            Ok(Tensor::from_data(TensorData::new(new, [n, cols]), &device))
+        };
         let mut out = self.clone();
-        out.features = Param::from_tensor(Tensor::from_data(
-            TensorData::new(new_features, [n, dims]),
-            &device,
-        ));
-        out.opacity_logits = Param::from_tensor(Tensor::from_data(
-            TensorData::new(new_opacity, [n]),
-            &device,
-        ));
+        out.features = Param::from_tensor(remap(self.features.val())?);
+        out.opacity_logits =
+            Param::from_tensor(remap(self.opacity_logits.val().unsqueeze_dim(1))?.squeeze_dim(1));
+        out.offsets = Param::from_tensor(remap(self.offsets.val())?);
+        out.log_scales = Param::from_tensor(remap(self.log_scales.val())?);
         Ok(out)
     }
 

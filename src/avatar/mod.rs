@@ -10,6 +10,7 @@
 //! * [`ColorNet`], [`PoseProjection`] — appearance (eq. color) with Animatable Gaussians' PCA
 //!   pose code.
 //! * [`regularizers`] — Laplacian, normal consistency, collision, distance.
+//! * [`file`] — portable avatar files (one `.npz`: `pica avatar export`, `pica tryon --garment FILE`).
 //! * [`Avatar`] — ties them together: `render`, `render_pose`, `regularizers`,
 //!   `grouped_grads`, `posed_meshes`, checkpoints.
 //!
@@ -41,6 +42,7 @@ pub mod clothing_cut;
 mod color;
 mod config;
 mod deformer;
+pub mod file;
 mod frame_params;
 mod mesh_gaussians;
 mod mlp;

@@ -133,8 +133,13 @@ impl BodyModel {
     /// Loads a model in the SMPL-X `.npz` layout (f32 or f64; pickled entries are ignored;
     /// `shapedirs`, `posedirs`, `expressiondirs`, `joint_names` are optional).
     pub fn load_npz(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let mut npz = NpzArchive::open(path)?;
+        Self::read_npz(&mut NpzArchive::open(path)?)
+    }
+
+    /// [`Self::load_npz`] from an open archive, under its current prefix (a portable avatar file
+    /// holds its body model as `body_model.*`).
+    pub fn read_npz(npz: &mut NpzArchive) -> Result<Self> {
+        let path = &npz.path().to_path_buf();
         let v_template = npz.f32("v_template")?;
         npz.check_shape("v_template", &v_template, &[None, Some(3)])?;
         let v_template = v_template.into_dimensionality::<Ix2>().expect("checked");
@@ -148,7 +153,7 @@ impl BodyModel {
             if tri.iter().any(|&x| x < 0 || x as usize >= nv) {
                 return Err(Error::format(
                     path,
-                    "f",
+                    npz.key("f"),
                     format!("vertex indices in [0, {nv}), found {tri:?}"),
                 ));
             }
@@ -238,6 +243,13 @@ impl BodyModel {
         let path = path.as_ref();
         self.validate(path)?;
         let mut out = NpzOut::create(path)?;
+        self.write_npz(&mut out)?;
+        out.finish()?;
+        Ok(())
+    }
+
+    /// Adds the arrays of [`Self::save_npz`] to `out` under its current prefix.
+    pub fn write_npz(&self, out: &mut NpzOut) -> Result<()> {
         out.add("v_template", &self.v_template)?;
         let f = Array2::from_shape_fn((self.faces.len(), 3), |(i, k)| self.faces[i][k]);
         out.add("f", &f)?;
@@ -260,7 +272,6 @@ impl BodyModel {
         if !self.joint_names.is_empty() {
             out.add_text("joint_names", &self.joint_names.join("\n"))?;
         }
-        out.finish()?;
         Ok(())
     }
 

@@ -14,6 +14,13 @@ impl BodySequence {
     /// Writes the sequence in pica's motion layout (see the module docs).
     pub fn save_npz(&self, path: impl AsRef<Path>) -> Result<()> {
         let mut out = NpzOut::create(path.as_ref())?;
+        self.write_npz(&mut out)?;
+        out.finish()?;
+        Ok(())
+    }
+
+    /// Adds the arrays of [`Self::save_npz`] to `out` under its current prefix.
+    pub fn write_npz(&self, out: &mut NpzOut) -> Result<()> {
         out.add("global_orient", self.global_orient())?;
         out.add("joint_pose", self.joint_pose())?;
         out.add("transl", self.transl())?;
@@ -22,14 +29,17 @@ impl BodySequence {
         if let Some(fps) = self.fps() {
             out.add("fps", &ArrayD::from_elem(vec![], fps))?;
         }
-        out.finish()?;
         Ok(())
     }
 
     /// Reads a file written by [`BodySequence::save_npz`].
     pub fn load_npz(path: impl AsRef<Path>) -> Result<BodySequence> {
-        let path = path.as_ref();
-        let mut npz = NpzArchive::open(path)?;
+        Self::read_npz(&mut NpzArchive::open(path)?)
+    }
+
+    /// [`Self::load_npz`] from an open archive, under its current prefix.
+    pub fn read_npz(npz: &mut NpzArchive) -> Result<BodySequence> {
+        let path = &npz.path().to_path_buf();
         let go = npz.f32("global_orient")?;
         npz.check_shape("global_orient", &go, &[None, Some(3)])?;
         let t = go.shape()[0];
@@ -56,7 +66,7 @@ impl BodySequence {
             Some(f) => {
                 return Err(Error::format(
                     path,
-                    "fps",
+                    npz.key("fps"),
                     format!("one number, found shape {:?}", f.shape()),
                 ));
             }

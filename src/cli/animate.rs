@@ -14,16 +14,16 @@ use pica::cloth::solver::{SolverConfig, SolverTable};
 use pica::export::gaussian_cloud::GaussianCloud;
 use pica::geometry::Mesh;
 use pica::synth::motion::{MotionKind, MotionSpec, generate};
-use pica::train::data::{body_model_path, fit_sequence};
+use pica::train::data::fit_sequence;
 use pica::train::eval::tensor_image;
-use pica::train::run::load_run;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(Debug, Args)]
 pub struct AnimateArgs {
-    /// The trained run folder (`pica train --out RUN`).
+    /// The trained run folder (`pica train --out RUN`) or a portable avatar file (`pica avatar
+    /// export`).
     pub run: PathBuf,
     /// The motion: a procedural kind (walk, arms, twist, squat, turn, train, heldout) or a file
     /// of body parameters (AMASS .npz, Animatable Gaussians smpl_params.npz, pica motion .npz).
@@ -315,21 +315,19 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
     if args.gnn.is_some() && mode != ClothMode::Gnn {
         bail!("--gnn is only used with --cloth gnn");
     }
-    let loaded = load_run(&args.run, args.capture.as_deref())
-        .with_context(|| format!("loading the run {}", args.run.display()))?;
-    let body_path = body_model_path(&loaded.capture, &loaded.config.data);
-    let body = BodyModel::load_npz(&body_path)
-        .with_context(|| format!("loading the body model {}", body_path.display()))?;
+    let loaded =
+        super::source::AvatarSource::load(&args.run, args.capture.as_deref(), "the avatar")?;
+    let body = &loaded.body;
     let scale = MotionScale {
         amplitude: args.amplitude,
         speed: args.speed,
     };
-    let (poses, fps) = motion_poses(&args.motion, args.frames, scale, &body)?;
+    let (poses, fps) = motion_poses(&args.motion, args.frames, scale, body)?;
     let camera_name = args
         .camera
         .clone()
-        .unwrap_or_else(|| loaded.capture.cameras()[0].name.clone());
-    let fixed_camera = view_camera(&loaded.capture, &camera_name)?;
+        .unwrap_or_else(|| loaded.default_camera_name());
+    let fixed_camera = loaded.camera(&camera_name)?;
     let drive = cloth_drive(
         mode,
         material,
@@ -371,7 +369,7 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
         ply: args.ply,
         camera: fixed_camera.as_ref(),
         size: (width, height),
-        background: loaded.config.data.background,
+        background: loaded.background,
     };
     let images = render_frames(&shot, &loaded.avatar, &animation, &poses, &mut timings)?;
     let write_clock = Instant::now();

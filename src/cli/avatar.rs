@@ -18,6 +18,23 @@ pub enum AvatarCommand {
     /// loose garments), bring it to canonical space and cut the clothing on it; writes
     /// template.obj, template_posed.obj, clothing.obj and report.json into --out.
     Template(TemplateArgs),
+    /// Write a trained run as one portable avatar file (.npz: body model, poses, clothing
+    /// template, config and weights; no capture needed), for `pica tryon --avatar/--garment
+    /// FILE` and `pica animate --run FILE`.
+    Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The trained run folder (`pica train --out RUN`).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Its capture, when it has moved since training (default: the one in RUN/run.json).
+    #[arg(long)]
+    pub capture: Option<PathBuf>,
+    /// The avatar file to write (.npz).
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -69,7 +86,25 @@ pub fn run(cmd: AvatarCommand) -> anyhow::Result<()> {
     match cmd {
         AvatarCommand::Cut(args) => cut(args),
         AvatarCommand::Template(args) => template(args),
+        AvatarCommand::Export(args) => export(args),
     }
+}
+
+fn export(args: ExportArgs) -> anyhow::Result<()> {
+    let loaded = pica::train::run::load_run(&args.run, args.capture.as_deref())
+        .with_context(|| format!("loading the run {}", args.run.display()))?;
+    let info = pica::train::run::export_avatar(&args.run, &loaded, &args.out)
+        .with_context(|| format!("writing the avatar file {}", args.out.display()))?;
+    let bytes = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
+    println!(
+        "wrote {} ({:.1} MB): {} body + {} clothing Gaussians, {} iterations, read back and checked",
+        args.out.display(),
+        bytes as f64 / 1e6,
+        info.body_gaussians,
+        info.clothing_gaussians,
+        info.iterations
+    );
+    Ok(())
 }
 
 fn cut(args: CutArgs) -> anyhow::Result<()> {

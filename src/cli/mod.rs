@@ -10,6 +10,7 @@ mod cloth_gnn;
 mod demo;
 mod makehuman;
 mod render;
+mod source;
 mod synth;
 mod train;
 mod tryon;

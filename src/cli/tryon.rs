@@ -4,18 +4,17 @@
 
 use super::animate::{
     MotionScale, Shot, Timings, cloth_drive, material_arg, motion_poses, parse_size, render_frames,
-    view_camera, write_objs,
+    write_objs,
 };
+use super::source::AvatarSource;
 use anyhow::{Context, bail};
 use clap::Args;
 use pica::animate::output::{orbit_camera, rgb8, write_gif};
 use pica::animate::{Animation, ClothMode, animate};
 use pica::avatar::Avatar;
-use pica::body::{BodyModel, BodyParams};
+use pica::body::BodyParams;
 use pica::geometry::Mesh;
-use pica::train::data::body_model_path;
 use pica::train::eval::tensor_image;
-use pica::train::run::{LoadedRun, load_run};
 use pica::tryon::{FitReport, TryOnConfig, dress, inside_fraction};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -23,10 +22,12 @@ use std::time::Instant;
 
 #[derive(Debug, Args)]
 pub struct TryOnArgs {
-    /// The wearer: a trained run (`pica train --out RUN`) whose body is kept.
+    /// The wearer: a trained run (`pica train --out RUN`) or a portable avatar file (`pica
+    /// avatar export`) whose body is kept.
     #[arg(long)]
     pub avatar: PathBuf,
-    /// The run whose clothing layer (mesh, Gaussians, colour MLP) is put on the wearer.
+    /// The run or avatar file whose clothing layer (mesh, Gaussians, colour MLP) is put on the
+    /// wearer (e.g. the shipped assets/avatars/top.avatar.npz).
     #[arg(long)]
     pub garment: PathBuf,
     /// Output folder.
@@ -57,7 +58,8 @@ pub struct TryOnArgs {
     /// The cloth GNN for --cloth gnn (default the shipped model).
     #[arg(long)]
     pub gnn: Option<PathBuf>,
-    /// The view: a camera of the wearer's capture by name, or "orbit" (default).
+    /// The view: a camera of the wearer's capture by name, or "orbit" (default; the only view
+    /// of a wearer given as an avatar file).
     #[arg(long, default_value = "orbit")]
     pub camera: String,
     /// Image size of the orbit camera and the side-by-side panels, WxH.
@@ -118,15 +120,6 @@ struct Report<'a> {
     timings: &'a Timings,
 }
 
-fn load(run: &Path, role: &str) -> anyhow::Result<(LoadedRun, BodyModel)> {
-    let loaded =
-        load_run(run, None).with_context(|| format!("loading the {role} run {}", run.display()))?;
-    let path = body_model_path(&loaded.capture, &loaded.config.data);
-    let body = BodyModel::load_npz(&path)
-        .with_context(|| format!("loading the {role}'s body model {}", path.display()))?;
-    Ok((loaded, body))
-}
-
 pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
     let clock = Instant::now();
     let (width, height) = parse_size(&args.size)?;
@@ -142,11 +135,12 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
         bail!("--gnn is only used with --cloth gnn");
     }
     let material = material_arg(&args.material)?;
-    let (wearer, wearer_body) = load(&args.avatar, "wearer (--avatar)")?;
-    let (source, _) = load(&args.garment, "garment (--garment)")?;
+    let wearer = AvatarSource::load(&args.avatar, None, "the wearer (--avatar)")?;
+    let wearer_body = &wearer.body;
+    let source = AvatarSource::load(&args.garment, None, "the garment (--garment)")?;
     if source.avatar.clothing.is_none() {
         bail!(
-            "--garment {}: this run has no clothing layer (trained with data.clothing = \"none\"); \
+            "--garment {}: this avatar has no clothing layer (trained with data.clothing = \"none\"); \
              the garment must come from a double-layer avatar",
             args.garment.display()
         );
@@ -162,7 +156,7 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
         args.garment.display(),
         args.avatar.display()
     );
-    let fitted = dress(&wearer.avatar, &wearer_body, &source.avatar, &config)
+    let fitted = dress(&wearer.avatar, wearer_body, &source.avatar, &config)
         .context("fitting the garment to the wearer")?;
     let fit = &fitted.report;
     eprintln!(
@@ -178,7 +172,7 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
     pica::geometry::write_mesh_obj(&args.out.join("garment.obj"), &fitted.garment)?;
     let joints = wearer.avatar.body_tensors().joint_count();
     let rest = BodyParams::rest(joints);
-    let background = wearer.config.data.background;
+    let background = wearer.background;
     let colours = write_side_by_side(
         &args.out.join("side_by_side.png"),
         [&wearer.avatar, &source.avatar, &fitted.avatar],
@@ -195,7 +189,7 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
                 amplitude: args.amplitude,
                 speed: args.speed,
             },
-            &wearer_body,
+            wearer_body,
         )?,
         None => {
             if args.amplitude.is_some() || args.speed.is_some() {
@@ -210,7 +204,7 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
             (vec![rest.clone(); n], 12.0)
         }
     };
-    let camera = view_camera(&wearer.capture, &args.camera)?;
+    let camera = wearer.camera(&args.camera)?;
     let drive = cloth_drive(
         mode,
         material,

@@ -354,6 +354,78 @@ impl TriangleBvh {
     }
 }
 
+impl TriangleBvh {
+    /// Whether the ray `origin + t·dir` meets a triangle (either side) at some `t` in
+    /// `(t_min, t_max]`: an any-hit query (slab test on the boxes, Möller–Trumbore on the
+    /// triangles, [`ray_triangle`]). `dir` need not be unit (then `t` is in units of `|dir|`).
+    pub fn ray_hits(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        if !(origin.is_finite() && dir.is_finite()) || dir == Vec3::ZERO {
+            return false;
+        }
+        // No zero components, so the slab distances are never 0 · ∞.
+        let safe = Vec3::select(dir.abs().cmplt(Vec3::splat(1e-20)), Vec3::splat(1e-20), dir);
+        let inv = safe.recip();
+        let enters = |node: &Node| {
+            let a = (node.min - origin) * inv;
+            let b = (node.max - origin) * inv;
+            let near = a.min(b).max_element();
+            let far = a.max(b).min_element();
+            near <= far && far > t_min && near <= t_max
+        };
+        let mut stack = [0u32; 64];
+        let mut top = 0usize;
+        if enters(&self.nodes[0]) {
+            top = 1;
+        }
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            if node.count > 0 {
+                let start = node.index as usize;
+                if self.tris[start..start + node.count as usize]
+                    .iter()
+                    .any(|t| ray_triangle(origin, dir, t).is_some_and(|d| d > t_min && d <= t_max))
+                {
+                    return true;
+                }
+            } else {
+                let (li, ri) = (stack[top] as usize + 1, node.index as usize);
+                for child in [li, ri] {
+                    if enters(&self.nodes[child]) {
+                        stack[top] = child as u32;
+                        top += 1;
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+/// The ray parameter `t` at which `origin + t·dir` meets triangle `t` (either side), if it does
+/// (Möller–Trumbore; `None` for a ray parallel to the triangle's plane).
+pub fn ray_triangle(origin: Vec3, dir: Vec3, t: &[Vec3; 3]) -> Option<f32> {
+    let e1 = t[1] - t[0];
+    let e2 = t[2] - t[0];
+    let p = dir.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-12 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = origin - t[0];
+    let u = s.dot(p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = dir.dot(q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    Some(e2.dot(q) * inv)
+}
+
 /// Recursively builds nodes for `order` (triangle ids, reordered in place into leaf order);
 /// `offset` is the slot of `order[0]` in the full array. Returns the node index.
 fn build(nodes: &mut Vec<Node>, order: &mut [u32], offset: usize, centroids: &[Vec3]) -> usize {

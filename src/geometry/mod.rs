@@ -36,7 +36,7 @@ mod tensor;
 mod topology;
 
 pub use closest::{
-    ClosestPoint, TriangleBvh, closest_point_brute_force, closest_point_on_triangle,
+    ClosestPoint, TriangleBvh, closest_point_brute_force, closest_point_on_triangle, ray_triangle,
 };
 pub use coarsen::{
     CoarseHierarchy, CoarseLevel, bfs_distances, coarsen, default_centres, graph_centers,

@@ -15,6 +15,8 @@ pub struct NpzArchive {
     path: PathBuf,
     reader: NpzReader<BufReader<File>>,
     names: Vec<String>,
+    /// Prepended to every array name ([`Self::set_prefix`]).
+    prefix: String,
 }
 
 impl NpzArchive {
@@ -32,6 +34,7 @@ impl NpzArchive {
             path,
             reader,
             names,
+            prefix: String::new(),
         })
     }
 
@@ -39,19 +42,32 @@ impl NpzArchive {
         &self.path
     }
 
-    /// The array names in the archive (without the `.npy` suffix).
+    /// Reads the arrays named `prefix + name` from now on (one archive holding several objects,
+    /// e.g. a portable avatar file's `body_model.*`); errors name the full key. `""` = none.
+    pub fn set_prefix(&mut self, prefix: &str) {
+        self.prefix = prefix.to_string();
+    }
+
+    /// The full key of `name` under the current prefix.
+    pub fn key(&self, name: &str) -> String {
+        format!("{}{name}", self.prefix)
+    }
+
+    /// The array names in the archive (without the `.npy` suffix), whatever the prefix.
     pub fn names(&self) -> &[String] {
         &self.names
     }
 
+    /// Whether `name` (under the current prefix) is in the archive.
     pub fn has(&self, name: &str) -> bool {
-        self.names.iter().any(|n| n == name)
+        let key = self.key(name);
+        self.names.contains(&key)
     }
 
     fn missing(&self, name: &str) -> Error {
         Error::format(
             &self.path,
-            name,
+            self.key(name),
             format!("a required array (archive has: {})", self.names.join(", ")),
         )
     }
@@ -61,6 +77,7 @@ impl NpzArchive {
         if !self.has(name) {
             return Err(self.missing(name));
         }
+        let name = &self.key(name);
         let a: ArrayD<f32> = match self.reader.by_name::<ndarray::OwnedRepr<f32>, IxDyn>(name) {
             Ok(a) => a,
             Err(_) => match self.reader.by_name::<ndarray::OwnedRepr<f64>, IxDyn>(name) {
@@ -101,6 +118,7 @@ impl NpzArchive {
         if !self.has(name) {
             return Err(self.missing(name));
         }
+        let name = &self.key(name);
         macro_rules! try_int {
             ($($t:ty),*) => {
                 $(
@@ -134,10 +152,22 @@ impl NpzArchive {
 
     /// A uint8 array decoded as UTF-8 text (how pica stores string lists without pickle).
     pub fn text(&mut self, name: &str) -> Result<String> {
-        let a = self.i64(name)?;
-        let bytes: Vec<u8> = a.iter().map(|&v| v as u8).collect();
+        let bytes = self.bytes(name)?;
         String::from_utf8(bytes)
-            .map_err(|_| Error::format(&self.path, name, "UTF-8 text stored as uint8"))
+            .map_err(|_| Error::format(&self.path, self.key(name), "UTF-8 text stored as uint8"))
+    }
+
+    /// A one-dimensional uint8 array as bytes (how pica stores text and embedded records).
+    pub fn bytes(&mut self, name: &str) -> Result<Vec<u8>> {
+        if !self.has(name) {
+            return Err(self.missing(name));
+        }
+        let key = self.key(name);
+        let a = self
+            .reader
+            .by_name::<ndarray::OwnedRepr<u8>, ndarray::Ix1>(&key)
+            .map_err(|e| Error::format(&self.path, &key, format!("a 1-d uint8 array: {e}")))?;
+        Ok(a.into_raw_vec_and_offset().0)
     }
 
     /// Checks `a`'s shape against `expected` (`None` = any extent) and names the array on failure.
@@ -147,7 +177,7 @@ impl NpzArchive {
         a: &ArrayD<T>,
         expected: &[Option<usize>],
     ) -> Result<()> {
-        check_shape(&self.path, name, a.shape(), expected)
+        check_shape(&self.path, &self.key(name), a.shape(), expected)
     }
 }
 
@@ -182,6 +212,8 @@ pub struct NpzOut {
     path: PathBuf,
     tmp: PathBuf,
     writer: Option<NpzWriter<File>>,
+    /// Prepended to every array name ([`Self::set_prefix`]).
+    prefix: String,
 }
 
 impl NpzOut {
@@ -201,7 +233,13 @@ impl NpzOut {
             path,
             tmp,
             writer: Some(NpzWriter::new_compressed(file)),
+            prefix: String::new(),
         })
+    }
+
+    /// Names the arrays added from now on `prefix + name` (see [`NpzArchive::set_prefix`]).
+    pub fn set_prefix(&mut self, prefix: &str) {
+        self.prefix = prefix.to_string();
     }
 
     /// Adds one array (any ndarray of a numpy-writable element type).
@@ -211,9 +249,10 @@ impl NpzOut {
         S: ndarray::Data<Elem = A>,
         D: ndarray::Dimension,
     {
+        let key = format!("{}{name}", self.prefix);
         let w = self.writer.as_mut().expect("NpzOut used after finish");
-        w.add_array(name, array)
-            .map_err(|e| Error::format(&self.path, name, format!("writable array: {e}")))
+        w.add_array(key.as_str(), array)
+            .map_err(|e| Error::format(&self.path, &key, format!("writable array: {e}")))
     }
 
     /// Adds UTF-8 text as a uint8 array (read back with [`NpzArchive::text`]).

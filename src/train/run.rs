@@ -10,7 +10,8 @@ use super::data;
 use super::eval::{self, EvalSummary};
 use super::trainer::{RunInfo, lpips_weights_path};
 use crate::animate::{ClothDrive, ClothMode};
-use crate::avatar::Avatar;
+use crate::avatar::file::{AvatarFileInfo, load_avatar_file, save_avatar_file};
+use crate::avatar::{Avatar, AvatarInit};
 use crate::capture::{Capture, CaptureOptions};
 use crate::cloth::energy::contact::BodySurface;
 use crate::metrics::Lpips;
@@ -26,6 +27,8 @@ pub struct LoadedRun {
     pub capture: Capture,
     /// The avatar in evaluation mode (no autodiff).
     pub avatar: Avatar,
+    /// What the avatar was built from (body model, fitted poses, clothing template).
+    pub init: AvatarInit,
     pub state: checkpoint::TrainState,
 }
 
@@ -66,8 +69,25 @@ pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<LoadedRun> {
         config,
         capture,
         avatar,
+        init,
         state: ckpt.state,
     })
+}
+
+/// Writes `loaded` (read from `run`) as a portable avatar file ([`crate::avatar::file`]) at
+/// `out`; returns what the file says about itself.
+pub fn export_avatar(run: &Path, loaded: &LoadedRun, out: &Path) -> Result<AvatarFileInfo> {
+    let info = AvatarFileInfo {
+        source: run.display().to_string(),
+        iterations: loaded.state.iteration,
+        background: loaded.config.data.background,
+        body_gaussians: 0,
+        clothing_gaussians: 0,
+        version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    save_avatar_file(out, &loaded.init, &loaded.avatar, &info)?;
+    let written = load_avatar_file(out, &loaded.avatar.body.initial_vertices.device())?;
+    Ok(written.info)
 }
 
 /// Everything `pica eval` reports.

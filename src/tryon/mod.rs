@@ -35,11 +35,17 @@
 //!    now sits.
 //!
 //! 5. *The body the wearer's own garment hid* was never seen in training, so its Gaussians
-//!    carry untrained colours that the new garment may not cover (a top's wearer in a skirt shows
-//!    its belly). With `inpaint` (the default), every body face hidden under the wearer's own
-//!    clothing layer — the ray from the face centre along its outward normal meets that garment
-//!    within `reach` in the rest pose — takes the features and opacities of the nearest visible
-//!    body face, breadth-first over shared edges ([`covered_faces`], [`nearest_visible_faces`]).
+//!    carry untrained looks that the new garment may not cover (a top's wearer in a skirt shows
+//!    its belly; a skirt's wearer in a top its thighs, where training may even have grown the
+//!    hidden body Gaussians out into the skirt). With `inpaint` (the default), every body face
+//!    the wearer's own garment hid from a capture rig in the rest pose — of the view directions
+//!    it faces (azimuths all around, elevations [`VIEW_ELEVATIONS_DEG`]), fewer than `min_seen`
+//!    get out past the garment and the body within `reach`, while at least that many do without
+//!    the garment ([`seen_fractions`], [`covered_faces`]) — grown by `inpaint_rings` rings of
+//!    faces ([`dilate_faces`]: the body just past the garment's edge was seen through the edge's
+//!    soft Gaussians and took on its colour), takes the look (features, opacities, normal offsets,
+//!    scales) of the nearest well-seen body face outside that set, breadth-first over shared
+//!    edges ([`nearest_source_faces`]).
 //!
 //! [`FitReport`] counts the garment vertices inside `W` (signed distance to the closest face
 //! below 0, the measure of `pica eval`'s "clothing inside the body") after the transfer and after
@@ -68,8 +74,18 @@ pub struct TryOnConfig {
     /// Give the body faces under the wearer's own garment the look of the nearest visible ones
     /// (module doc, step 5).
     pub inpaint: bool,
-    /// How far above a body face its own garment counts as hiding it, m.
+    /// How far from a body face its own garment or body counts as hiding it, m.
     pub reach: f32,
+    /// View directions per elevation of [`VIEW_ELEVATIONS_DEG`] in the visibility test
+    /// ([`covered_faces`]).
+    pub view_azimuths: usize,
+    /// A face counts as seen when at least this fraction of the view directions it faces get
+    /// out ([`seen_fractions`]).
+    pub min_seen: f32,
+    /// Rings of faces around the unseen body that are repainted too ([`dilate_faces`]): the
+    /// body just past a garment's edge was seen, but through the edge's soft Gaussians, and
+    /// trained towards the garment's colour.
+    pub inpaint_rings: usize,
 }
 
 impl Default for TryOnConfig {
@@ -81,6 +97,9 @@ impl Default for TryOnConfig {
             skinning: None,
             inpaint: true,
             reach: 0.3,
+            view_azimuths: 24,
+            inpaint_rings: 2,
+            min_seen: 0.25,
         }
     }
 }
@@ -91,6 +110,12 @@ impl TryOnConfig {
             return Err(Error::invalid(
                 "try-on margin",
                 format!("a clearance in [0, 0.1) m, got {}", self.margin),
+            ));
+        }
+        if self.view_azimuths == 0 {
+            return Err(Error::invalid(
+                "try-on view azimuths",
+                "at least one view direction per elevation, got 0",
             ));
         }
         Ok(())
@@ -237,9 +262,18 @@ pub fn dress(
     let mut avatar = wearer.wearing(garment, &garment_mesh.positions, skinning)?;
     let mut inpainted_body_faces = 0;
     if let (true, Some(own)) = (config.inpaint, &wearer_rest.clothing) {
-        let covered = covered_faces(&target_body, own, config.reach);
-        inpainted_body_faces = covered.iter().filter(|&&c| c).count();
-        let source = nearest_visible_faces(&target_body, &covered);
+        let directions = view_directions(config.view_azimuths, &VIEW_ELEVATIONS_DEG);
+        let with = seen_fractions(&target_body, Some(own), &directions, config.reach)?;
+        let bare = seen_fractions(&target_body, None, &directions, config.reach)?;
+        let hidden = hidden_by_garment(&with, &bare, config.min_seen);
+        let targets = dilate_faces(&target_body, &hidden, config.inpaint_rings);
+        let sources: Vec<bool> = targets
+            .iter()
+            .zip(&with)
+            .map(|(&t, &w)| !t && w >= config.min_seen)
+            .collect();
+        inpainted_body_faces = targets.iter().filter(|&&c| c).count();
+        let source = nearest_source_faces(&target_body, &targets, &sources);
         avatar.body = avatar.body.with_face_appearance_from(&source)?;
     }
     Ok(TryOn {
@@ -346,75 +380,138 @@ pub fn resolve_collisions(
     Ok((x, max_iterations))
 }
 
-/// Body faces hidden under `garment`: the ray from the face centre along its outward unit normal
-/// meets a garment triangle within `reach` (Möller–Trumbore, both faces of the triangle).
-pub fn covered_faces(body: &Mesh, garment: &Mesh, reach: f32) -> Vec<bool> {
+/// Elevations of the default view directions of [`covered_faces`], degrees: a capture rig
+/// around a standing person, from a little below the hips to well above the head (the synthetic
+/// rig has −5°, 20°, 45°; ActorsHQ's cameras span a similar band). No view from below.
+pub const VIEW_ELEVATIONS_DEG: [f32; 4] = [-15.0, 10.0, 35.0, 60.0];
+
+/// `azimuths` unit directions evenly around the vertical (+Y) axis at each of `elevations_deg`
+/// (from the horizontal plane, positive up): where cameras around a standing person look from.
+pub fn view_directions(azimuths: usize, elevations_deg: &[f32]) -> Vec<Vec3> {
+    let mut out = Vec::with_capacity(azimuths * elevations_deg.len());
+    for &e in elevations_deg {
+        let (se, ce) = e.to_radians().sin_cos();
+        for k in 0..azimuths {
+            let a = std::f32::consts::TAU * k as f32 / azimuths as f32;
+            out.push(Vec3::new(ce * a.cos(), se, ce * a.sin()));
+        }
+    }
+    out
+}
+
+/// For each face of `body`: the fraction of the view directions it faces (`n·d > 0.1`, `n` its
+/// outward unit normal) along which the ray from its centre (lifted 0.1 mm along `n`) meets
+/// neither `occluder` (when given) nor the body itself within `reach` — how well a capture rig
+/// looking from `directions` sees it. 0 for a face that faces none of them.
+pub fn seen_fractions(
+    body: &Mesh,
+    occluder: Option<&Mesh>,
+    directions: &[Vec3],
+    reach: f32,
+) -> Result<Vec<f32>> {
     use rayon::prelude::*;
     let normals = body.face_normals();
-    let triangles: Vec<[Vec3; 3]> = (0..garment.face_count())
-        .map(|f| garment.triangle(f))
-        .collect();
-    (0..body.face_count())
+    let body_bvh = TriangleBvh::new(body)?;
+    let occluder_bvh = occluder.map(TriangleBvh::new).transpose()?;
+    Ok((0..body.face_count())
         .into_par_iter()
         .map(|f| {
+            let n = normals[f];
+            if n == Vec3::ZERO {
+                return 0.0;
+            }
             let [a, b, c] = body.triangle(f);
-            let origin = (a + b + c) / 3.0;
-            let dir = normals[f];
-            dir != Vec3::ZERO
-                && triangles
-                    .iter()
-                    .any(|t| ray_hit(origin, dir, t).is_some_and(|d| d > 0.0 && d <= reach))
+            let origin = (a + b + c) / 3.0 + 1e-4 * n;
+            let (mut faced, mut seen) = (0usize, 0usize);
+            for &d in directions {
+                if n.dot(d) <= 0.1 {
+                    continue;
+                }
+                faced += 1;
+                let blocked = occluder_bvh
+                    .as_ref()
+                    .is_some_and(|o| o.ray_hits(origin, d, 0.0, reach))
+                    || body_bvh.ray_hits(origin, d, 0.0, reach);
+                seen += usize::from(!blocked);
+            }
+            if faced == 0 {
+                0.0
+            } else {
+                seen as f32 / faced as f32
+            }
         })
+        .collect())
+}
+
+/// Body faces hidden by `garment`: seen well without it and not with it on — the seen
+/// fraction ([`seen_fractions`]) at least `min_seen` for the bare body and below it with the
+/// garment. So a face under a skirt is hidden even when its own normal points out of the open
+/// hem (the crotch, facing down: no camera looks up from the floor), the band just above a
+/// flared hem that only the lowest cameras glimpse is hidden too, and a face the body itself
+/// hides from every camera (under the chin) is not the garment's doing.
+pub fn covered_faces(
+    body: &Mesh,
+    garment: &Mesh,
+    directions: &[Vec3],
+    reach: f32,
+    min_seen: f32,
+) -> Result<Vec<bool>> {
+    let with = seen_fractions(body, Some(garment), directions, reach)?;
+    let bare = seen_fractions(body, None, directions, reach)?;
+    Ok(hidden_by_garment(&with, &bare, min_seen))
+}
+
+/// The rule of [`covered_faces`] on the seen fractions with and without the garment.
+fn hidden_by_garment(with: &[f32], bare: &[f32], min_seen: f32) -> Vec<bool> {
+    with.iter()
+        .zip(bare)
+        .map(|(&w, &b)| w < min_seen && b >= min_seen)
         .collect()
 }
 
-/// Distance along the unit `dir` from `origin` to triangle `t`, if the ray meets it.
-fn ray_hit(origin: Vec3, dir: Vec3, t: &[Vec3; 3]) -> Option<f32> {
-    let e1 = t[1] - t[0];
-    let e2 = t[2] - t[0];
-    let p = dir.cross(e2);
-    let det = e1.dot(p);
-    if det.abs() < 1e-12 {
-        return None;
-    }
-    let inv = 1.0 / det;
-    let s = origin - t[0];
-    let u = s.dot(p) * inv;
-    if !(0.0..=1.0).contains(&u) {
-        return None;
-    }
-    let q = s.cross(e1);
-    let v = dir.dot(q) * inv;
-    if v < 0.0 || u + v > 1.0 {
-        return None;
-    }
-    Some(e2.dot(q) * inv)
-}
-
-/// For each face: itself when not `covered`, else the nearest uncovered face in breadth-first
-/// order over faces sharing an edge (ties broken in a fixed order); a covered face with no uncovered
-/// face in its component keeps itself.
-pub fn nearest_visible_faces(mesh: &Mesh, covered: &[bool]) -> Vec<usize> {
+/// `covered` grown by `rings` rings of faces sharing an edge (breadth-first).
+pub fn dilate_faces(mesh: &Mesh, covered: &[bool], rings: usize) -> Vec<bool> {
     let adjacency = crate::geometry::face_adjacency(mesh);
-    let n = mesh.face_count();
-    let mut source: Vec<Option<usize>> = (0..n).map(|f| (!covered[f]).then_some(f)).collect();
-    let mut frontier: Vec<usize> = (0..n).filter(|&f| source[f].is_some()).collect();
-    while !frontier.is_empty() {
+    let mut out = covered.to_vec();
+    let mut frontier: Vec<usize> = (0..out.len()).filter(|&f| out[f]).collect();
+    for _ in 0..rings {
         let mut next = Vec::new();
         for &f in &frontier {
             for &g in adjacency.row(f) {
                 let g = g as usize;
-                if source[g].is_none() {
-                    source[g] = source[f];
+                if !out[g] {
+                    out[g] = true;
                     next.push(g);
                 }
             }
         }
         frontier = next;
     }
-    source
-        .iter()
-        .enumerate()
-        .map(|(f, s)| s.unwrap_or(f))
+    out
+}
+
+/// For each face: itself when not a `target`, else the nearest `sources` face in breadth-first
+/// order over faces sharing an edge (ties broken in a fixed order); a target with no source in
+/// its component keeps itself.
+pub fn nearest_source_faces(mesh: &Mesh, targets: &[bool], sources: &[bool]) -> Vec<usize> {
+    let adjacency = crate::geometry::face_adjacency(mesh);
+    let n = mesh.face_count();
+    let mut found: Vec<Option<usize>> = (0..n).map(|f| sources[f].then_some(f)).collect();
+    let mut frontier: Vec<usize> = (0..n).filter(|&f| found[f].is_some()).collect();
+    while !frontier.is_empty() {
+        let mut next = Vec::new();
+        for &f in &frontier {
+            for &g in adjacency.row(f) {
+                let g = g as usize;
+                if found[g].is_none() {
+                    found[g] = found[f];
+                    next.push(g);
+                }
+            }
+        }
+        frontier = next;
+    }
+    (0..n)
+        .map(|f| if targets[f] { found[f].unwrap_or(f) } else { f })
         .collect()
 }

@@ -1406,3 +1406,63 @@ fn bowtie_boundary_edges_each_lie_on_one_loop() {
     assert_eq!(seen, want);
     assert_eq!(loops.iter().map(Vec::len).sum::<usize>(), 9);
 }
+
+/// The BVH's any-hit ray query agrees with testing every triangle, on random soups and
+/// surfaces, for random rays and parameter windows (including rays starting on the surface).
+#[test]
+fn bvh_ray_hits_match_every_triangle_tested() {
+    let mut rng = StdRng::seed_from_u64(31);
+    let mut hits = 0;
+    let mut total = 0;
+    for n_faces in [1, 7, 60, 400] {
+        let mesh = random_mesh(&mut rng, n_faces);
+        let bvh = TriangleBvh::new(&mesh).unwrap();
+        let tris: Vec<[Vec3; 3]> = (0..mesh.face_count()).map(|f| mesh.triangle(f)).collect();
+        for q in 0..400 {
+            let origin = if q % 4 == 0 {
+                // On a triangle: the start of a visibility ray.
+                let t = tris[rng.random_range(0..tris.len())];
+                (t[0] + t[1] + t[2]) / 3.0
+            } else {
+                Vec3::new(rng.random(), rng.random(), rng.random()) * 3.0 - 1.5
+            };
+            let mut dir = Vec3::new(rng.random(), rng.random(), rng.random()) * 2.0 - 1.0;
+            if q % 7 == 0 {
+                dir.y = 0.0; // axis-parallel components exercise the slab test's zero guard
+            }
+            let dir = dir.normalize_or(Vec3::X);
+            let (t_min, t_max) = if q % 3 == 0 { (1e-4, 0.5) } else { (0.0, 10.0) };
+            let brute = tris
+                .iter()
+                .any(|t| ray_triangle(origin, dir, t).is_some_and(|d| d > t_min && d <= t_max));
+            assert_eq!(
+                bvh.ray_hits(origin, dir, t_min, t_max),
+                brute,
+                "{n_faces} faces, ray {q}: {origin} + t {dir}, t in ({t_min}, {t_max}]"
+            );
+            hits += usize::from(brute);
+            total += 1;
+        }
+    }
+    // Both outcomes occur often enough for the comparison to mean something.
+    assert!(
+        hits > total / 10 && hits < total * 9 / 10,
+        "{hits} of {total}"
+    );
+    // A ray through a unit square's two triangles from above, and one beside it.
+    let square = Mesh::new(
+        vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+    .unwrap();
+    let bvh = TriangleBvh::new(&square).unwrap();
+    assert!(bvh.ray_hits(Vec3::new(0.3, 1.0, 0.6), -Vec3::Y, 0.0, 2.0));
+    assert!(!bvh.ray_hits(Vec3::new(0.3, 1.0, 0.6), -Vec3::Y, 0.0, 0.9));
+    assert!(!bvh.ray_hits(Vec3::new(1.3, 1.0, 0.6), -Vec3::Y, 0.0, 2.0));
+    assert!(!bvh.ray_hits(Vec3::new(0.3, 1.0, 0.6), Vec3::Y, 0.0, 2.0));
+}

@@ -323,6 +323,29 @@ fn cli_demo_quick_then_eval_with_the_actorshq_protocol() {
         frame_counts.windows(2).all(|w| w[0] == w[1]),
         "{frame_counts:?}"
     );
+    // The try-on panel: the avatar wearing the shipped tiny top-wearer's garment through the
+    // held-out motion (by the solver), its side-by-side and GIF next to the report.
+    let tryon: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("tryon/tryon.json")).unwrap()).unwrap();
+    assert_eq!(tryon["animation"]["cloth"], "solver");
+    assert_eq!(
+        tryon["animation"]["frames"].as_u64().unwrap() as usize,
+        frame_counts[0]
+    );
+    let shipped = pica::avatar::file::load_avatar_file(
+        &pica::io::resolve_asset(std::path::Path::new("assets/avatars/top-tiny.avatar.npz")),
+        &pica::backend::device(pica::config::BackendKind::Ndarray).unwrap(),
+    )
+    .unwrap();
+    let top = shipped.avatar.clothing.as_ref().unwrap().vertex_count();
+    assert_eq!(
+        tryon["fit"]["garment_vertices"].as_u64().unwrap() as usize,
+        top
+    );
+    assert!(index.contains("Virtual try-on") && index.contains("tryon_animation.gif"));
+    let sheet = image::open(out.join("run/report/tryon_side_by_side.png")).unwrap();
+    assert_eq!((sheet.width(), sheet.height()), (3 * 256, 256));
+    assert!(out.join("run/report/tryon_animation.gif").exists());
     // A second run reuses the capture and the finished training.
     let ckpt = checkpoint::latest(&out.join("run")).unwrap().unwrap();
     run(&["demo", "--quick", "--out", out_s]);

@@ -14,8 +14,8 @@ use pica::body::{BodyModel, BodyParams, BodySequence};
 use pica::capture::Camera;
 use pica::geometry::{Mesh, TriangleBvh, icosphere, vertex_vertex_adjacency};
 use pica::tryon::{
-    TryOnConfig, covered_faces, dress, inside_fraction, nearest_visible_faces, resolve_collisions,
-    transfer,
+    TryOnConfig, VIEW_ELEVATIONS_DEG, covered_faces, dilate_faces, dress, inside_fraction,
+    nearest_source_faces, resolve_collisions, seen_fractions, transfer, view_directions,
 };
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -375,34 +375,41 @@ fn a_garment_moves_onto_a_wider_wearer_and_stays_outside_in_motion() {
 #[test]
 fn the_body_under_the_wearers_own_garment_takes_the_look_of_visible_body() {
     let body = sphere_body(2);
-    // The wearer's own garment: a tube over the middle of the body.
+    // The wearer's own garment: a zone of a larger sphere over the middle of the body.
     let mut wearer = avatar(&body, 0.0, Some(band(0.36, -0.1..0.2)), 1);
     let rest = wearer.rest_meshes().unwrap();
-    let covered = covered_faces(&rest.body, rest.clothing.as_ref().unwrap(), 0.3);
-    // Radial rays from the r = 0.3 body meet the r = 0.36 tube where its heights scale down by
-    // 0.3 / 0.36; faces well inside that band are covered, faces well outside are not.
+    let own = rest.clothing.as_ref().unwrap();
+    // Horizontal views only: a ray keeps its height, so it meets the zone exactly when it
+    // starts within the zone's heights (−0.1..0.2, jagged by up to half a triangle: ±0.06);
+    // the convex body hides nothing from itself.
+    let horizontal = view_directions(16, &[0.0]);
+    let covered = covered_faces(&rest.body, own, &horizontal, 0.3, 0.25).unwrap();
     let centre_y = |f: usize| rest.body.triangle(f).iter().map(|p| p.y).sum::<f32>() / 3.0;
-    let (lo, hi) = (-0.1 * 0.3 / 0.36, 0.2 * 0.3 / 0.36);
     for (f, &hidden) in covered.iter().enumerate() {
         let y = centre_y(f);
-        if y > lo + 0.03 && y < hi - 0.03 {
+        if (-0.1 + 0.06..0.2 - 0.06).contains(&y) {
             assert!(hidden, "face {f} at y = {y} should be hidden");
         }
-        if y < lo - 0.03 || y > hi + 0.03 {
+        // (The poles face no horizontal view: not seen bare either, so not the garment's doing.)
+        if !(-0.1 - 0.06..=0.2 + 0.06).contains(&y) {
             assert!(!hidden, "face {f} at y = {y} should be visible");
         }
     }
-    let hidden = covered.iter().filter(|&&c| c).count();
-    assert!(hidden > 20, "{hidden} hidden faces");
-    let source = nearest_visible_faces(&rest.body, &covered);
-    for (f, &s) in source.iter().enumerate() {
-        assert!(!covered[s], "face {f} copies the hidden face {s}");
-        if !covered[f] {
-            assert_eq!(s, f);
-        }
-    }
-    // Mark every body Gaussian with its face index; the dressed avatar's hidden faces carry
-    // visible faces' marks, the visible ones their own.
+    assert!(covered.iter().filter(|&&c| c).count() > 20);
+    // Oblique views see past the zone's edges: fewer faces are hidden.
+    let rig = view_directions(24, &VIEW_ELEVATIONS_DEG);
+    let covered_rig = covered_faces(&rest.body, own, &rig, 0.3, 0.25).unwrap();
+    let (n_h, n_r) = (
+        covered.iter().filter(|&&c| c).count(),
+        covered_rig.iter().filter(|&&c| c).count(),
+    );
+    assert!(
+        n_r > 0 && n_r < n_h,
+        "{n_r} hidden by the rig, {n_h} horizontally"
+    );
+
+    // Mark every body Gaussian with its face index (features and normal offsets); the dressed
+    // avatar's repainted faces carry their source faces' marks, the others their own.
     let k = wearer.body.per_face();
     let dims = wearer.body.feature_dims();
     let n = wearer.body.gaussian_count();
@@ -411,13 +418,42 @@ fn the_body_under_the_wearers_own_garment_takes_the_look_of_visible_body() {
         burn::tensor::TensorData::new(marks, [n, dims]),
         &device(),
     ));
+    let offset_marks: Vec<f32> = (0..n).map(|i| 1e-6 * (i / k) as f32).collect();
+    wearer.body.offsets = burn::module::Param::from_tensor(Tensor::from_data(
+        burn::tensor::TensorData::new(offset_marks, [n, 1]),
+        &device(),
+    ));
     let source_avatar = avatar(&body, 0.0, Some(band(0.34, -0.3..-0.1)), 2);
-    let tried = dress(&wearer, &body, &source_avatar, &TryOnConfig::default()).unwrap();
-    assert_eq!(tried.report.inpainted_body_faces, hidden);
+    let config = TryOnConfig::default();
+    let tried = dress(&wearer, &body, &source_avatar, &config).unwrap();
+    // The documented composition: hidden by the rig, grown by the rings, sources well seen.
+    let rest = wearer.rest_meshes().unwrap();
+    let own = rest.clothing.as_ref().unwrap();
+    let hidden = covered_faces(&rest.body, own, &rig, config.reach, config.min_seen).unwrap();
+    let targets = dilate_faces(&rest.body, &hidden, config.inpaint_rings);
+    let with = seen_fractions(&rest.body, Some(own), &rig, config.reach).unwrap();
+    let sources: Vec<bool> = (0..targets.len())
+        .map(|f| !targets[f] && with[f] >= config.min_seen)
+        .collect();
+    let source = nearest_source_faces(&rest.body, &targets, &sources);
+    let repainted = targets.iter().filter(|&&t| t).count();
+    assert!(repainted > n_r, "the rings add faces: {repainted} vs {n_r}");
+    assert_eq!(tried.report.inpainted_body_faces, repainted);
+    for (f, &s) in source.iter().enumerate() {
+        if targets[f] {
+            assert!(sources[s], "face {f} copies face {s}, not a source");
+        } else {
+            assert_eq!(s, f);
+        }
+    }
     let got = host(tried.avatar.body.features.val());
-    for f in 0..rest.body.face_count() {
-        let mark = got[f * k * dims] as usize;
-        assert_eq!(mark, source[f], "face {f}");
+    let got_offsets = host(tried.avatar.body.offsets.val());
+    for (f, &s) in source.iter().enumerate() {
+        for g in 0..k {
+            let i = f * k + g;
+            assert_eq!(got[i * dims] as usize, s, "face {f}");
+            assert!((got_offsets[i] - 1e-6 * s as f32).abs() < 1e-9, "face {f}");
+        }
     }
     // Off: the wearer's body as it was.
     let plain = dress(
@@ -435,6 +471,62 @@ fn the_body_under_the_wearers_own_garment_takes_the_look_of_visible_body() {
         host(plain.avatar.body.features.val()),
         host(wearer.body.features.val())
     );
+}
+
+#[test]
+fn the_seen_fraction_counts_views_the_body_itself_blocks() {
+    // A sphere with a smaller one inside it (one mesh): every view of the inner sphere meets
+    // the outer one; the outer sphere's faces see out along every horizontal view they face.
+    let outer = icosphere(2, 0.3);
+    let inner = icosphere(1, 0.1);
+    let no = outer.positions.len() as u32;
+    let mut positions = outer.positions.clone();
+    positions.extend(&inner.positions);
+    let mut faces = outer.faces.clone();
+    faces.extend(inner.faces.iter().map(|f| f.map(|v| v + no)));
+    let body = Mesh::new(positions, faces).unwrap();
+    let dirs = view_directions(16, &[0.0]);
+    let far = Mesh::new(
+        vec![
+            Vec3::splat(5.0),
+            Vec3::new(5.1, 5.0, 5.0),
+            Vec3::new(5.0, 5.1, 5.0),
+        ],
+        vec![[0, 1, 2]],
+    )
+    .unwrap();
+    let seen = seen_fractions(&body, Some(&far), &dirs, 1.0).unwrap();
+    let normals = body.face_normals();
+    for f in 0..body.face_count() {
+        if f >= outer.face_count() {
+            assert_eq!(seen[f], 0.0, "inner face {f}");
+        } else if normals[f].y.abs() < 0.8 {
+            assert_eq!(seen[f], 1.0, "outer face {f}");
+        }
+    }
+    // Nothing is hidden by a garment that hides nothing.
+    let hidden = covered_faces(&body, &far, &dirs, 1.0, 0.25).unwrap();
+    assert!(hidden.iter().all(|&h| !h));
+}
+
+#[test]
+fn dilation_adds_one_ring_of_edge_neighbours_per_step() {
+    let mesh = icosphere(2, 1.0);
+    let adjacency = pica::geometry::face_adjacency(&mesh);
+    let mut one = vec![false; mesh.face_count()];
+    one[7] = true;
+    let ring1 = dilate_faces(&mesh, &one, 1);
+    let mut expected: Vec<usize> = adjacency.row(7).iter().map(|&g| g as usize).collect();
+    expected.push(7);
+    expected.sort();
+    let got: Vec<usize> = (0..ring1.len()).filter(|&f| ring1[f]).collect();
+    assert_eq!(got, expected);
+    assert_eq!(dilate_faces(&mesh, &one, 0), one);
+    let ring2 = dilate_faces(&mesh, &one, 2);
+    for f in 0..ring2.len() {
+        let near = ring1[f] || adjacency.row(f).iter().any(|&g| ring1[g as usize]);
+        assert_eq!(ring2[f], near, "face {f}");
+    }
 }
 
 #[test]
@@ -584,4 +676,185 @@ fn cli_tryon_refuses_a_garment_run_without_clothing_and_a_driver_without_motion(
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("--motion"), "{e}");
+}
+
+// ---------------------------------------------------------------- portable avatar files
+
+/// The run's avatar rendered from the capture's first camera in the rest pose.
+fn render_rest(avatar: &Avatar, camera: &Camera) -> Vec<f32> {
+    let pose = BodyParams::rest(avatar.body_tensors().joint_count());
+    host(avatar.render_pose(&pose, camera, [0.0; 3]).unwrap().rgb)
+}
+
+#[test]
+fn an_avatar_file_renders_as_its_run_and_carries_the_trained_weights() {
+    use pica::avatar::file::load_avatar_file;
+    let (_, b, _) = runs();
+    let loaded = pica::train::run::load_run(b, None).unwrap();
+    let path = tmp("file").join("b.avatar.npz");
+    let info = pica::train::run::export_avatar(b, &loaded, &path).unwrap();
+    assert_eq!(info.iterations, loaded.state.iteration);
+    assert_eq!(info.body_gaussians, loaded.avatar.body.gaussian_count());
+    let clothing = loaded.avatar.clothing.as_ref().unwrap().gaussian_count();
+    assert!(clothing > 0);
+    assert_eq!(info.clothing_gaussians, clothing);
+    let file = load_avatar_file(&path, &device()).unwrap();
+    assert_eq!(file.info, info);
+    assert_eq!(file.avatar.config(), loaded.avatar.config());
+    assert_eq!(file.avatar.frame_count(), loaded.avatar.frame_count());
+    assert_eq!(file.body_model.v_template, loaded.init.body.v_template);
+    assert_eq!(file.body_model.faces, loaded.init.body.faces);
+    let camera = loaded.capture.cameras()[0].camera;
+    let from_run = render_rest(&loaded.avatar, &camera);
+    let from_file = render_rest(&file.avatar, &camera);
+    assert_eq!(from_run, from_file, "the file renders exactly as its run");
+    // … and it is the trained state, not a re-initialisation from the stored config.
+    let fresh = Avatar::new(&loaded.init, loaded.avatar.config(), &device()).unwrap();
+    let untrained = render_rest(&fresh, &camera);
+    let diff = from_run
+        .iter()
+        .zip(&untrained)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(diff > 1e-4, "trained and fresh renders agree to {diff}");
+    // The garment part of the round trip: the clothing template and its rest pose.
+    let rest_run = loaded.avatar.rest_meshes().unwrap().clothing.unwrap();
+    let rest_file = file.avatar.rest_meshes().unwrap().clothing.unwrap();
+    assert_eq!(rest_run.positions, rest_file.positions);
+    assert_eq!(rest_run.faces, rest_file.faces);
+}
+
+#[test]
+fn a_bad_avatar_file_is_an_error_naming_the_file_and_the_entry() {
+    use pica::avatar::file::load_avatar_file;
+    use pica::io::npz::NpzOut;
+    let (_, b, _) = runs();
+    let loaded = pica::train::run::load_run(b, None).unwrap();
+    let dir = tmp("badfile");
+    let good = dir.join("good.npz");
+    pica::train::run::export_avatar(b, &loaded, &good).unwrap();
+    let err = |p: &Path| load_avatar_file(p, &device()).unwrap_err().to_string();
+    // Another kind of .npz (a body model): not an avatar file.
+    let body = dir.join("body.npz");
+    loaded.init.body.save_npz(&body).unwrap();
+    let e = err(&body);
+    assert!(
+        e.contains("body.npz") && e.contains("format") && e.contains("pica avatar export"),
+        "{e}"
+    );
+    // Truncated: an error, not a panic.
+    let bytes = std::fs::read(&good).unwrap();
+    let cut = dir.join("cut.npz");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(err(&cut).contains("cut.npz"), "{}", err(&cut));
+    // Pieces that do not fit together: a record that is not the avatar's, an unknown format.
+    let write = |name: &str, format: &str, record: Vec<u8>| {
+        let p = dir.join(name);
+        let mut out = NpzOut::create(&p).unwrap();
+        out.add_text("format", format).unwrap();
+        let real = load_avatar_file(&good, &device()).unwrap();
+        out.add_text("info", &serde_json::to_string(&real.info).unwrap())
+            .unwrap();
+        out.add_text(
+            "avatar_config",
+            &toml::to_string(real.avatar.config()).unwrap(),
+        )
+        .unwrap();
+        out.set_prefix("body_model.");
+        loaded.init.body.write_npz(&mut out).unwrap();
+        out.set_prefix("poses.");
+        loaded.init.poses.write_npz(&mut out).unwrap();
+        out.set_prefix("");
+        out.add("record", &ndarray::Array1::from(record)).unwrap();
+        out.finish().unwrap();
+        p
+    };
+    let e = err(&write("v2.npz", "pica-avatar/2", vec![0u8; 8]));
+    assert!(e.contains("v2.npz") && e.contains("pica-avatar/1"), "{e}");
+    let e = err(&write("record.npz", "pica-avatar/1", vec![1u8; 64]));
+    assert!(e.contains("record.npz") && e.contains("record"), "{e}");
+    // A single-layer record where the file lists no clothing is fine; here the record is the
+    // double-layer avatar's but the clothing template is missing: the record does not fit.
+    let e = err(&write(
+        "noclothing.npz",
+        "pica-avatar/1",
+        loaded.avatar.record_bytes().unwrap(),
+    ));
+    assert!(e.contains("noclothing.npz") && e.contains("record"), "{e}");
+}
+
+#[test]
+fn cli_tryon_and_animate_take_an_exported_avatar_file() {
+    let (a, b, _) = runs();
+    let dir = tmp("cli-file");
+    let file = dir.join("b.avatar.npz");
+    let o = pica(&["avatar", "export", "--run", &s(b), "--out", &s(&file)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("read back and checked"));
+    // The garment from the file is the garment from the run: the same fit, vertex for vertex.
+    let tryon = |garment: &Path, out: &Path| {
+        let o = pica(&[
+            "tryon",
+            "--avatar",
+            &s(a),
+            "--garment",
+            &s(garment),
+            "--frames",
+            "2",
+            "--size",
+            "32x32",
+            "--no-gif",
+            "--out",
+            &s(out),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out.join("garment.obj")).unwrap()
+    };
+    assert_eq!(tryon(b, &dir.join("run")), tryon(&file, &dir.join("file")));
+    assert_eq!(
+        std::fs::read(dir.join("run/side_by_side.png")).unwrap(),
+        std::fs::read(dir.join("file/side_by_side.png")).unwrap()
+    );
+    // The file as the wearer and in `pica animate` (orbit view only: no capture cameras).
+    let o = pica(&[
+        "tryon",
+        "--avatar",
+        &s(&file),
+        "--garment",
+        &s(a),
+        "--frames",
+        "1",
+        "--size",
+        "32x32",
+        "--no-gif",
+        "--out",
+        &s(&dir.join("wearer")),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let animate = |camera: &str| {
+        pica(&[
+            "animate",
+            &s(&file),
+            "--motion",
+            "walk",
+            "--frames",
+            "2",
+            "--cloth",
+            "lbs",
+            "--size",
+            "32x32",
+            "--no-gif",
+            "--camera",
+            camera,
+            "--out",
+            &s(&dir.join("anim")),
+        ])
+    };
+    let o = animate("orbit");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.join("anim/frames/0001.png").exists());
+    let o = animate("cam00");
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("avatar file") && e.contains("orbit"), "{e}");
 }
