@@ -792,6 +792,14 @@ fn bad_inputs_fail_with_one_line_naming_the_file_and_field() {
             vec!["--cloth solver", "--motion"],
             "tryon-solver",
         ),
+        (
+            "tryon: a garment file that is not an avatar file",
+            &run,
+            &bad_npz,
+            vec![],
+            vec!["--garment", "bad.npz", "archive"],
+            "tryon-file",
+        ),
     ] {
         let o = out(tag);
         let mut args = vec!["tryon", "--avatar", s(wearer), "--garment", s(garment)];
@@ -800,7 +808,25 @@ fn bad_inputs_fail_with_one_line_naming_the_file_and_field() {
         cases.push(case(name, &args, &expect, Some(&o)));
     }
 
+    let o = out("export-notrun");
+    let file = o.join("a.avatar.npz");
+    cases.push(case(
+        "avatar export: a folder that is not a run",
+        &["avatar", "export", "--run", s(&not_run), "--out", s(&file)],
+        &["not-a-run", "config.resolved.toml"],
+        Some(&file),
+    ));
+    let o = out("anim-missing");
+    let missing = work.join("no-such-avatar");
+    cases.push(case(
+        "animate: an avatar path that does not exist",
+        &["animate", s(&missing), "--motion", "walk", "--out", s(&o)],
+        &["no-such-avatar", "run folder", "avatar file"],
+        Some(&o),
+    ));
+
     assert!(cases.len() >= 30, "{} cases", cases.len());
+    eprintln!("{} bad inputs", cases.len());
     let mut failures = Vec::new();
     for c in &cases {
         let run = Command::new(env!("CARGO_BIN_EXE_pica"))
