@@ -10,7 +10,7 @@
 //! * [`ColorNet`], [`PoseProjection`] — appearance (eq. color) with Animatable Gaussians' PCA
 //!   pose code.
 //! * [`regularizers`] — Laplacian, normal consistency, collision, distance.
-//! * [`file`] — portable avatar files (one `.npz`: `pica avatar export`, `pica tryon --garment FILE`).
+//! * [`file`](mod@file) — portable avatar files (one `.npz`: `pica avatar export`, `pica tryon --garment FILE`).
 //! * [`Avatar`] — ties them together: `render`, `render_pose`, `regularizers`,
 //!   `grouped_grads`, `posed_meshes`, checkpoints.
 //!

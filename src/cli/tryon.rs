@@ -1,6 +1,7 @@
-//! `pica tryon --avatar RUN_A --garment RUN_B --out DIR`: avatar A wearing avatar B's garment
-//! (PICA's virtual try-on; the library's `pica::tryon`), fitted to A's body, rendered in a motion
-//! or as a turntable of the rest pose, with a side-by-side image A | B | A wearing B's garment.
+//! `pica tryon --avatar A --garment B --out DIR` (each a run folder or a portable avatar file):
+//! avatar A wearing avatar B's garment (PICA's virtual try-on; the library's `pica::tryon`),
+//! fitted to A's body, rendered in a motion or as a turntable of the rest pose, with a
+//! side-by-side image A | B | A wearing B's garment.
 
 use super::animate::{
     MotionScale, Shot, Timings, cloth_drive, material_arg, motion_poses, parse_size, render_frames,
