@@ -927,3 +927,128 @@ fn simulated_top_stays_outside_the_decimated_demo_body_through_the_arm_swing() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `shift` added to every frame's root translation of `seq`, saved as a pica motion file at `fps`.
+fn shifted_motion_file(
+    seq: &pica::body::BodySequence,
+    shift: [f32; 3],
+    fps: f64,
+    path: &Path,
+) -> pica::body::BodySequence {
+    let mut transl = seq.transl().clone();
+    for mut row in transl.rows_mut() {
+        for c in 0..3 {
+            row[c] += shift[c];
+        }
+    }
+    let out = pica::body::BodySequence::new(
+        path,
+        Some(fps),
+        seq.betas().to_vec(),
+        seq.global_orient().clone(),
+        seq.joint_pose().clone(),
+        seq.expression().clone(),
+        transl,
+    )
+    .unwrap();
+    out.save_npz(path).unwrap();
+    out
+}
+
+#[test]
+fn a_motion_file_drives_the_capture_from_its_first_frame_over_the_origin() {
+    let (tiny_dir, _) = tiny();
+    let model = BodyModel::load_npz(tiny_dir.join("body_model.npz")).unwrap();
+    let spec = pica::synth::motion::MotionSpec {
+        kind: pica::synth::motion::MotionKind::Arms,
+        frames: 10,
+        fps: 30.0,
+        amplitude: 1.0,
+        speed: 1.0,
+        ease_frames: 3,
+        in_place: true,
+    };
+    let arms = pica::synth::motion::generate(&model, &spec).unwrap();
+    let dir = scratch("motion-file");
+    std::fs::create_dir_all(&dir).unwrap();
+    // Start it mid-swing (frame 4 on) and 0.7 m to the side.
+    let mid = pica::body::BodySequence::new(
+        "mid",
+        Some(30.0),
+        arms.betas().to_vec(),
+        arms.global_orient().slice(ndarray::s![4.., ..]).to_owned(),
+        arms.joint_pose().slice(ndarray::s![4.., .., ..]).to_owned(),
+        arms.expression().slice(ndarray::s![4.., ..]).to_owned(),
+        arms.transl().slice(ndarray::s![4.., ..]).to_owned(),
+    )
+    .unwrap();
+    let file = dir.join("arms.npz");
+    let shifted = shifted_motion_file(&mid, [0.7, 0.0, -0.3], 30.0, &file);
+    let file_s = file.display().to_string();
+    let out = dir.join("capture");
+    let config = tiny_config(&[
+        &format!("motion.train=\"{file_s}\""),
+        "motion.train_frames=5",
+    ]);
+    let report = generate(&config, &out, false).unwrap();
+    assert_eq!(report.train.motion, file_s);
+    assert_eq!(report.train.frames, 5);
+    // The written body is the file's first frames, moved so the first stands over the origin:
+    // the lead-in from the rest pose is simulated but not written.
+    let seq =
+        pica::cloth::eval::EvalSequence::load_npz(out.join("ground_truth/cloth.npz")).unwrap();
+    assert_eq!(seq.frame_count(), 5);
+    let body = seq.body.as_ref().unwrap();
+    let t0 = shifted.transl().row(0).to_owned();
+    let expected = shifted_motion_file(&shifted, [-t0[0], 0.0, -t0[2]], 30.0, &dir.join("e.npz"));
+    #[allow(deprecated)]
+    let device = burn::tensor::Device::ndarray();
+    for t in 0..5 {
+        let posed = pica::body::posed_mesh(&model, &expected.frame(t).unwrap(), &device).unwrap();
+        for (p, q) in posed.positions.iter().zip(&body.frames[t]) {
+            assert!((*p - q.as_vec3()).length() < 1e-4, "frame {t}: {p} vs {q}");
+        }
+    }
+    // The garment came through the lead-in draped, not exploded or inside the body.
+    assert!(seq.cloth.iter().flatten().all(|p| p.is_finite()));
+    assert!(
+        report.train.penetration.mean_cloth_vertex_fraction < 0.02,
+        "{:?}",
+        report.train.penetration
+    );
+
+    // A file at another frame rate, too few frames, and a name that is neither: clear errors.
+    let slow = dir.join("slow.npz");
+    shifted_motion_file(&mid, [0.0; 3], 25.0, &slow);
+    let slow_s = slow.display().to_string();
+    let e = generate(
+        &tiny_config(&[
+            &format!("motion.train=\"{slow_s}\""),
+            "motion.train_frames=5",
+        ]),
+        &dir.join("c2"),
+        false,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("slow.npz") && e.contains("motion.fps") && e.contains("25"),
+        "{e}"
+    );
+    let e = generate(
+        &tiny_config(&[
+            &format!("motion.heldout=\"{file_s}\""),
+            "motion.heldout_frames=9",
+        ]),
+        &dir.join("c3"),
+        false,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("arms.npz") && e.contains("9 frames") && e.contains("has 6"),
+        "{e}"
+    );
+    let e = config_error(&["motion.train=\"sideways\""]);
+    assert!(e.contains("motion.train") && e.contains(".npz"), "{e}");
+}

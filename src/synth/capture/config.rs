@@ -153,10 +153,12 @@ impl Validate for GarmentConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MotionConfig {
-    /// Motion kind name of the training sequence (`train`, `walk`, `arms`, …).
+    /// The training sequence: a motion kind name (`train`, `walk`, `arms`, …) or a motion file
+    /// ending in `.npz` (AMASS, Animatable Gaussians' `smpl_params.npz` or a pica motion file,
+    /// read as `pica animate --motion` reads it; see [`MotionSource`]).
     pub train: String,
     pub train_frames: usize,
-    /// Motion kind name of the held-out sequence (`heldout`, `squat`, …).
+    /// The held-out sequence, the same way (`heldout`, `squat`, … or a file).
     pub heldout: String,
     pub heldout_frames: usize,
     pub fps: f64,
@@ -184,11 +186,44 @@ impl Default for MotionConfig {
 }
 
 impl MotionConfig {
-    pub fn train_kind(&self) -> crate::Result<MotionKind> {
-        self.train.parse()
+    pub fn train_source(&self) -> crate::Result<MotionSource> {
+        MotionSource::parse(&self.train)
     }
-    pub fn heldout_kind(&self) -> crate::Result<MotionKind> {
-        self.heldout.parse()
+    pub fn heldout_source(&self) -> crate::Result<MotionSource> {
+        MotionSource::parse(&self.heldout)
+    }
+}
+
+/// Where a synthetic capture's motion comes from.
+///
+/// A file's motion is made to start like the procedural ones: its first frame is moved to stand
+/// over the origin (its horizontal root translation subtracted from every frame), the subject's
+/// betas replace the file's, and `ease_frames` lead-in frames take the body from the rest pose
+/// (where the garment is built and settled) to the file's first pose — every rotation's axis
+/// angle and the translation scaled by the smoothstep ease, the geodesic from the identity. The
+/// lead-in is simulated but not written; `in_place`, `amplitude` and `speed` apply to the
+/// procedural kinds only, and the file's frame rate, when it has one, must be `motion.fps`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MotionSource {
+    Kind(MotionKind),
+    File(std::path::PathBuf),
+}
+
+impl MotionSource {
+    /// A kind name, or a path ending in `.npz` (any case).
+    pub fn parse(text: &str) -> crate::Result<Self> {
+        if text.to_ascii_lowercase().ends_with(".npz") {
+            return Ok(Self::File(text.into()));
+        }
+        text.parse().map(Self::Kind)
+    }
+
+    /// The kind's name or the file's path, for reports.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Kind(k) => k.name().to_string(),
+            Self::File(p) => p.display().to_string(),
+        }
     }
 }
 
@@ -380,8 +415,12 @@ impl Validate for SubjectConfig {
 impl Validate for MotionConfig {
     fn validate(&self, check: &mut Checker) -> Result<(), ConfigError> {
         for (key, name) in [("train", &self.train), ("heldout", &self.heldout)] {
-            if let Err(e) = name.parse::<MotionKind>() {
-                return Err(check.error(key, e.to_string(), format!("`{name}`")));
+            if let Err(e) = MotionSource::parse(name) {
+                return Err(check.error(
+                    key,
+                    format!("{e}, or a motion file ending in .npz"),
+                    format!("`{name}`"),
+                ));
             }
         }
         check.range("train_frames", self.train_frames, 3, 100_000)?;

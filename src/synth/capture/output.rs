@@ -1,6 +1,6 @@
 //! [`generate`]: runs the whole pipeline and writes the output folder (see [`super`]).
 
-use super::config::SynthConfig;
+use super::config::{MotionSource, SynthConfig};
 use super::ground_truth::{
     noisy_sequence, write_cloth_npz, write_garment_obj, write_material_json,
 };
@@ -19,6 +19,7 @@ use crate::synth::motion::{MotionKind, MotionSpec, generate_with_betas as genera
 use crate::{Error, Result};
 use glam::{DVec3, Vec3};
 use indicatif::{ProgressBar, ProgressStyle};
+use ndarray::{Array2, Array3};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -107,6 +108,129 @@ fn motion(config: &SynthConfig, kind: MotionKind, frames: usize) -> MotionSpec {
     }
 }
 
+/// One motion of the capture: what the cloth solver runs through (`simulated`: a file's lead-in
+/// first) and what is written (`written`: its last frames).
+struct CaptureMotion {
+    simulated: BodySequence,
+    written: BodySequence,
+    lead_in: usize,
+}
+
+/// `frames` frames of `source` on the shaped subject ([`super::config::MotionSource`]).
+fn motion_sequence(
+    config: &SynthConfig,
+    source: &MotionSource,
+    frames: usize,
+    subject: &Subject,
+) -> Result<CaptureMotion> {
+    match source {
+        MotionSource::Kind(kind) => {
+            let seq = generate_motion(
+                &subject.body,
+                &motion(config, *kind, frames),
+                &subject.betas,
+            )?;
+            check_joint_limits(&subject.shaped, &seq)?;
+            Ok(CaptureMotion {
+                simulated: seq.clone(),
+                written: seq,
+                lead_in: 0,
+            })
+        }
+        MotionSource::File(path) => file_motion(config, path, frames, subject),
+    }
+}
+
+/// A motion file's first `frames` frames, re-centred, with the subject's betas and a lead-in
+/// from the rest pose ([`super::config::MotionSource`]).
+fn file_motion(
+    config: &SynthConfig,
+    path: &Path,
+    frames: usize,
+    subject: &Subject,
+) -> Result<CaptureMotion> {
+    let fps = config.motion.fps;
+    let seq = crate::body::load_motion(path, &subject.body)?;
+    if let Some(f) = seq.fps()
+        && (f - fps).abs() > 1e-3 * fps
+    {
+        return Err(Error::format(
+            path,
+            "fps",
+            format!("the capture's motion.fps ({fps}); the file is at {f} fps (set motion.fps)"),
+        ));
+    }
+    if seq.frame_count() < frames {
+        return Err(Error::format(
+            path,
+            "frames",
+            format!(
+                "at least the {frames} frames the capture asks for (motion.train_frames /                  motion.heldout_frames); the file has {}",
+                seq.frame_count()
+            ),
+        ));
+    }
+    let lead = config.motion.ease_frames;
+    let (go, jp, tr, ex) = (
+        seq.global_orient(),
+        seq.joint_pose(),
+        seq.transl(),
+        seq.expression(),
+    );
+    let (nj, ne) = (jp.shape()[1], ex.shape()[1]);
+    let origin = [tr[[0, 0]], 0.0, tr[[0, 2]]];
+    let total = lead + frames;
+    let mut g = Array2::<f32>::zeros((total, 3));
+    let mut j = Array3::<f32>::zeros((total, nj, 3));
+    let mut t = Array2::<f32>::zeros((total, 3));
+    let mut e = Array2::<f32>::zeros((total, ne));
+    for k in 0..total {
+        // The lead-in scales the first frame from the rest pose (k = 0) towards it.
+        let (src, s) = if k < lead {
+            (0, crate::synth::motion::ease(k as f64, lead as f64) as f32)
+        } else {
+            (k - lead, 1.0)
+        };
+        for c in 0..3 {
+            g[[k, c]] = s * go[[src, c]];
+            t[[k, c]] = s * (tr[[src, c]] - origin[c]);
+            for q in 0..nj {
+                j[[k, q, c]] = s * jp[[src, q, c]];
+            }
+        }
+        for q in 0..ne {
+            e[[k, q]] = s * ex[[src, q]];
+        }
+    }
+    let mut betas = subject.betas.clone();
+    betas.resize(subject.body.num_betas(), 0.0);
+    let simulated = BodySequence::new(path, Some(fps), betas.clone(), g, j, e, t)?;
+    let range = lead..total;
+    let written = BodySequence::new(
+        path,
+        Some(fps),
+        betas,
+        simulated
+            .global_orient()
+            .slice(ndarray::s![range.clone(), ..])
+            .to_owned(),
+        simulated
+            .joint_pose()
+            .slice(ndarray::s![range.clone(), .., ..])
+            .to_owned(),
+        simulated
+            .expression()
+            .slice(ndarray::s![range.clone(), ..])
+            .to_owned(),
+        simulated.transl().slice(ndarray::s![range, ..]).to_owned(),
+    )?;
+    Ok(CaptureMotion {
+        simulated,
+        written,
+        lead_in: lead,
+    })
+}
+
 fn points_of(run: &ClothRun) -> impl Iterator<Item = Vec3> + '_ {
     run.body
         .iter()
@@ -142,15 +266,17 @@ fn write_capture(
 }
 
 fn sequence_report(
-    kind: MotionKind,
+    motion: &str,
     run: &ClothRun,
     cameras: &[(String, Camera)],
     images: usize,
     settle: usize,
+    lead_in: usize,
 ) -> SequenceReport {
-    let steps = (settle + run.cloth.len().saturating_sub(1)).max(1);
+    // Every solver step: the settle, a motion file's lead-in and the written frames.
+    let steps = (settle + lead_in + run.cloth.len().saturating_sub(1)).max(1);
     SequenceReport {
-        motion: kind.name().into(),
+        motion: motion.into(),
         frames: run.cloth.len(),
         cameras: cameras.iter().map(|(n, _)| n.clone()).collect(),
         images,
@@ -175,8 +301,8 @@ pub fn generate(config: &SynthConfig, out: &Path, progress: bool) -> Result<Synt
 fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> {
     let start = Instant::now();
     let mut timings = Timings::default();
-    let train_kind = config.motion.train_kind()?;
-    let heldout_kind = config.motion.heldout_kind()?;
+    let train_source = config.motion.train_source()?;
+    let heldout_source = config.motion.heldout_source()?;
     let format = config.render.rgb_format()?;
     let _ = format;
 
@@ -188,22 +314,18 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
     // The model with its shape space, posed with the subject's betas in every frame (LBS
     // shapes the body); the motions are made on the shaped skeleton.
     let model = &subject.body;
-    let train_seq = generate_motion(
-        model,
-        &motion(config, train_kind, config.motion.train_frames),
-        &subject.betas,
+    let train_motion =
+        motion_sequence(config, &train_source, config.motion.train_frames, &subject)?;
+    let heldout_motion = motion_sequence(
+        config,
+        &heldout_source,
+        config.motion.heldout_frames,
+        &subject,
     )?;
-    let heldout_seq = generate_motion(
-        model,
-        &motion(config, heldout_kind, config.motion.heldout_frames),
-        &subject.betas,
-    )?;
-    check_joint_limits(&subject.shaped, &train_seq)?;
-    check_joint_limits(&subject.shaped, &heldout_seq)?;
     #[allow(deprecated)]
     let device = burn::tensor::Device::ndarray();
-    let train_body = posed_body_frames(model, &train_seq, &device)?;
-    let heldout_body = posed_body_frames(model, &heldout_seq, &device)?;
+    let train_body = posed_body_frames(model, &train_motion.simulated, &device)?;
+    let heldout_body = posed_body_frames(model, &heldout_motion.simulated, &device)?;
     timings.motion_and_lbs = clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
@@ -225,7 +347,7 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
     let settle = config.cloth.settle_frames;
     let steps = 2 * settle + train_body.len() + heldout_body.len() - 2;
     let sim_bar = bar(progress, steps as u64, "cloth");
-    let train_run = simulate_cloth(
+    let mut train_run = simulate_cloth(
         &rest,
         &garment_faces,
         train_body,
@@ -233,7 +355,7 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
         &config.cloth,
         &sim_bar,
     )?;
-    let heldout_run = simulate_cloth(
+    let mut heldout_run = simulate_cloth(
         &rest,
         &garment_faces,
         heldout_body,
@@ -241,6 +363,9 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
         &config.cloth,
         &sim_bar,
     )?;
+    train_run.drop_lead_in(train_motion.lead_in);
+    heldout_run.drop_lead_in(heldout_motion.lead_in);
+    let (train_seq, heldout_seq) = (&train_motion.written, &heldout_motion.written);
     sim_bar.finish();
     timings.cloth = clock.elapsed().as_secs_f64();
 
@@ -280,12 +405,12 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
         &material,
         fps,
     )?;
-    write_smpl_params(gt.join(SMPL_PARAMS_FILE), model, &train_seq)?;
+    write_smpl_params(gt.join(SMPL_PARAMS_FILE), model, train_seq)?;
     let seed = config.runtime.seed;
-    let train_params = noisy_sequence(model, &train_seq, &config.noise, seed, TRAIN_NOISE_STREAM)?;
+    let train_params = noisy_sequence(model, train_seq, &config.noise, seed, TRAIN_NOISE_STREAM)?;
     let held_params = noisy_sequence(
         model,
-        &heldout_seq,
+        heldout_seq,
         &config.noise,
         seed,
         HELDOUT_NOISE_STREAM,
@@ -325,8 +450,22 @@ fn run(config: &SynthConfig, out: &Path, progress: bool) -> Result<SynthReport> 
         pinned_vertices: train_run.pinned.len(),
         camera_distance: rig.distance,
         camera_aim: rig.aim.to_array(),
-        train: sequence_report(train_kind, &train_run, &all, train_images, settle),
-        heldout: sequence_report(heldout_kind, &heldout_run, &held_cams, held_images, settle),
+        train: sequence_report(
+            &train_source.name(),
+            &train_run,
+            &all,
+            train_images,
+            settle,
+            train_motion.lead_in,
+        ),
+        heldout: sequence_report(
+            &heldout_source.name(),
+            &heldout_run,
+            &held_cams,
+            held_images,
+            settle,
+            heldout_motion.lead_in,
+        ),
         timings,
     };
     let text = serde_json::to_string_pretty(&report)

@@ -83,6 +83,15 @@ pub struct ClothRun {
 }
 
 impl ClothRun {
+    /// Drops the first `n` frames (a motion file's lead-in from the rest pose: simulated, not
+    /// part of the capture); the solver counts keep every step.
+    pub fn drop_lead_in(&mut self, n: usize) {
+        let n = n.min(self.cloth.len());
+        self.body.drain(..n);
+        self.cloth.drain(..n);
+        self.penetration.drain(..n.min(self.penetration.len()));
+    }
+
     /// Means and maxima over frames of the penetration figures.
     pub fn summary(&self) -> PenetrationSummary {
         let n = self.penetration.len().max(1) as f64;
