@@ -58,19 +58,24 @@ fn retarget_for(seq: &BodySequence, model: &BodyModel) -> Option<Retarget> {
 /// Loads body parameters for `model` from an AMASS file (→ Y-up, 30 fps), an
 /// Animatable-Gaussians `smpl_params.npz` or a pica motion file, adapted to the model's joints
 /// and shape spaces. SMPL-family motions are retargeted ([`Retarget`]) onto models with another
-/// skeleton whose joint names are known (the shipped MakeHuman CMU-MB bodies).
+/// skeleton whose joint names are known (the shipped MakeHuman CMU-MB bodies); a retargeted
+/// AMASS motion is also stood on the target's floor ([`Retarget::ground`]: AMASS heights are
+/// the SMPL body's, a fit's `smpl_params.npz` is kept as it is).
 pub fn load_motion(path: impl AsRef<Path>, model: &BodyModel) -> Result<BodySequence> {
     let path = path.as_ref();
     match detect_format(path)? {
         MotionFormat::Amass => {
             let motion = AmassMotion::load(path)?;
             match retarget_for(&motion.raw, model) {
+                // Retargeted, then stood on the target's floor (`Retarget::ground`).
                 Some(r) => r
-                    .apply(
-                        &motion
-                            .raw
-                            .resample(TARGET_FPS)?
-                            .rotate_world_about(z_up_to_y_up(), SMPL_PELVIS)?,
+                    .ground(
+                        &r.apply(
+                            &motion
+                                .raw
+                                .resample(TARGET_FPS)?
+                                .rotate_world_about(z_up_to_y_up(), SMPL_PELVIS)?,
+                        )?,
                     )?
                     .for_model(model),
                 None => motion.to_sequence(model, TARGET_FPS),

@@ -97,6 +97,8 @@ pub struct Retarget {
     align: Vec<DQuat>,
     /// Target rest pelvis (joint 0).
     root: DVec3,
+    /// Target rest joints.
+    rest: Vec<DVec3>,
 }
 
 impl Retarget {
@@ -154,6 +156,7 @@ impl Retarget {
             source,
             align,
             root: pos(0),
+            rest: (0..j).map(pos).collect(),
         })
     }
 
@@ -228,6 +231,82 @@ impl Retarget {
             global,
             joints,
             Array2::zeros((t_n, 0)),
+            transl,
+        )
+    }
+
+    /// `seq` (a motion on the target skeleton, e.g. from [`Self::apply`]) moved up or down by one
+    /// constant so that its lowest foot joint over the whole sequence (the joints driven by the
+    /// SMPL ankles and feet) is at the lowest rest height of those joints: the target stands on
+    /// its own floor at the frame where a foot is lowest. [`Self::apply`]'s root path follows an
+    /// approximate SMPL pelvis, so a target with other leg lengths would otherwise hover or sink
+    /// by the difference (8.5 cm for the shipped MakeHuman body under the smplx repository's
+    /// AMASS sample). Assumes a foot touches the floor at some frame (locomotion, standing); the
+    /// rotations and the horizontal path are kept. Forward kinematics on the host (f64) with the
+    /// rest skeleton (shape offsets not included).
+    pub fn ground(&self, seq: &BodySequence) -> Result<BodySequence> {
+        let j = self.parents.len();
+        if seq.joint_count() != j {
+            return Err(Error::format(
+                seq.source(),
+                "pose",
+                format!(
+                    "a motion on the target's {j} joints to ground, found {}",
+                    seq.joint_count()
+                ),
+            ));
+        }
+        let feet: Vec<usize> = (0..j)
+            .filter(|&k| matches!(self.source[k], Some(7 | 8 | 10 | 11)))
+            .collect();
+        if feet.is_empty() || seq.frame_count() == 0 {
+            return Ok(seq.clone());
+        }
+        let rest_low = feet
+            .iter()
+            .map(|&k| self.rest[k].y)
+            .fold(f64::INFINITY, f64::min);
+        let (go, jp, tr) = (seq.global_orient(), seq.joint_pose(), seq.transl());
+        let mut posed_low = f64::INFINITY;
+        for t in 0..seq.frame_count() {
+            let mut world = vec![DQuat::IDENTITY; j];
+            let mut at = vec![DVec3::ZERO; j];
+            for k in 0..j {
+                let aa = if k == 0 {
+                    [go[[t, 0]], go[[t, 1]], go[[t, 2]]]
+                } else {
+                    [jp[[t, k - 1, 0]], jp[[t, k - 1, 1]], jp[[t, k - 1, 2]]]
+                };
+                let local = axis_angle_to_quat(aa.map(f64::from));
+                match self.parents[k] {
+                    p if p < 0 => {
+                        world[k] = local;
+                        at[k] = self.rest[k]
+                            + DVec3::new(tr[[t, 0]] as f64, tr[[t, 1]] as f64, tr[[t, 2]] as f64);
+                    }
+                    p => {
+                        let p = p as usize;
+                        world[k] = world[p] * local;
+                        at[k] = at[p] + world[p] * (self.rest[k] - self.rest[p]);
+                    }
+                }
+            }
+            for &k in &feet {
+                posed_low = posed_low.min(at[k].y);
+            }
+        }
+        let lift = (rest_low - posed_low) as f32;
+        let mut transl = tr.clone();
+        for t in 0..seq.frame_count() {
+            transl[[t, 1]] += lift;
+        }
+        BodySequence::new(
+            seq.source(),
+            seq.fps(),
+            seq.betas().to_vec(),
+            go.clone(),
+            jp.clone(),
+            seq.expression().clone(),
             transl,
         )
     }

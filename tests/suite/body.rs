@@ -1224,3 +1224,92 @@ fn pose_command_writes_the_posed_obj() {
     );
     assert!(!bad.exists());
 }
+
+/// Posed joints `[t][k]` of every frame of `seq` on `model` (pica's LBS).
+fn posed_joints(model: &BodyModel, seq: &BodySequence) -> Vec<Vec<DVec3>> {
+    let device = dev();
+    let body = BodyTensors::new(model, &device);
+    let n = seq.frame_count();
+    let out = lbs(&body, &PoseBatch::from_sequence(seq, 0..n, &body).unwrap()).unwrap();
+    let pj = vec_of(out.joints);
+    let j = model.joint_count();
+    (0..n)
+        .map(|t| {
+            (0..j)
+                .map(|k| {
+                    let i = 3 * (t * j + k);
+                    DVec3::new(pj[i] as f64, pj[i + 1] as f64, pj[i + 2] as f64)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn retargeted_amass_motions_stand_on_the_targets_floor() {
+    let model = shipped_test_body();
+    let retarget = pica::body::Retarget::to_model(&model).unwrap();
+    let feet: Vec<usize> = ["LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"]
+        .iter()
+        .map(|n| model.joint_names.iter().position(|x| x == n).unwrap())
+        .collect();
+    let rest = model.rest_joints();
+    let rest_low = feet
+        .iter()
+        .map(|&k| rest[[k, 1]] as f64)
+        .fold(f64::INFINITY, f64::min);
+    let lowest = |joints: &[Vec<DVec3>]| {
+        joints
+            .iter()
+            .flat_map(|f| feet.iter().map(|&k| f[k].y))
+            .fold(f64::INFINITY, f64::min)
+    };
+    // `ground` on a retargeted SMPL motion: one vertical shift, the rest kept, the lowest foot
+    // joint (LBS, computed independently of the grounding's own kinematics) at its rest height.
+    let n = 4;
+    let src = BodySequence::new(
+        "memory",
+        Some(30.0),
+        vec![],
+        random(&[n, 3], 61, 0.4).into_dimensionality().unwrap(),
+        random(&[n, 54, 3], 62, 0.4).into_dimensionality().unwrap(),
+        Array2::zeros((n, 0)),
+        random(&[n, 3], 63, 1.0).into_dimensionality().unwrap(),
+    )
+    .unwrap();
+    let moved = retarget.apply(&src).unwrap();
+    let grounded = retarget.ground(&moved).unwrap();
+    assert_eq!(grounded.global_orient(), moved.global_orient());
+    assert_eq!(grounded.joint_pose(), moved.joint_pose());
+    let lift = grounded.transl()[[0, 1]] - moved.transl()[[0, 1]];
+    assert!(
+        lift.abs() > 1e-3,
+        "the random root path needed a lift, got {lift}"
+    );
+    for t in 0..n {
+        assert_eq!(grounded.transl()[[t, 0]], moved.transl()[[t, 0]]);
+        assert_eq!(grounded.transl()[[t, 2]], moved.transl()[[t, 2]]);
+        let d = grounded.transl()[[t, 1]] - moved.transl()[[t, 1]];
+        assert!((d - lift).abs() < 1e-6, "frame {t}: {d} vs {lift}");
+    }
+    let joints = posed_joints(&model, &grounded.for_model(&model).unwrap());
+    assert!(
+        (lowest(&joints) - rest_low).abs() < 1e-4,
+        "{} vs {rest_low}",
+        lowest(&joints)
+    );
+    // An AMASS file loaded for the shipped body is grounded the same way.
+    let dir = tmp_dir("amass-ground");
+    let amass = dir.join("amass.npz");
+    write_npz(&amass, &amass_arrays(8, 156, "mocap_framerate", 120.0));
+    let seq = load_motion(&amass, &model).unwrap();
+    let joints = posed_joints(&model, &seq);
+    assert!(
+        (lowest(&joints) - rest_low).abs() < 1e-4,
+        "{} vs {rest_low}",
+        lowest(&joints)
+    );
+    // A motion for another skeleton is refused, naming it.
+    let e = retarget.ground(&src).unwrap_err().to_string();
+    assert!(e.contains("memory") && e.contains("joints"), "{e}");
+}
