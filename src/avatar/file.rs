@@ -63,12 +63,6 @@ pub struct AvatarFile {
     pub path: PathBuf,
 }
 
-/// Whether `path` looks like a portable avatar file rather than a run folder (a file, not a
-/// directory); the content is checked by [`load_avatar_file`].
-pub fn is_avatar_file(path: &Path) -> bool {
-    path.is_file()
-}
-
 /// Writes `avatar`, trained from `init` (the run's body model, poses and clothing template), to
 /// `path` atomically. `info`'s Gaussian counts are filled in from the avatar.
 pub fn save_avatar_file(

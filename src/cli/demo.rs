@@ -160,29 +160,21 @@ fn try_on_panel(run: &Path, capture: &Path, dir: &Path, quick: bool) -> anyhow::
              (implicit solver)",
             garment.display()
         );
-        super::tryon::run(super::tryon::TryOnArgs {
-            avatar: run.to_path_buf(),
-            garment: garment.clone(),
-            out: dir.to_path_buf(),
-            motion: Some(motion.display().to_string()),
-            frames: None,
-            amplitude: None,
-            speed: None,
-            cloth: Some("solver".to_string()),
-            material: "default".to_string(),
-            gnn: None,
-            camera: "orbit".to_string(),
-            size: "256x256".to_string(),
-            margin: 0.004,
-            smoothing: 0,
-            no_inpaint: false,
-            pin_top: 0.01,
-            ply: false,
-            obj: false,
-            no_gif: false,
-            overrides: Vec::new(),
-        })
-        .context("the try-on stage")?;
+        // As `pica tryon` would parse them: every other option keeps the command's default.
+        let args = super::tryon::TryOnArgs::from_cli([
+            "tryon".as_ref(),
+            "--avatar".as_ref(),
+            run.as_os_str(),
+            "--garment".as_ref(),
+            garment.as_os_str(),
+            "--out".as_ref(),
+            dir.as_os_str(),
+            "--motion".as_ref(),
+            motion.as_os_str(),
+            "--cloth".as_ref(),
+            "solver".as_ref(),
+        ])?;
+        super::tryon::run(args).context("the try-on stage")?;
     }
     // Next to the report, as the motion GIFs are.
     let report_dir = run.join("report");

@@ -3,7 +3,7 @@
 
 use anyhow::{Context, bail};
 use pica::avatar::Avatar;
-use pica::avatar::file::{is_avatar_file, load_avatar_file};
+use pica::avatar::file::load_avatar_file;
 use pica::body::BodyModel;
 use pica::capture::{Camera, Capture};
 use pica::config::BackendKind;
@@ -27,7 +27,8 @@ impl AvatarSource {
     /// `path` as a run folder (`capture` overrides its run.json) or an avatar file; `role` names
     /// it in errors ("the wearer (--avatar)").
     pub fn load(path: &Path, capture: Option<&Path>, role: &str) -> anyhow::Result<Self> {
-        if is_avatar_file(path) {
+        // A file is read as an avatar file (its content checked there); a folder as a run.
+        if path.is_file() {
             if capture.is_some() {
                 bail!(
                     "{role} {}: an avatar file carries no capture; --capture applies to run folders",

@@ -95,6 +95,18 @@ pub struct TryOnArgs {
     pub overrides: Vec<String>,
 }
 
+impl TryOnArgs {
+    /// The arguments `pica tryon` parses from `args` (the first is the command's name), with
+    /// clap's defaults for every option not given: for callers inside the binary (the demo).
+    pub fn from_cli<'a>(
+        args: impl IntoIterator<Item = &'a std::ffi::OsStr>,
+    ) -> anyhow::Result<Self> {
+        use clap::{Args, FromArgMatches};
+        let matches = Self::augment_args(clap::Command::new("tryon")).try_get_matches_from(args)?;
+        Ok(Self::from_arg_matches(&matches)?)
+    }
+}
+
 /// Per-frame clothing-inside-body figures of the animation.
 #[derive(Serialize)]
 struct MotionReport {

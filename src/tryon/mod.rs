@@ -263,13 +263,15 @@ pub fn dress(
     let mut inpainted_body_faces = 0;
     if let (true, Some(own)) = (config.inpaint, &wearer_rest.clothing) {
         let directions = view_directions(config.view_azimuths, &VIEW_ELEVATIONS_DEG);
-        let with = seen_fractions(&target_body, Some(own), &directions, config.reach)?;
-        let bare = seen_fractions(&target_body, None, &directions, config.reach)?;
-        let hidden = hidden_by_garment(&with, &bare, config.min_seen);
-        let targets = dilate_faces(&target_body, &hidden, config.inpaint_rings);
+        let seen = seen_fractions(&target_body, own, &directions, config.reach)?;
+        let targets = dilate_faces(
+            &target_body,
+            &seen.hidden(config.min_seen),
+            config.inpaint_rings,
+        );
         let sources: Vec<bool> = targets
             .iter()
-            .zip(&with)
+            .zip(&seen.with_garment)
             .map(|(&t, &w)| !t && w >= config.min_seen)
             .collect();
         inpainted_body_faces = targets.iter().filter(|&&c| c).count();
@@ -399,48 +401,78 @@ pub fn view_directions(azimuths: usize, elevations_deg: &[f32]) -> Vec<Vec3> {
     out
 }
 
-/// For each face of `body`: the fraction of the view directions it faces (`n·d > 0.1`, `n` its
-/// outward unit normal) along which the ray from its centre (lifted 0.1 mm along `n`) meets
-/// neither `occluder` (when given) nor the body itself within `reach` — how well a capture rig
-/// looking from `directions` sees it. 0 for a face that faces none of them.
+/// How well a capture rig looking from some view directions sees each face of a body, with a
+/// garment on and without it ([`seen_fractions`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeenFractions {
+    /// Per face: the fraction of the directions it faces whose ray meets neither the garment
+    /// nor the body.
+    pub with_garment: Vec<f32>,
+    /// … whose ray meets not the body (the garment taken off).
+    pub bare: Vec<f32>,
+}
+
+impl SeenFractions {
+    /// The faces hidden by the garment ([`covered_faces`]): seen in at least `min_seen` of
+    /// their views bare, in fewer with the garment on.
+    pub fn hidden(&self, min_seen: f32) -> Vec<bool> {
+        self.with_garment
+            .iter()
+            .zip(&self.bare)
+            .map(|(&w, &b)| w < min_seen && b >= min_seen)
+            .collect()
+    }
+}
+
+/// For each face of `body`, over the view directions it faces (`n·d > 0.1`, `n` its outward
+/// unit normal), the fraction along which the ray from its centre (lifted 0.1 mm along `n`)
+/// meets neither `garment` nor the body itself within `reach`, and the fraction along which it
+/// meets not the body: how well a capture rig looking from `directions` sees the face with the
+/// garment on and off. 0 for a face that faces none of them. One pass: each ray is tested
+/// against the body once, and against the garment only where the body does not block it.
 pub fn seen_fractions(
     body: &Mesh,
-    occluder: Option<&Mesh>,
+    garment: &Mesh,
     directions: &[Vec3],
     reach: f32,
-) -> Result<Vec<f32>> {
+) -> Result<SeenFractions> {
     use rayon::prelude::*;
     let normals = body.face_normals();
     let body_bvh = TriangleBvh::new(body)?;
-    let occluder_bvh = occluder.map(TriangleBvh::new).transpose()?;
-    Ok((0..body.face_count())
+    let garment_bvh = TriangleBvh::new(garment)?;
+    let per_face: Vec<(f32, f32)> = (0..body.face_count())
         .into_par_iter()
         .map(|f| {
             let n = normals[f];
             if n == Vec3::ZERO {
-                return 0.0;
+                return (0.0, 0.0);
             }
             let [a, b, c] = body.triangle(f);
             let origin = (a + b + c) / 3.0 + 1e-4 * n;
-            let (mut faced, mut seen) = (0usize, 0usize);
+            let (mut faced, mut bare, mut with) = (0usize, 0usize, 0usize);
             for &d in directions {
                 if n.dot(d) <= 0.1 {
                     continue;
                 }
                 faced += 1;
-                let blocked = occluder_bvh
-                    .as_ref()
-                    .is_some_and(|o| o.ray_hits(origin, d, 0.0, reach))
-                    || body_bvh.ray_hits(origin, d, 0.0, reach);
-                seen += usize::from(!blocked);
+                if body_bvh.ray_hits(origin, d, 0.0, reach) {
+                    continue;
+                }
+                bare += 1;
+                with += usize::from(!garment_bvh.ray_hits(origin, d, 0.0, reach));
             }
-            if faced == 0 {
-                0.0
-            } else {
-                seen as f32 / faced as f32
-            }
+            let share = |k: usize| {
+                if faced == 0 {
+                    0.0
+                } else {
+                    k as f32 / faced as f32
+                }
+            };
+            (share(with), share(bare))
         })
-        .collect())
+        .collect();
+    let (with_garment, bare) = per_face.into_iter().unzip();
+    Ok(SeenFractions { with_garment, bare })
 }
 
 /// Body faces hidden by `garment`: seen well without it and not with it on — the seen
@@ -456,17 +488,7 @@ pub fn covered_faces(
     reach: f32,
     min_seen: f32,
 ) -> Result<Vec<bool>> {
-    let with = seen_fractions(body, Some(garment), directions, reach)?;
-    let bare = seen_fractions(body, None, directions, reach)?;
-    Ok(hidden_by_garment(&with, &bare, min_seen))
-}
-
-/// The rule of [`covered_faces`] on the seen fractions with and without the garment.
-fn hidden_by_garment(with: &[f32], bare: &[f32], min_seen: f32) -> Vec<bool> {
-    with.iter()
-        .zip(bare)
-        .map(|(&w, &b)| w < min_seen && b >= min_seen)
-        .collect()
+    Ok(seen_fractions(body, garment, directions, reach)?.hidden(min_seen))
 }
 
 /// `covered` grown by `rings` rings of faces sharing an edge (breadth-first).

@@ -431,7 +431,9 @@ fn the_body_under_the_wearers_own_garment_takes_the_look_of_visible_body() {
     let own = rest.clothing.as_ref().unwrap();
     let hidden = covered_faces(&rest.body, own, &rig, config.reach, config.min_seen).unwrap();
     let targets = dilate_faces(&rest.body, &hidden, config.inpaint_rings);
-    let with = seen_fractions(&rest.body, Some(own), &rig, config.reach).unwrap();
+    let with = seen_fractions(&rest.body, own, &rig, config.reach)
+        .unwrap()
+        .with_garment;
     let sources: Vec<bool> = (0..targets.len())
         .map(|f| !targets[f] && with[f] >= config.min_seen)
         .collect();
@@ -495,7 +497,9 @@ fn the_seen_fraction_counts_views_the_body_itself_blocks() {
         vec![[0, 1, 2]],
     )
     .unwrap();
-    let seen = seen_fractions(&body, Some(&far), &dirs, 1.0).unwrap();
+    let seen = seen_fractions(&body, &far, &dirs, 1.0)
+        .unwrap()
+        .with_garment;
     let normals = body.face_normals();
     for f in 0..body.face_count() {
         if f >= outer.face_count() {

@@ -204,26 +204,9 @@ fn file_motion(
     }
     let mut betas = subject.betas.clone();
     betas.resize(subject.body.num_betas(), 0.0);
-    let simulated = BodySequence::new(path, Some(fps), betas.clone(), g, j, e, t)?;
-    let range = lead..total;
-    let written = BodySequence::new(
-        path,
-        Some(fps),
-        betas,
-        simulated
-            .global_orient()
-            .slice(ndarray::s![range.clone(), ..])
-            .to_owned(),
-        simulated
-            .joint_pose()
-            .slice(ndarray::s![range.clone(), .., ..])
-            .to_owned(),
-        simulated
-            .expression()
-            .slice(ndarray::s![range.clone(), ..])
-            .to_owned(),
-        simulated.transl().slice(ndarray::s![range, ..]).to_owned(),
-    )?;
+    let simulated = BodySequence::new(path, Some(fps), betas, g, j, e, t)?;
+    let written_frames: Vec<u32> = (lead as u32..total as u32).collect();
+    let written = crate::train::data::select_frames(&simulated, &written_frames)?;
     Ok(CaptureMotion {
         simulated,
         written,
