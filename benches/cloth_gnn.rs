@@ -1,5 +1,6 @@
 //! One cloth-GNN step (graph update + features + forward, HOOD postcvpr's schedule) at widths
-//! 32, 64 and 128, against one implicit-solver frame on the same garment and motion, in one run.
+//! 32, 64 and 128, against one implicit-solver frame on the same garment and motion, in one run;
+//! the GNN on pica's host ops (`cloth::gnn::ops`) and, for comparison, on Burn's own tensor ops.
 //!
 //! Garments: the skirt scene (`scene::skirt_on_capsule`) at 60×12 = 720 vertices (the size of
 //! the demo skirt), 120×25 = 3 000 and 160×50 = 8 000, on its swaying capsule body. The GNN has
@@ -17,6 +18,7 @@ use glam::Vec3;
 use pica::cloth::Material;
 use pica::cloth::driver::{BodyFrame, ClothDriver};
 use pica::cloth::garment::Garment;
+use pica::cloth::gnn::ops::{OpsPath, set_ops_path};
 use pica::cloth::gnn::{
     ClothGnn, ClothGraph, GnnConfig, GnnDriver, NodeType, StepState, build_features,
 };
@@ -171,8 +173,15 @@ fn main() {
     let with_solver = !args.iter().any(|a| a == "--no-solver");
     let architecture: Option<String> = arg(&args, "--architecture");
     println!(
-        "{:>8} {:>10} {:>6} {:>12} {:>12} {:>11} {:>12}",
-        "vertices", "body edges", "width", "features ms", "gnn step ms", "solver ms", "gnn/solver"
+        "{:>8} {:>10} {:>6} {:>12} {:>12} {:>16} {:>11} {:>12}",
+        "vertices",
+        "body edges",
+        "width",
+        "features ms",
+        "gnn step ms",
+        "(Burn's ops) ms",
+        "solver ms",
+        "gnn/solver"
     );
     for (around, rings) in sizes {
         let scene = scene::skirt_on_capsule(frames + 2, 30.0, SkirtResolution { around, rings });
@@ -182,14 +191,18 @@ fn main() {
             f64::NAN
         };
         for &w in &widths {
+            set_ops_path(OpsPath::Burn);
+            let reference = gnn_ms(&scene, w, architecture.as_deref(), frames);
+            set_ops_path(OpsPath::Auto);
             let g = gnn_ms(&scene, w, architecture.as_deref(), frames);
             println!(
-                "{:>8} {:>10} {:>6} {:>12.1} {:>12.1} {:>11.1} {:>12.2}",
+                "{:>8} {:>10} {:>6} {:>12.1} {:>12.1} {:>16.1} {:>11.1} {:>12.2}",
                 scene.rest.len(),
                 g.body_edges,
                 w,
                 g.features_ms,
                 g.step_ms,
+                reference.step_ms,
                 solver,
                 g.step_ms / solver
             );

@@ -1135,3 +1135,41 @@ fn settle_warm_start_starts_the_driver_at_rest() {
         out[0]
     );
 }
+
+#[test]
+fn presolve_pushes_cloth_to_push_eps_outside_the_nearest_face_plane() {
+    use pica::cloth::gnn::presolve::collision_presolve;
+    // A tetrahedron body, counter-clockwise faces seen from outside (outward normals).
+    let body = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(0.3, 0.0, 0.0),
+        Vec3::new(0.0, 0.3, 0.0),
+        Vec3::new(0.0, 0.0, 0.3),
+    ];
+    let faces: Vec<[u32; 3]> = vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
+    // Face [0, 1, 3] lies in y = 0 with outward normal −y; its centroid is (0.1, 0, 0.1).
+    let centre = Vec3::new(0.1, 0.0, 0.1);
+    let eps = 2e-3f32;
+    let mut cloth = vec![
+        centre + Vec3::new(0.0, 0.01, 0.0), // 1 cm inside, under that face
+        centre + Vec3::new(0.0, -0.001, 0.0), // 1 mm outside: within ε, lifted to ε
+        centre + Vec3::new(0.0, -0.05, 0.0), // 5 cm outside: untouched
+    ];
+    let untouched = cloth[2];
+    let r = collision_presolve(&mut cloth, &body, &faces, eps).unwrap();
+    assert_eq!(r.moved, 2);
+    assert!((r.max_shift - 0.012).abs() < 1e-6, "{}", r.max_shift);
+    for p in &cloth[..2] {
+        assert!((*p - (centre - Vec3::Y * eps)).length() < 1e-6, "{p}");
+    }
+    assert_eq!(cloth[2], untouched);
+    // Off, or without a body, nothing moves.
+    let mut again = vec![centre + Vec3::new(0.0, 0.01, 0.0)];
+    let before = again.clone();
+    collision_presolve(&mut again, &body, &faces, 0.0).unwrap();
+    collision_presolve(&mut again, &[], &[], eps).unwrap();
+    assert_eq!(again, before);
+    // A face naming a missing vertex is an error, not a panic.
+    let err = collision_presolve(&mut again, &body[..3], &faces, eps).unwrap_err();
+    assert!(err.to_string().contains("face 1 names vertex 3"), "{err}");
+}

@@ -16,8 +16,20 @@ use pica::cloth::gnn::{
 use pica::io::npz::NpzArchive;
 use std::path::{Path, PathBuf};
 
+/// The fixture folder: the committed latent-16 one, or `PICA_HOOD_FIXTURE` (another output of
+/// the script, e.g. `--latent 128`, with `PICA_HOOD_FIXTURE_LATENT` its width).
 fn dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/cloth/hood_gnn")
+    match std::env::var_os("PICA_HOOD_FIXTURE") {
+        Some(d) => PathBuf::from(d),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/cloth/hood_gnn"),
+    }
+}
+
+fn latent() -> usize {
+    std::env::var("PICA_HOOD_FIXTURE_LATENT").map_or(16, |v| {
+        v.parse()
+            .expect("PICA_HOOD_FIXTURE_LATENT is the fixture's latent width")
+    })
 }
 
 struct Fixture(NpzArchive);
@@ -73,7 +85,7 @@ fn one_step_reproduces_hood() {
             config.mlp_hidden_layers,
             config.coarse_levels
         ),
-        (16, 2, 3)
+        (latent(), 2, 3)
     );
     let gnn = from_hood_state_dict(&sd, config, &pth, &device).unwrap();
 

@@ -241,7 +241,11 @@ fn a_trained_tiny_model_beats_its_untrained_self_on_a_rollout() {
     // a third of the cost per iteration.
     c.model.architecture = "f,c0|d:c0,c1|d:c1|u:c0,c1|u:f,c0".into();
     c.train.iterations = 200;
-    c.train.learning_rate = 1e-3;
+    // The loss is flat after ~10 iterations and the run is chaotic late on (rounding alone
+    // moves iteration 200's model): at 1e-3 the ratio below came out 0.29 with Burn's ops and
+    // 0.85 with pica's host ops (identical to 7 digits for 130 iterations); at 5e-4 0.25 / 0.39,
+    // at 2e-3 0.26 / 0.18.
+    c.train.learning_rate = 5e-4;
     c.train.increase_roll_every = 40;
     c.train.roll_max = 3;
     let mut t = trainer(c, &run, false);

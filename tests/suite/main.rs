@@ -14,6 +14,7 @@ mod cloth_energy;
 mod cloth_fit;
 mod cloth_gnn;
 mod cloth_gnn_hood;
+mod cloth_gnn_ops;
 mod cloth_gnn_train;
 mod cloth_gnn_wgpu;
 mod cloth_solver;

@@ -31,6 +31,10 @@ pub struct GnnConfig {
     pub regular_timestep: f64,
     /// Seed of the initial weights.
     pub seed: u64,
+    /// HOOD's collision pre-solve before a rollout's first step (`push_eps`, HOOD: 2e-3 m; 0 =
+    /// off): cloth vertices behind or within this distance of their nearest body face centroid's
+    /// plane move out to it ([`super::presolve`]), in [`super::GnnDriver`] and in training.
+    pub push_eps: f64,
     /// A pica extension, not in HOOD: a global node. Every processor block's node MLP also
     /// reads `g = f_global([mean_free h, mean_pinned h])`, an MLP of the mean latents of the free
     /// and of the pinned cloth nodes, so one block can move the whole garment against its pins
@@ -77,6 +81,7 @@ impl GnnConfig {
             initial_timestep: 1.0 / 3.0,
             regular_timestep: 1.0 / 30.0,
             seed: 0,
+            push_eps: 2e-3,
             global_node: false,
             pin_velocity: false,
             physical_acceleration: false,
@@ -127,6 +132,7 @@ impl Validate for GnnConfig {
         check.positive("collision_radius", self.collision_radius)?;
         check.positive("initial_timestep", self.initial_timestep)?;
         check.positive("regular_timestep", self.regular_timestep)?;
+        check.range("push_eps", self.push_eps, 0.0, 0.05)?;
         if let Err(e) = Schedule::parse(&self.architecture, self.coarse_levels) {
             return Err(check.error(
                 "architecture",

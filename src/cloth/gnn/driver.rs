@@ -8,10 +8,12 @@
 //!   velocity = the warm start's predicted velocity (zero with `[model] settle_warm_start`),
 //!   Δt = `regular_timestep`; later steps use the body's previous frame.
 //!
-//! The garment as given is the rest state ("from any pose", `datasets/from_any_pose.py`). Not
-//! reproduced: HOOD's one-off collision pre-solve before step 0 (`runners/utils/collision.py`).
+//! Before step 0, HOOD's collision pre-solve ([`super::presolve`], `[model] push_eps`) moves the
+//! cloth out of the frame-0 body. The garment as given is the rest state ("from any pose",
+//! `datasets/from_any_pose.py`).
 
 use super::graph::{ClothGraph, NodeType};
+use super::presolve::collision_presolve;
 use super::{ClothGnn, StepState, tensor_rows};
 use crate::cloth::Material;
 use crate::cloth::driver::{BodyFrame, ClothDriver, DriverReport};
@@ -200,6 +202,8 @@ impl ClothDriver for GnnDriver {
             Some(b) => (to_f32(b.positions), faces_u32(b.faces)),
             None => (Vec::new(), Vec::new()),
         };
+        let push_eps = self.gnn.config().push_eps as f32;
+        collision_presolve(&mut self.pos, &b, &faces, push_eps)?;
         self.prev = self.pos.clone();
         self.velocity = vec![Vec3::ZERO; self.pos.len()];
         let targets = self.targets(pins)?;

@@ -6,8 +6,10 @@
 //! * [`features`]: node and edge features exactly as HOOD builds them.
 //! * [`normalizer`]: HOOD's cumulative running normalisers, frozen at inference.
 //! * [`schedule`]: the hierarchical processor schedule parsed from HOOD's architecture string.
-//! * [`model`]: the Burn modules (trainable, any backend).
+//! * [`model`]: the Burn modules (trainable, any backend); [`ops`]: their hot ops (row gather and
+//!   scatter-add, dense layer, LayerNorm) as backend extensions with host kernels on ndarray.
 //! * [`hood`]: HOOD state dicts → [`ClothGnn`] (and back); [`checkpoint`]: our `.bpk` files.
+//! * [`presolve`]: HOOD's collision pre-solve before a rollout's first step.
 //! * [`driver`]: [`GnnDriver`], the GNN behind [`crate::cloth::driver::ClothDriver`].
 //!
 //! [`ClothGnn::step`] is HOOD's `Model.forward`: replace pinned vertices by their targets, build
@@ -30,6 +32,8 @@ pub mod graph;
 pub mod hood;
 pub mod model;
 pub mod normalizer;
+pub mod ops;
+pub mod presolve;
 pub mod schedule;
 pub mod train;
 

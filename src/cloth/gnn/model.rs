@@ -17,11 +17,11 @@
 use super::features::StepFeatures;
 use super::graph::{NODE_TYPE_COUNT, NodeType};
 use super::normalizer::NODE_NORMALIZED;
+use super::ops::{gather_rows, layer_norm, linear, scatter_add_rows};
 use super::schedule::{BlockSpec, EdgeKey, LevelChange, Schedule};
 use crate::{Error, Result};
 use burn::module::{Module, Param};
-use burn::tensor::activation::relu;
-use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
@@ -84,7 +84,12 @@ impl Linear {
     }
 
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        x.matmul(self.weight.val()) + self.bias.val().unsqueeze_dim(0)
+        linear(x, self.weight.val(), self.bias.val(), false)
+    }
+
+    /// `max(x, 0) W + b`: the layer after a ReLU, in one op.
+    pub fn forward_relu_input(&self, x: Tensor<2>) -> Tensor<2> {
+        linear(x, self.weight.val(), self.bias.val(), true)
     }
 }
 
@@ -104,11 +109,7 @@ impl LayerNorm {
     }
 
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let mean = x.clone().mean_dim(1);
-        let centred = x - mean;
-        let var = centred.clone().square().mean_dim(1);
-        centred / (var + LAYER_NORM_EPS).sqrt() * self.gamma.val().unsqueeze_dim(0)
-            + self.beta.val().unsqueeze_dim(0)
+        layer_norm(x, self.gamma.val(), self.beta.val(), LAYER_NORM_EPS)
     }
 }
 
@@ -148,13 +149,14 @@ impl Mlp {
     }
 
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let last = self.layers.len() - 1;
-        let mut h = x;
-        for (i, layer) in self.layers.iter().enumerate() {
-            h = layer.forward(h);
-            if i < last {
-                h = relu(h);
-            }
+        self.forward_from_first(self.layers[0].forward(x))
+    }
+
+    /// The MLP after its first layer: `x1` is the first layer's output `x W₀ + b₀`.
+    pub fn forward_from_first(&self, x1: Tensor<2>) -> Tensor<2> {
+        let mut h = x1;
+        for layer in &self.layers[1..] {
+            h = layer.forward_relu_input(h);
         }
         match &self.norm {
             Some(n) => n.forward(h),
@@ -343,8 +345,8 @@ impl GnnNetwork {
         let raw = Tensor::cat(
             vec![
                 float_tensor(&f.node_velocity, 3, device),
-                self.node_type_embedding.val().select(0, types),
-                self.vertex_level_embedding.val().select(0, levels),
+                gather_rows(self.node_type_embedding.val(), types),
+                gather_rows(self.vertex_level_embedding.val(), levels),
                 float_tensor(&f.node_normals, 3, device),
                 float_tensor(&f.node_time_mass, 2, device),
             ],
@@ -430,7 +432,9 @@ impl GnnNetwork {
                         .collect();
                     let new_ids: Vec<u32> = kept.iter().map(|&p| world.ids[p as usize]).collect();
                     let new_latents = match (&world.latents, kept.is_empty()) {
-                        (Some(l), false) => Some(l.clone().select(0, index_tensor(&kept, device))),
+                        (Some(l), false) => {
+                            Some(gather_rows(l.clone(), index_tensor(&kept, device)))
+                        }
                         _ => None,
                     };
                     let next = EdgeState::new(
@@ -474,21 +478,8 @@ impl GnnNetwork {
                 };
                 let agg = match (&state.edges, state.latents.take()) {
                     (Some(e), Some(lat)) => {
-                        let input = Tensor::cat(
-                            vec![
-                                h.clone().select(0, e.receivers.clone()),
-                                h.clone().select(0, e.senders.clone()),
-                                lat.clone(),
-                            ],
-                            1,
-                        );
-                        let m = mlp.forward(input);
-                        let agg = Tensor::zeros([n, width], device).select_assign(
-                            0,
-                            e.receivers.clone(),
-                            m.clone(),
-                            IndexingUpdateOp::Add,
-                        );
+                        let m = edge_message(mlp, &h, e, lat.clone())?;
+                        let agg = scatter_add_rows(m.clone(), e.receivers.clone(), n);
                         state.latents = Some(lat + m);
                         agg
                     }
@@ -505,6 +496,39 @@ impl GnnNetwork {
         let cloth = h.slice([0..f.cloth_count, 0..width]);
         Ok(self.decoder.forward(cloth))
     }
+}
+
+/// An edge MLP's message `f([h_receiver, h_sender, e])` with its first layer split by input
+/// block, `[h_r, h_s, e] W + b = (h W_r)[r] + (h W_s)[s] + e W_e + b`: the node-side products
+/// are computed once per node and gathered (`rows::gather_rows`) instead of gathering `3w`-wide
+/// edge inputs, which saves the concatenation and two thirds of the first layer's edge-side
+/// multiply. The same function as the concatenated form up to rounding.
+fn edge_message(mlp: &Mlp, h: &Tensor<2>, e: &EdgeTensors, lat: Tensor<2>) -> Result<Tensor<2>> {
+    let width = h.dims()[1];
+    let first = &mlp.layers[0];
+    let [d_in, _] = first.dims();
+    if d_in != 2 * width + lat.dims()[1] {
+        return Err(Error::invalid(
+            "GNN edge MLP",
+            format!(
+                "a first layer of {} inputs ([h_receiver, h_sender, e]), got {d_in}",
+                2 * width + lat.dims()[1]
+            ),
+        ));
+    }
+    let weight = first.weight.val();
+    let w_receiver = weight.clone().narrow(0, 0, width);
+    let w_sender = weight.clone().narrow(0, width, width);
+    let w_edge = weight.narrow(0, 2 * width, d_in - 2 * width);
+    let zero = Tensor::zeros([first.dims()[1]], &h.device());
+    let x = gather_rows(
+        linear(h.clone(), w_receiver, first.bias.val(), false),
+        e.receivers.clone(),
+    ) + gather_rows(
+        linear(h.clone(), w_sender, zero.clone(), false),
+        e.senders.clone(),
+    ) + linear(lat, w_edge, zero, false);
+    Ok(mlp.forward_from_first(x))
 }
 
 /// The global node's pooling matrix `[2, N]`: row 0 averages the free cloth nodes, row 1 the
@@ -568,8 +592,8 @@ fn restore(stash: &Stash, current: Option<Tensor<2>>, device: &Device) -> Option
         order[p as usize] = (stash.kept.len() + j) as u32;
     }
     let joined = Tensor::cat(
-        vec![current, old.select(0, index_tensor(&dropped, device))],
+        vec![current, gather_rows(old, index_tensor(&dropped, device))],
         0,
     );
-    Some(joined.select(0, index_tensor(&order, device)))
+    Some(gather_rows(joined, index_tensor(&order, device)))
 }

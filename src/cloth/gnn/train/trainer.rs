@@ -22,6 +22,7 @@ use crate::cloth::energy::{
     BendingRest, CollisionParams, EnergyValues, FrictionParams, MaterialTensors, PotentialParams,
     TERM_NAMES, scalar,
 };
+use crate::cloth::gnn::presolve::collision_presolve;
 use crate::cloth::gnn::{ClothGnn, NodeType, StepState, tensor_rows};
 use crate::train::checkpoint::{self, Checkpoint, TrainState};
 use crate::train::log::MetricsLog;
@@ -381,6 +382,13 @@ impl GnnTrainer {
         let material_t = MaterialTensors::new(&material, &self.device, DType::F32);
         let mut step_index = optimizer_steps_before(&cfg, it);
         let (mut prev, mut pos) = (sample.prev.clone(), sample.pos.clone());
+        // HOOD's collision pre-solve at a rollout's first step, against that step's body.
+        if let (true, Some(first)) = (has_body, sample.steps.first()) {
+            let body = &motion.frames[first.body[1]];
+            let eps = model.push_eps as f32;
+            collision_presolve(&mut pos, body, body_faces, eps)?;
+            collision_presolve(&mut prev, body, body_faces, eps)?;
+        }
         let mut velocity: Vec<Vec3> = pos.iter().zip(&prev).map(|(a, b)| *a - *b).collect();
         let mut sums = [0.0f64; 6];
         let mut total_sum = 0.0;
