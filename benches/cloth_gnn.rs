@@ -1,6 +1,6 @@
 //! One cloth-GNN step (graph update + features + forward, HOOD postcvpr's schedule) at widths
 //! 32, 64 and 128, against one implicit-solver frame on the same garment and motion, in one run;
-//! the GNN on pica's host ops (`cloth::gnn::ops`) and, for comparison, on Burn's own tensor ops.
+//! the GNN on pica's host ops (`pica::ops`) and, for comparison, on Burn's own tensor ops.
 //!
 //! Garments: the skirt scene (`scene::skirt_on_capsule`) at 60×12 = 720 vertices (the size of
 //! the demo skirt), 120×25 = 3 000 and 160×50 = 8 000, on its swaying capsule body. The GNN has
@@ -18,12 +18,12 @@ use glam::Vec3;
 use pica::cloth::Material;
 use pica::cloth::driver::{BodyFrame, ClothDriver};
 use pica::cloth::garment::Garment;
-use pica::cloth::gnn::ops::{OpsPath, set_ops_path};
 use pica::cloth::gnn::{
     ClothGnn, ClothGraph, GnnConfig, GnnDriver, NodeType, StepState, build_features,
 };
 use pica::cloth::scene::{self, Scene, SkirtResolution};
 use pica::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
+use pica::ops::{OpsPath, set_ops_path};
 use std::time::Instant;
 
 fn arg<T: std::str::FromStr>(args: &[String], name: &str) -> Option<T> {

@@ -1,6 +1,6 @@
 //! One cloth-GNN training step's network work on an autodiff device, by phase: the step
 //! (body edges, features, forward, integration) and the backward of a loss on its output, at
-//! widths 32, 64 and 128, with the GNN's hot ops (`cloth::gnn::ops`: row gather and scatter-add,
+//! widths 32, 64 and 128, with the GNN's hot ops (`pica::ops`: row gather and scatter-add,
 //! dense layer, LayerNorm) on pica's host kernels ([`OpsPath::Auto`]) and on Burn's own tensor
 //! ops ([`OpsPath::Burn`]) side by side in one run.
 //!
@@ -20,9 +20,9 @@
 use glam::Vec3;
 use pica::cloth::Material;
 use pica::cloth::garment::Garment;
-use pica::cloth::gnn::ops::{OpsPath, set_ops_path};
 use pica::cloth::gnn::{ClothGnn, ClothGraph, GnnConfig, NodeType, StepState};
 use pica::cloth::scene::{self, SkirtResolution};
+use pica::ops::{OpsPath, set_ops_path};
 use std::time::Instant;
 
 fn arg<T: std::str::FromStr>(args: &[String], name: &str) -> Option<T> {

@@ -6,8 +6,7 @@
 //! * [`features`]: node and edge features exactly as HOOD builds them.
 //! * [`normalizer`]: HOOD's cumulative running normalisers, frozen at inference.
 //! * [`schedule`]: the hierarchical processor schedule parsed from HOOD's architecture string.
-//! * [`model`]: the Burn modules (trainable, any backend); [`ops`]: their hot ops (row gather and
-//!   scatter-add, dense layer, LayerNorm) as backend extensions with host kernels on ndarray.
+//! * [`model`]: the Burn modules (trainable, any backend), their hot ops in [`crate::ops`].
 //! * [`hood`]: HOOD state dicts → [`ClothGnn`] (and back); [`checkpoint`]: our `.bpk` files.
 //! * [`presolve`]: HOOD's collision pre-solve before a rollout's first step.
 //! * [`driver`]: [`GnnDriver`], the GNN behind [`crate::cloth::driver::ClothDriver`].
@@ -32,7 +31,6 @@ pub mod graph;
 pub mod hood;
 pub mod model;
 pub mod normalizer;
-pub mod ops;
 pub mod presolve;
 pub mod schedule;
 pub mod train;

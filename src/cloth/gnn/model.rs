@@ -17,8 +17,8 @@
 use super::features::StepFeatures;
 use super::graph::{NODE_TYPE_COUNT, NodeType};
 use super::normalizer::NODE_NORMALIZED;
-use super::ops::{gather_rows, layer_norm, linear, scatter_add_rows};
 use super::schedule::{BlockSpec, EdgeKey, LevelChange, Schedule};
+use crate::ops::{gather_rows, layer_norm, linear, scatter_add_rows};
 use crate::{Error, Result};
 use burn::module::{Module, Param};
 use burn::tensor::{Device, Int, Tensor, TensorData};

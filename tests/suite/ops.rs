@@ -1,7 +1,7 @@
-//! The cloth GNN's host ops (`pica::cloth::gnn::ops`) against Burn's own tensor ops, forward and
-//! backward (Burn's autodiff of `select`, `select_assign`, `matmul`, ReLU and the LayerNorm
-//! formula is the independent reference), at sizes on both sides of the ops' parallel split;
-//! then a whole GNN step and its parameter gradients on both paths.
+//! The networks' host ops (`pica::ops`) against Burn's own tensor ops, forward and backward
+//! (Burn's autodiff of `select`, `select_assign`, `matmul`, ReLU and the LayerNorm formula is the
+//! independent reference), at sizes on both sides of the ops' parallel split; then a whole GNN
+//! step, its outputs and parameter gradients, on both paths.
 
 #![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
 
@@ -9,11 +9,9 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use glam::Vec3;
 use pica::cloth::Material;
 use pica::cloth::garment::Garment;
-use pica::cloth::gnn::ops::{
-    OpsPath, gather_rows, layer_norm, linear, scatter_add_rows, set_ops_path,
-};
 use pica::cloth::gnn::{ClothGnn, ClothGraph, GnnConfig, NodeType, StepState};
 use pica::cloth::scene::pinned_square;
+use pica::ops::{OpsPath, gather_rows, layer_norm, linear, scatter_add_rows, set_ops_path};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 

@@ -1,5 +1,6 @@
-//! The cloth GNN's hot ops as Burn backend extensions, each with a host implementation on the
-//! ndarray backend and an `Autodiff` backward node:
+//! Hot tensor ops of pica's networks (the cloth GNN, the avatar's MLPs) as Burn backend
+//! extensions, each with a host implementation on the ndarray backend and an `Autodiff` backward
+//! node:
 //!
 //! * [`rows`]: the gather of node rows at edge endpoints and the scatter-add of edge messages
 //!   into their receivers (each the other's adjoint).
@@ -15,8 +16,8 @@
 //!
 //! On other backends (wgpu) the public functions here call Burn's ops, already kernels there;
 //! so does every backend under [`OpsPath::Burn`] (per thread: tests and benchmarks compare both
-//! paths in one process). Inputs must be `f32` for the host path (the GNN's dtype); other dtypes
-//! take Burn's path too.
+//! paths in one process). Inputs must be `f32` for the host path (the networks' dtype); other
+//! dtypes take Burn's path too.
 
 pub mod dense;
 pub mod rows;
