@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The virtual try-on figures of README.md (issue #16): two synthetic captures with different body
 # shapes and garments (the demo skirt at β = 0; the top on a heavier body, weight +2), each trained
-# 600 iterations with configs/demo.toml on its clothed template (one thread each, side by side),
+# 600 iterations with configs/demo.toml on its clothed template (one thread each, side by side;
+# with the normal-consistency weight those figures were measured at, loss.normal = 0.01),
 # then each wears the other's garment through its own held-out motion, by the solver and by LBS
 # (and the top-wearer in the skirt by the shipped GNN), plus a turntable.
 # Usage: scripts/measure_tryon.sh [OUT] (default runs/tryon), from the repository root, after
@@ -16,7 +17,7 @@ train() {
   [ -e "$R/run$1/checkpoints/latest" ] && return
   $P train --config configs/demo.toml --capture "$R/cap$1" --out "$R/run$1" \
     --set train.iterations=600 --set runtime.threads=1 --set train.max_minutes=0 \
-    --set train.eval_every=0 > "$R/train$1.log" 2>&1
+    --set train.eval_every=0 --set loss.normal=0.01 > "$R/train$1.log" 2>&1
 }
 train A & train B & wait
 tryon() { # wearer garment motion-capture driver out
