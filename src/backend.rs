@@ -60,3 +60,26 @@ pub fn init_runtime(runtime: &RuntimeConfig, device: &Device) {
     }
     device.seed(runtime.seed);
 }
+
+/// The inner-backend primitive of an `Autodiff` tensor (for the `Autodiff` halves of pica's
+/// backend extensions, `splat` and `ops`).
+pub(crate) fn autodiff_inner<B, C>(
+    t: burn::backend::tensor::FloatTensor<burn::backend::Autodiff<B, C>>,
+) -> burn::backend::tensor::FloatTensor<B>
+where
+    B: burn::backend::Backend,
+    C: burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy,
+{
+    <burn::backend::Autodiff<B, C> as burn::backend::AutodiffBackend>::inner(t)
+}
+
+/// An inner-backend primitive as an untracked `Autodiff` tensor (a constant of the graph).
+pub(crate) fn autodiff_lift<B, C>(
+    t: burn::backend::tensor::FloatTensor<B>,
+) -> burn::backend::tensor::FloatTensor<burn::backend::Autodiff<B, C>>
+where
+    B: burn::backend::Backend,
+    C: burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy,
+{
+    <burn::backend::Autodiff<B, C> as burn::backend::AutodiffBackend>::from_inner(t)
+}

@@ -10,14 +10,13 @@
 //!   `∂γ = Σ_r ∂y ⊙ x̂`, `∂β = Σ_r ∂y`.
 #![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
 
-use super::use_host_ops;
+use super::{host, use_host_ops};
+use crate::backend::{autodiff_inner, autodiff_lift};
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
-use burn::backend::ndarray::NdArrayTensor;
 use burn::backend::{
-    Autodiff, AutodiffBackend, Backend, Dispatch, ExtensionType, NdArray, TensorMetadata,
-    backend_extension, tensor::FloatTensor,
+    Autodiff, Backend, Dispatch, ExtensionType, NdArray, backend_extension, tensor::FloatTensor,
 };
 use burn::tensor::Tensor;
 use burn::tensor::activation::relu;
@@ -106,22 +105,6 @@ pub fn layer_norm(x: Tensor<2>, gamma: Tensor<1>, beta: Tensor<1>, eps: f64) -> 
         beta.into_dispatch(),
         eps,
     ))
-}
-
-/// The shape and f32 values of an ndarray tensor, borrowed when contiguous.
-fn host<'a>(t: &'a NdArrayTensor, what: &str) -> (Vec<usize>, Cow<'a, [f32]>) {
-    match t {
-        NdArrayTensor::F32(s) => {
-            let v = s.view();
-            let shape = v.shape().to_vec();
-            let data = match v.to_slice() {
-                Some(slice) => Cow::Borrowed(slice),
-                None => Cow::Owned(v.iter().copied().collect()),
-            };
-            (shape, data)
-        }
-        other => panic!("{what}: an f32 tensor, got {:?}", other.dtype()),
-    }
 }
 
 fn tensor(values: Vec<f32>, shape: &[usize]) -> FloatTensor<NdArray> {
@@ -439,12 +422,30 @@ impl<B: DenseBackend> Backward<B, 3> for LayerNormBackward {
     }
 }
 
-fn inner<B: DenseBackend, C: CheckpointStrategy>(t: FloatTensor<Autodiff<B, C>>) -> FloatTensor<B> {
-    <Autodiff<B, C> as AutodiffBackend>::inner(t)
-}
-
-fn lift<B: DenseBackend, C: CheckpointStrategy>(t: FloatTensor<B>) -> FloatTensor<Autodiff<B, C>> {
-    <Autodiff<B, C> as AutodiffBackend>::from_inner(t)
+/// Runs an op on the inner backend and records its backward node with three parents (the
+/// inputs, in order); `state` is what the node keeps, built only when the op is tracked.
+fn record3<B, C, BO>(
+    backward: BO,
+    inputs: [FloatTensor<Autodiff<B, C>>; 3],
+    forward: impl FnOnce(&[FloatTensor<B>; 3]) -> FloatTensor<B>,
+    state: impl FnOnce([FloatTensor<B>; 3]) -> BO::State,
+) -> FloatTensor<Autodiff<B, C>>
+where
+    B: DenseBackend,
+    C: CheckpointStrategy,
+    BO: Backward<B, 3>,
+{
+    let [a, b, c] = inputs.map(|t| t.into_parts());
+    let primitives = [a.0, b.0, c.0];
+    let out = forward(&primitives);
+    match backward
+        .prepare::<C>([a.1, b.1, c.1])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish(state(primitives), out),
+        OpsKind::UnTracked(prep) => prep.finish(out),
+    }
 }
 
 impl<B: DenseBackend, C: CheckpointStrategy> DenseBackend for Autodiff<B, C> {
@@ -454,18 +455,12 @@ impl<B: DenseBackend, C: CheckpointStrategy> DenseBackend for Autodiff<B, C> {
         bias: FloatTensor<Self>,
         relu_input: bool,
     ) -> FloatTensor<Self> {
-        let (x, n0) = x.into_parts();
-        let (weight, n1) = weight.into_parts();
-        let (bias, n2) = bias.into_parts();
-        let out = B::linear_forward(x.clone(), weight.clone(), bias, relu_input);
-        match LinearBackward
-            .prepare::<C>([n0, n1, n2])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => prep.finish((x, weight, relu_input), out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        }
+        record3::<B, C, _>(
+            LinearBackward,
+            [x, weight, bias],
+            |[x, w, b]| B::linear_forward(x.clone(), w.clone(), b.clone(), relu_input),
+            |[x, w, _]| (x, w, relu_input),
+        )
     }
 
     /// Not differentiated again (no second-order gradients): runs on the inner backend.
@@ -477,16 +472,16 @@ impl<B: DenseBackend, C: CheckpointStrategy> DenseBackend for Autodiff<B, C> {
         need_input: bool,
     ) -> LinearGradsPrimitive<Self> {
         let g = B::linear_backward(
-            inner::<B, C>(x),
-            inner::<B, C>(weight),
-            inner::<B, C>(grad),
+            autodiff_inner::<B, C>(x),
+            autodiff_inner::<B, C>(weight),
+            autodiff_inner::<B, C>(grad),
             relu_input,
             need_input,
         );
         LinearGradsPrimitive {
-            input: lift::<B, C>(g.input),
-            weight: lift::<B, C>(g.weight),
-            bias: lift::<B, C>(g.bias),
+            input: autodiff_lift::<B, C>(g.input),
+            weight: autodiff_lift::<B, C>(g.weight),
+            bias: autodiff_lift::<B, C>(g.bias),
         }
     }
 
@@ -496,18 +491,12 @@ impl<B: DenseBackend, C: CheckpointStrategy> DenseBackend for Autodiff<B, C> {
         beta: FloatTensor<Self>,
         eps: f64,
     ) -> FloatTensor<Self> {
-        let (x, n0) = x.into_parts();
-        let (gamma, n1) = gamma.into_parts();
-        let (beta, n2) = beta.into_parts();
-        let out = B::layer_norm_forward(x.clone(), gamma.clone(), beta, eps);
-        match LayerNormBackward
-            .prepare::<C>([n0, n1, n2])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => prep.finish((x, gamma, eps), out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        }
+        record3::<B, C, _>(
+            LayerNormBackward,
+            [x, gamma, beta],
+            |[x, g, b]| B::layer_norm_forward(x.clone(), g.clone(), b.clone(), eps),
+            |[x, g, _]| (x, g, eps),
+        )
     }
 
     /// Not differentiated again (no second-order gradients): runs on the inner backend.
@@ -518,15 +507,15 @@ impl<B: DenseBackend, C: CheckpointStrategy> DenseBackend for Autodiff<B, C> {
         eps: f64,
     ) -> LayerNormGradsPrimitive<Self> {
         let g = B::layer_norm_backward(
-            inner::<B, C>(x),
-            inner::<B, C>(gamma),
-            inner::<B, C>(grad),
+            autodiff_inner::<B, C>(x),
+            autodiff_inner::<B, C>(gamma),
+            autodiff_inner::<B, C>(grad),
             eps,
         );
         LayerNormGradsPrimitive {
-            input: lift::<B, C>(g.input),
-            gamma: lift::<B, C>(g.gamma),
-            beta: lift::<B, C>(g.beta),
+            input: autodiff_lift::<B, C>(g.input),
+            gamma: autodiff_lift::<B, C>(g.gamma),
+            beta: autodiff_lift::<B, C>(g.beta),
         }
     }
 }

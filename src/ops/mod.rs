@@ -19,13 +19,18 @@
 //! paths in one process). Inputs must be `f32` for the host path (the networks' dtype); other
 //! dtypes take Burn's path too.
 
+#![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
+
 pub mod dense;
 pub mod rows;
 
 pub use dense::{layer_norm, linear};
 pub use rows::{gather_rows, scatter_add_rows};
 
+use burn::backend::TensorMetadata;
+use burn::backend::ndarray::NdArrayTensor;
 use burn::tensor::{DType, Device};
+use std::borrow::Cow;
 use std::cell::Cell;
 
 /// Which implementation this module's functions use.
@@ -56,4 +61,20 @@ pub(crate) fn use_host_ops(device: &Device, dtype: DType) -> bool {
             device.clone().without_autodiff().as_dispatch(),
             DispatchDevice::NdArray(_)
         )
+}
+
+/// The shape and f32 values of an ndarray tensor, borrowed when contiguous.
+pub(crate) fn host<'a>(t: &'a NdArrayTensor, what: &str) -> (Vec<usize>, Cow<'a, [f32]>) {
+    match t {
+        NdArrayTensor::F32(s) => {
+            let v = s.view();
+            let shape = v.shape().to_vec();
+            let data = match v.to_slice() {
+                Some(slice) => Cow::Borrowed(slice),
+                None => Cow::Owned(v.iter().copied().collect()),
+            };
+            (shape, data)
+        }
+        other => panic!("{what}: an f32 tensor, got {:?}", other.dtype()),
+    }
 }

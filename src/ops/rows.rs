@@ -11,7 +11,7 @@
 //! path runs).
 #![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
 
-use super::use_host_ops;
+use super::{host, use_host_ops};
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
@@ -167,21 +167,8 @@ impl RowOpsBackend for NdArray {
         );
         let (n, width) = (shape[0], shape[1]);
         let idx = host_indices(&rows, n, "gather_rows");
-        match &src {
-            NdArrayTensor::F32(s) => {
-                let v = s.view();
-                let data = v.as_standard_layout();
-                let slice = data.as_slice().expect("standard layout is contiguous");
-                shared(gather_host(slice, width, &idx), [idx.len(), width]).into()
-            }
-            NdArrayTensor::F64(s) => {
-                let v = s.view();
-                let data = v.as_standard_layout();
-                let slice = data.as_slice().expect("standard layout is contiguous");
-                shared(gather_host(slice, width, &idx), [idx.len(), width]).into()
-            }
-            other => panic!("gather_rows: a float tensor, got {:?}", other.dtype()),
-        }
+        let (_, data) = host(&src, "gather_rows");
+        shared(gather_host(&data, width, &idx), [idx.len(), width]).into()
     }
 
     fn scatter_add_rows(
@@ -203,21 +190,8 @@ impl RowOpsBackend for NdArray {
             "scatter_add_rows: {} indices for {e} rows",
             idx.len()
         );
-        match &values {
-            NdArrayTensor::F32(s) => {
-                let v = s.view();
-                let data = v.as_standard_layout();
-                let slice = data.as_slice().expect("standard layout is contiguous");
-                shared(scatter_host(slice, width, &idx, n), [n, width]).into()
-            }
-            NdArrayTensor::F64(s) => {
-                let v = s.view();
-                let data = v.as_standard_layout();
-                let slice = data.as_slice().expect("standard layout is contiguous");
-                shared(scatter_host(slice, width, &idx, n), [n, width]).into()
-            }
-            other => panic!("scatter_add_rows: a float tensor, got {:?}", other.dtype()),
-        }
+        let (_, data) = host(&values, "scatter_add_rows");
+        shared(scatter_host(&data, width, &idx, n), [n, width]).into()
     }
 }
 

@@ -7,11 +7,12 @@ use super::cpu::RenderOptions;
 use super::op::{
     ShapeInput, SplatBackend, SplatForwardPrimitive, SplatGradsPrimitive, SplatInputsPrimitive,
 };
+use crate::backend::{autodiff_inner, autodiff_lift};
 use crate::capture::Camera;
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
-use burn::backend::{Autodiff, AutodiffBackend, tensor::FloatTensor};
+use burn::backend::{Autodiff, tensor::FloatTensor};
 
 /// What the backward node keeps from the forward pass.
 #[derive(Debug, Clone)]
@@ -55,14 +56,6 @@ impl<B: SplatBackend> Backward<B, 8> for SplatBackward {
             }
         }
     }
-}
-
-fn inner<B: SplatBackend, C: CheckpointStrategy>(t: FloatTensor<Autodiff<B, C>>) -> FloatTensor<B> {
-    <Autodiff<B, C> as AutodiffBackend>::inner(t)
-}
-
-fn lift<B: SplatBackend, C: CheckpointStrategy>(t: FloatTensor<B>) -> FloatTensor<Autodiff<B, C>> {
-    <Autodiff<B, C> as AutodiffBackend>::from_inner(t)
 }
 
 impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
@@ -111,8 +104,8 @@ impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
         };
         SplatForwardPrimitive {
             rendered,
-            projected: lift::<B, C>(fwd.projected),
-            final_t: lift::<B, C>(fwd.final_t),
+            projected: autodiff_lift::<B, C>(fwd.projected),
+            final_t: autodiff_lift::<B, C>(fwd.final_t),
             gid_from_isect: fwd.gid_from_isect,
             tile_offsets: fwd.tile_offsets,
             pixel_ends: fwd.pixel_ends,
@@ -130,19 +123,19 @@ impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
         options: RenderOptions,
     ) -> SplatGradsPrimitive<Self> {
         let inputs = SplatInputsPrimitive::<B> {
-            means: inner::<B, C>(inputs.means),
-            quats: inner::<B, C>(inputs.quats),
-            scales: inner::<B, C>(inputs.scales),
-            covars: inner::<B, C>(inputs.covars),
-            opacities: inner::<B, C>(inputs.opacities),
-            features: inner::<B, C>(inputs.features),
-            background: inner::<B, C>(inputs.background),
-            grad2d_probe: inner::<B, C>(inputs.grad2d_probe),
+            means: autodiff_inner::<B, C>(inputs.means),
+            quats: autodiff_inner::<B, C>(inputs.quats),
+            scales: autodiff_inner::<B, C>(inputs.scales),
+            covars: autodiff_inner::<B, C>(inputs.covars),
+            opacities: autodiff_inner::<B, C>(inputs.opacities),
+            features: autodiff_inner::<B, C>(inputs.features),
+            background: autodiff_inner::<B, C>(inputs.background),
+            grad2d_probe: autodiff_inner::<B, C>(inputs.grad2d_probe),
         };
         let forward = SplatForwardPrimitive::<B> {
-            rendered: inner::<B, C>(forward.rendered),
-            projected: inner::<B, C>(forward.projected),
-            final_t: inner::<B, C>(forward.final_t),
+            rendered: autodiff_inner::<B, C>(forward.rendered),
+            projected: autodiff_inner::<B, C>(forward.projected),
+            final_t: autodiff_inner::<B, C>(forward.final_t),
             gid_from_isect: forward.gid_from_isect,
             tile_offsets: forward.tile_offsets,
             pixel_ends: forward.pixel_ends,
@@ -150,20 +143,20 @@ impl<B: SplatBackend, C: CheckpointStrategy> SplatBackend for Autodiff<B, C> {
         let g = B::splat_backward(
             inputs,
             forward,
-            inner::<B, C>(v_rendered),
+            autodiff_inner::<B, C>(v_rendered),
             shape,
             camera,
             options,
         );
         SplatGradsPrimitive {
-            means: lift::<B, C>(g.means),
-            quats: lift::<B, C>(g.quats),
-            scales: lift::<B, C>(g.scales),
-            covars: lift::<B, C>(g.covars),
-            opacities: lift::<B, C>(g.opacities),
-            features: lift::<B, C>(g.features),
-            background: lift::<B, C>(g.background),
-            grad2d_probe: lift::<B, C>(g.grad2d_probe),
+            means: autodiff_lift::<B, C>(g.means),
+            quats: autodiff_lift::<B, C>(g.quats),
+            scales: autodiff_lift::<B, C>(g.scales),
+            covars: autodiff_lift::<B, C>(g.covars),
+            opacities: autodiff_lift::<B, C>(g.opacities),
+            features: autodiff_lift::<B, C>(g.features),
+            background: autodiff_lift::<B, C>(g.background),
+            grad2d_probe: autodiff_lift::<B, C>(g.grad2d_probe),
         }
     }
 }
