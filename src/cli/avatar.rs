@@ -166,7 +166,10 @@ fn template(args: TemplateArgs) -> anyhow::Result<()> {
     if args.compare_ground_truth {
         let gt = compare_with_ground_truth(&capture, &template)?;
         println!(
-            "ground truth (frame {}): template -> body+garment {:.2} cm, seen body+garment ->              template {:.2} cm; clothing.obj <-> garment_rest.obj {:.2} / {:.2} cm; posed cut              <-> draped garment {:.2} / {:.2} cm (drape vs rest {:.2} / {:.2} cm)",
+            "ground truth (frame {}): template -> body+garment {:.2} cm, seen body+garment -> \
+             template {:.2} cm; clothing.obj <-> garment_rest.obj {:.2} / {:.2} cm; posed cut \
+             <-> draped garment {:.2} / {:.2} cm, seen garment -> posed cut {:.2} cm ({:.0}% of \
+             it seen; drape vs rest {:.2} / {:.2} cm)",
             gt.frame,
             gt.template_to_truth_mean * 100.0,
             gt.visible_truth_to_template_mean * 100.0,
@@ -174,6 +177,8 @@ fn template(args: TemplateArgs) -> anyhow::Result<()> {
             gt.clothing_vs_garment_rest.b_to_a_mean * 100.0,
             gt.posed_clothing_vs_draped_garment.a_to_b_mean * 100.0,
             gt.posed_clothing_vs_draped_garment.b_to_a_mean * 100.0,
+            gt.seen_garment_to_posed_clothing_mean * 100.0,
+            gt.seen_garment_fraction * 100.0,
             gt.draped_vs_rest.a_to_b_mean * 100.0,
             gt.draped_vs_rest.b_to_a_mean * 100.0,
         );

@@ -540,6 +540,12 @@ fn the_template_cut_of_an_a_line_skirt_is_a_flared_tube() {
     assert!(gt.visible_truth_to_template_mean < 0.03, "{gt:?}");
     assert!(gt.clothing_vs_garment_rest.a_to_b_mean < 0.03, "{gt:?}");
     assert!(gt.clothing_vs_garment_rest.b_to_a_mean < 0.03, "{gt:?}");
+    // The seen part of the garment is most of it, and close to the cut.
+    assert!(
+        gt.seen_garment_fraction > 0.3 && gt.seen_garment_fraction <= 1.0,
+        "{gt:?}"
+    );
+    assert!(gt.seen_garment_to_posed_clothing_mean < 0.03, "{gt:?}");
 }
 
 #[test]

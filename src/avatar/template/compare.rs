@@ -9,7 +9,11 @@
 //!   sees them, so they are no measure of the reconstruction;
 //! * `clothing.obj` (canonical) ↔ `garment_rest.obj`, both ways; and the posed cut ↔ the draped
 //!   garment at the frame, both ways (the garment at rest is not the garment as it hangs in the
-//!   frame, see `draped_vs_rest`, so this is the cut's error without that difference).
+//!   frame, see `draped_vs_rest`, so this is the cut's error without that difference);
+//! * seen true garment vertices → posed cut: the part of the last figure that the cameras can
+//!   check. A loose garment's pleats fold cloth into valleys that no silhouette shows (a visual
+//!   hull bridges them) and that no camera sees into; measured on the A-line capture, the
+//!   drape's middle rows lie up to 9 cm inside the hull at a few segments.
 
 use super::ClothedTemplate;
 use crate::avatar::clothing_cut::DepthBuffer;
@@ -105,6 +109,11 @@ pub struct GroundTruthComparison {
     pub clothing_vs_garment_rest: SurfaceDistance,
     /// `a` = the cut posed at the frame, `b` = the true garment at the frame.
     pub posed_clothing_vs_draped_garment: SurfaceDistance,
+    /// Seen true garment vertices → the posed cut.
+    pub seen_garment_to_posed_clothing_mean: f64,
+    pub seen_garment_to_posed_clothing_p90: f64,
+    /// Share of the true garment's vertices that some training camera sees.
+    pub seen_garment_fraction: f64,
     /// `a` = the true garment at the frame, `b` = `garment_rest.obj`: how far the drape is from
     /// the rest mesh (a floor for `clothing_vs_garment_rest` at a rest-pose frame).
     pub draped_vs_rest: SurfaceDistance,
@@ -185,6 +194,11 @@ pub fn compare_with_ground_truth(
             .map(|&v| posed.positions[v as usize])
             .collect(),
     )?;
+    let seen_garment = &seen[offset as usize..];
+    let seen_garment_fraction =
+        seen_garment.iter().filter(|&&s| s).count() as f64 / seen_garment.len().max(1) as f64;
+    let (seen_to_cut, seen_to_cut90) =
+        one_way(&garment, seen_garment, &TriangleBvh::new(&posed_clothing)?)?;
     Ok(GroundTruthComparison {
         frame,
         template_to_truth_mean: to_truth,
@@ -194,6 +208,9 @@ pub fn compare_with_ground_truth(
         visible_truth_fraction,
         clothing_vs_garment_rest: surface_distance(&clothing.mesh, &garment_rest)?,
         posed_clothing_vs_draped_garment: surface_distance(&posed_clothing, &garment)?,
+        seen_garment_to_posed_clothing_mean: seen_to_cut,
+        seen_garment_to_posed_clothing_p90: seen_to_cut90,
+        seen_garment_fraction,
         draped_vs_rest: surface_distance(&garment, &garment_rest)?,
     })
 }
