@@ -10,9 +10,7 @@
 //! * opacity `sigmoid(o_i)` of a learned logit, and a learned feature vector `f_i`.
 
 use super::mlp::uniform;
-use crate::geometry::{
-    BaryLayout, FaceIndex, Mesh, face_frames_tensor, points_tensor, sample_faces,
-};
+use crate::geometry::{BaryLayout, FaceIndex, Mesh, points_tensor, sample_faces};
 use crate::{Error, Result};
 use burn::module::{Module, Param};
 use burn::tensor::activation::sigmoid;
@@ -102,9 +100,9 @@ pub struct MeshGaussians {
     faces: Vec<[u32; 3]>,
     #[module(skip)]
     index: FaceIndex,
-    /// The barycentrics shared by every face `[1, k, 3]` (Gaussians are face-major).
+    /// The barycentrics shared by every face `[k, 3]` (Gaussians are face-major).
     #[module(skip)]
-    layout: Tensor<3>,
+    layout: Tensor<2>,
     per_face: usize,
     flat_scale: f32,
 }
@@ -162,7 +160,7 @@ impl MeshGaussians {
             layer,
             faces: mesh.faces.clone(),
             index: FaceIndex::new(&mesh.faces, device),
-            layout: Tensor::from_data(TensorData::new(layout, [1, k, 3]), device),
+            layout: Tensor::from_data(TensorData::new(layout, [k, 3]), device),
             per_face: k,
             flat_scale: init.flat_scale,
         })
@@ -298,36 +296,20 @@ impl MeshGaussians {
                 format!("expected [{v}, 3], got {:?}", posed.dims()),
             ));
         }
-        let n = self.gaussian_count();
-        let (f, k) = (self.faces.len(), self.per_face);
-        // Everything per face, then broadcast over the face's k Gaussians: the layout is the
-        // same on every face and the Gaussians are face-major, so no per-Gaussian gathers.
-        let frames = face_frames_tensor(posed, &self.index)?;
-        let corners = Tensor::stack::<3>(self.index.corners(posed)?.to_vec(), 1); // [F, 3, 3]
-        let on_face = self.layout.clone().matmul(corners); // [F, k, 3]
-        let means = (on_face
-            + frames.normal.unsqueeze_dim::<3>(1) * self.offsets.val().reshape([f, k, 1]))
-        .reshape([n, 3]);
-        let quats = super::quaternion::rotation_to_quaternion(frames.rotation.clone())
-            .unsqueeze_dim::<3>(1)
-            .repeat_dim(1, k)
-            .reshape([n, 4]);
-        let in_plane = (frames.lengths.unsqueeze_dim::<3>(1)
-            * self.log_scales.val().exp().reshape([f, k, 2]))
-        .reshape([n, 2]);
-        let scales = Tensor::cat(
-            vec![
-                Tensor::full([n, 1], self.flat_scale, &posed.device()),
-                in_plane,
-            ],
-            1,
-        );
+        let g = crate::ops::mesh_gaussians(
+            posed,
+            &self.index,
+            &self.layout,
+            self.offsets.val(),
+            self.log_scales.val(),
+            self.flat_scale,
+        )?;
         Ok(LayerGaussians {
-            means,
-            face_rotation: frames.rotation,
-            per_face: k,
-            quats,
-            scales,
+            means: g.means,
+            face_rotation: g.rotation,
+            per_face: self.per_face,
+            quats: g.quats,
+            scales: g.scales,
             opacities: sigmoid(self.opacity_logits.val()),
         })
     }

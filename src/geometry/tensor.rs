@@ -16,6 +16,8 @@ const EPS_SQ: f32 = 1e-20;
 #[derive(Debug, Clone)]
 pub struct FaceIndex {
     corner: [Tensor<1, Int>; 3],
+    /// `flat[3 f + k] = faces[f][k]`, `[3F]`.
+    flat: Tensor<1, Int>,
     faces: usize,
     /// `1 + the largest vertex index` (0 without faces): positions need at least this many rows.
     min_vertices: usize,
@@ -27,8 +29,10 @@ impl FaceIndex {
             let idx: Vec<i64> = faces.iter().map(|f| f[k] as i64).collect();
             Tensor::from_data(TensorData::new(idx, [faces.len()]), device)
         });
+        let flat: Vec<i64> = faces.iter().flatten().map(|&v| v as i64).collect();
         Self {
             corner,
+            flat: Tensor::from_data(TensorData::new(flat, [3 * faces.len()]), device),
             faces: faces.len(),
             min_vertices: faces
                 .iter()
@@ -43,9 +47,13 @@ impl FaceIndex {
         self.faces
     }
 
-    /// The corner positions `(p1, p2, p3)`, each `[F, 3]`, of `positions` `[V, 3]`; errors when
-    /// `positions` is not `[V, 3]` with every face index below `V`.
-    pub fn corners(&self, positions: &Tensor<2>) -> Result<[Tensor<2>; 3]> {
+    /// The corner indices face-major, `flat[3 f + k] = faces[f][k]` (`[3F]`).
+    pub fn flat(&self) -> &Tensor<1, Int> {
+        &self.flat
+    }
+
+    /// Errors when `positions` is not `[V, 3]` with every face index below `V`.
+    pub fn check_positions(&self, positions: &Tensor<2>) -> Result<()> {
         let [v, c] = positions.dims();
         if c != 3 || v < self.min_vertices {
             return Err(Error::invalid(
@@ -56,6 +64,13 @@ impl FaceIndex {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// The corner positions `(p1, p2, p3)`, each `[F, 3]`, of `positions` `[V, 3]`; errors when
+    /// `positions` is not `[V, 3]` with every face index below `V`.
+    pub fn corners(&self, positions: &Tensor<2>) -> Result<[Tensor<2>; 3]> {
+        self.check_positions(positions)?;
         Ok(std::array::from_fn(|k| {
             positions.clone().select(0, self.corner[k].clone())
         }))

@@ -7,6 +7,8 @@
 //! * [`dense`]: the MLP layer `y = relu?(x) W + b` and PyTorch's `LayerNorm`, forward and
 //!   backward each one node of the autodiff graph with its matrix products by `sgemm` on strided
 //!   operands.
+//! * [`gaussians`]: a mesh layer's Gaussians (means, quaternions, scales, face frames) from its
+//!   posed vertices, the GaMeS chain as one pass over the faces forward and backward.
 //!
 //! Why: on Burn's ndarray backend an MLP layer is ~6 graph nodes (matmul, broadcast bias add,
 //! ReLU by mask-fill) whose backward copies transposed operands element by element through
@@ -22,9 +24,11 @@
 #![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
 
 pub mod dense;
+pub mod gaussians;
 pub mod rows;
 
 pub use dense::{layer_norm, linear};
+pub use gaussians::{MeshGaussianTensors, mesh_gaussians};
 pub use rows::{gather_rows, scatter_add_rows};
 
 use burn::backend::TensorMetadata;

@@ -73,7 +73,7 @@ pub fn scatter_add_rows(values: Tensor<2>, rows: Tensor<1, Int>, n: usize) -> Te
 }
 
 /// The indices of an ndarray int tensor, each checked against `bound`.
-fn host_indices(rows: &NdArrayTensor, bound: usize, op: &str) -> Vec<usize> {
+pub(super) fn host_indices(rows: &NdArrayTensor, bound: usize, op: &str) -> Vec<usize> {
     macro_rules! read {
         ($($variant:ident),*) => {
             match rows {
