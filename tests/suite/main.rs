@@ -24,6 +24,7 @@ mod geometry;
 mod makehuman;
 mod metrics;
 mod ops;
+mod ops_gaussians;
 mod pth;
 mod render;
 mod skinning;
