@@ -66,16 +66,10 @@ pub struct LayerGaussians {
 }
 
 impl LayerGaussians {
-    /// The canonicalised unit view directions `d'_i = R_iᵀ (x_i − eye)/|x_i − eye|`, `[N, 3]`.
-    pub fn canonical_view_dirs(&self, eye: Tensor<2>) -> Tensor<2> {
-        let [n, _] = self.means.dims();
-        let f = self.face_rotation.dims()[0];
-        let d = self.means.clone() - eye;
-        let d = d.clone() / d.powi_scalar(2).sum_dim(1).add_scalar(1e-20).sqrt();
-        // d'_m = Σ_i d_i R[i, m]: row vectors times the face's R, batched over faces.
-        d.reshape([f, self.per_face, 3])
-            .matmul(self.face_rotation.clone())
-            .reshape([n, 3])
+    /// The canonicalised unit view directions `d'_i = R_iᵀ (x_i − eye)/|x_i − eye|`, `[N, 3]`
+    /// ([`crate::ops::canonical_view_dirs`]); errors unless `eye` is `[1, 3]`.
+    pub fn canonical_view_dirs(&self, eye: Tensor<2>) -> Result<Tensor<2>> {
+        crate::ops::canonical_view_dirs(self.means.clone(), self.face_rotation.clone(), eye)
     }
 }
 

@@ -830,7 +830,7 @@ impl Avatar {
             layers
                 .iter()
                 .map(|(_, g)| g.canonical_view_dirs(eye.clone()))
-                .collect(),
+                .collect::<Result<Vec<_>>>()?,
             0,
         );
         let own_rgb = |features: Tensor<2>, dirs: Tensor<2>| match &self.color {

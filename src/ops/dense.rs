@@ -424,14 +424,14 @@ impl<B: DenseBackend> Backward<B, 3> for LayerNormBackward {
 
 /// Runs an op on the inner backend and records its backward node with three parents (the
 /// inputs, in order); `state` is what the node keeps, built only when the op is tracked.
-fn record3<B, C, BO>(
+pub(super) fn record3<B, C, BO>(
     backward: BO,
     inputs: [FloatTensor<Autodiff<B, C>>; 3],
     forward: impl FnOnce(&[FloatTensor<B>; 3]) -> FloatTensor<B>,
     state: impl FnOnce([FloatTensor<B>; 3]) -> BO::State,
 ) -> FloatTensor<Autodiff<B, C>>
 where
-    B: DenseBackend,
+    B: Backend,
     C: CheckpointStrategy,
     BO: Backward<B, 3>,
 {

@@ -39,12 +39,20 @@
 //! * corners: `∂p1 += ∂d1 − ∂e1 − ∂e2`, `∂p2 += ∂d2 + ∂e1`, `∂p3 += ∂e2`, and every corner
 //!   `−(∂d1 + ∂d2)/3` (through `m`); the corners' gradients are summed into `∂P` face by face.
 //!
+//! # Canonical view directions
+//!
+//! [`canonical_view_dirs`]: `d'_i = R_fᵀ u_i`, `u_i = (x_i − e)/|x_i − e|_ε` (`e` the eye,
+//! `f = i / k`), the colour MLP's input direction in the face's frame. Backward, given `∂d'_i`:
+//! `∂R_f += Σ_j u_j ∂d'_jᵀ` (`∂R[a][m] += u_a ∂d'_m`), `∂u_i = R_f ∂d'_i`,
+//! `∂x_i = (∂u_i − u_i (u_i·∂u_i)) / |x_i − e|_ε`, `∂e = −Σ_i ∂x_i`.
+//!
 //! The host op runs the faces over rayon (forward and backward); the vertex scatter is serial,
 //! in face order. Other backends (and [`super::OpsPath::Burn`]) run the same equations as Burn
 //! tensor ops ([`face_frames_tensor`], `matmul`, `rotation_to_quaternion`), whose autodiff is
 //! the reference the tests compare this op with.
 #![allow(deprecated)] // burn 0.22 marks NdArray deprecated in favour of Flex.
 
+use super::dense::record3;
 use super::rows::host_indices;
 use super::{host, use_host_ops};
 use crate::avatar::quaternion::rotation_to_quaternion;
@@ -136,6 +144,17 @@ pub struct MeshGaussiansGradsPrimitive<B: Backend> {
     pub log_scales: FloatTensor<B>,
 }
 
+/// Gradients of [`canonical_view_dirs`] with respect to its three inputs.
+#[derive(ExtensionType, Clone, Debug)]
+pub struct ViewDirsGradsPrimitive<B: Backend> {
+    /// `[N, 3]`.
+    pub means: FloatTensor<B>,
+    /// `[F, 3, 3]`.
+    pub rotation: FloatTensor<B>,
+    /// `[1, 3]`.
+    pub eye: FloatTensor<B>,
+}
+
 /// A mesh layer's Gaussians from its posed vertices (see the module doc for the equations).
 #[backend_extension(Autodiff, NdArray)]
 pub trait MeshGaussiansBackend: Backend {
@@ -160,6 +179,21 @@ pub trait MeshGaussiansBackend: Backend {
         output: GaussianOutput,
         grad: FloatTensor<Self>,
     ) -> MeshGaussiansGradsPrimitive<Self>;
+
+    /// `means [N, 3]`, `rotation [F, 3, 3]` (`N` a multiple of `F`), `eye [1, 3]` → `[N, 3]`.
+    fn view_dirs_forward(
+        means: FloatTensor<Self>,
+        rotation: FloatTensor<Self>,
+        eye: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+
+    /// The gradients given `grad`, that of the directions.
+    fn view_dirs_backward(
+        means: FloatTensor<Self>,
+        rotation: FloatTensor<Self>,
+        eye: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+    ) -> ViewDirsGradsPrimitive<Self>;
 }
 
 /// The Gaussians of one mesh layer, before opacity and features.
@@ -224,6 +258,42 @@ pub fn mesh_gaussians(
         scales: Tensor::from_dispatch(out.scales),
         rotation: Tensor::from_dispatch(out.rotation),
     })
+}
+
+/// The canonicalised unit view directions `d'_i = R_fᵀ (x_i − e)/|x_i − e|_ε` `[N, 3]` of the
+/// Gaussians `means [N, 3]` on faces with frames `rotation [F, 3, 3]` (Gaussian `i` on face
+/// `i / k`, `N = F k`), seen from `eye [1, 3]` (see the module doc). Errors on mismatched shapes.
+pub fn canonical_view_dirs(
+    means: Tensor<2>,
+    rotation: Tensor<3>,
+    eye: Tensor<2>,
+) -> Result<Tensor<2>> {
+    let [n, c] = means.dims();
+    let [f, r1, r2] = rotation.dims();
+    if c != 3 || r1 != 3 || r2 != 3 || eye.dims() != [1, 3] || f == 0 || n % f != 0 {
+        return Err(Error::invalid(
+            "canonical view directions",
+            format!(
+                "means [F k, 3], rotation [F, 3, 3] and eye [1, 3], got {:?}, {:?} and {:?}",
+                means.dims(),
+                rotation.dims(),
+                eye.dims()
+            ),
+        ));
+    }
+    if !use_host_ops(&means.device(), means.dtype()) {
+        let d = means - eye;
+        let d = d.clone() / d.powi_scalar(2).sum_dim(1).add_scalar(EPS_SQ).sqrt();
+        // d'_m = Σ_i d_i R[i, m]: row vectors times the face's R, batched over faces.
+        return Ok(d.reshape([f, n / f, 3]).matmul(rotation).reshape([n, 3]));
+    }
+    Ok(Tensor::from_dispatch(
+        <Dispatch as MeshGaussiansBackend>::view_dirs_forward(
+            means.into_dispatch(),
+            rotation.into_dispatch(),
+            eye.into_dispatch(),
+        ),
+    ))
 }
 
 /// The same Gaussians as Burn tensor ops (the reference, and every non-host backend).
@@ -566,7 +636,110 @@ fn host_backward(mesh: &HostMesh, grads: &OutputGrads, vertices: usize) -> [Vec<
     [d_posed, d_offsets, d_log_scales]
 }
 
+/// The view-direction op's host inputs: `[N, 3]`, `[F, 9]`, the eye, `k`.
+fn view_dirs_host<R>(
+    means: &FloatTensor<NdArray>,
+    rotation: &FloatTensor<NdArray>,
+    eye: &FloatTensor<NdArray>,
+    body: impl FnOnce(&[f32], &[f32], Vec3, usize) -> R,
+) -> R {
+    let (ms, mv) = host(means, "view directions means");
+    let (rs, rv) = host(rotation, "view directions rotation");
+    let (_, ev) = host(eye, "view directions eye");
+    assert!(
+        ms.len() == 2 && ms[1] == 3 && rs.len() == 3 && rs[0] > 0 && rs[1..] == [3, 3],
+        "view directions: means {ms:?}, rotation {rs:?}"
+    );
+    assert!(
+        ms[0] % rs[0] == 0 && ev.len() == 3,
+        "view directions: {} Gaussians on {} faces, an eye of {}",
+        ms[0],
+        rs[0],
+        ev.len()
+    );
+    body(&mv, &rv, vec3(&ev), ms[0] / rs[0])
+}
+
+/// `u = (x − e)/|x − e|_ε` and `|x − e|_ε`.
+fn unit_dir(x: &[f32], eye: Vec3) -> (Vec3, f32) {
+    let d = vec3(x) - eye;
+    let len = len_eps(d);
+    (d / len, len)
+}
+
 impl MeshGaussiansBackend for NdArray {
+    fn view_dirs_forward(
+        means: FloatTensor<Self>,
+        rotation: FloatTensor<Self>,
+        eye: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        view_dirs_host(&means, &rotation, &eye, |x, r, eye, k| {
+            let n = x.len() / 3;
+            let mut out = vec![0.0f32; 3 * n];
+            out.par_chunks_mut(3 * k)
+                .zip(x.par_chunks(3 * k).zip(r.par_chunks(9)))
+                .with_min_len(FACES_PER_TASK)
+                .for_each(|(o, (x, r))| {
+                    for (o, x) in o.chunks_exact_mut(3).zip(x.chunks_exact(3)) {
+                        let (u, _) = unit_dir(x, eye);
+                        for (m, om) in o.iter_mut().enumerate() {
+                            *om = u.x * r[m] + u.y * r[3 + m] + u.z * r[6 + m];
+                        }
+                    }
+                });
+            tensor(out, &[n, 3])
+        })
+    }
+
+    fn view_dirs_backward(
+        means: FloatTensor<Self>,
+        rotation: FloatTensor<Self>,
+        eye: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+    ) -> ViewDirsGradsPrimitive<Self> {
+        let (_, g) = host(&grad, "view directions gradient");
+        view_dirs_host(&means, &rotation, &eye, |x, r, eye, k| {
+            let (n, f) = (x.len() / 3, r.len() / 9);
+            assert_eq!(g.len(), 3 * n, "view directions: gradient size");
+            let (mut dx, mut dr) = (vec![0.0f32; 3 * n], vec![0.0f32; 9 * f]);
+            dx.par_chunks_mut(3 * k)
+                .zip(dr.par_chunks_mut(9))
+                .zip(x.par_chunks(3 * k).zip(r.par_chunks(9)))
+                .zip(g.par_chunks(3 * k))
+                .with_min_len(FACES_PER_TASK)
+                .for_each(|(((dx, dr), (x, r)), g)| {
+                    for ((dx, x), g) in dx
+                        .chunks_exact_mut(3)
+                        .zip(x.chunks_exact(3))
+                        .zip(g.chunks_exact(3))
+                    {
+                        let (u, len) = unit_dir(x, eye);
+                        let u = u.to_array();
+                        let mut du = [0.0f32; 3];
+                        for a in 0..3 {
+                            for m in 0..3 {
+                                dr[3 * a + m] += u[a] * g[m];
+                                du[a] += r[3 * a + m] * g[m];
+                            }
+                        }
+                        let (u, du) = (Vec3::from_array(u), Vec3::from_array(du));
+                        dx.copy_from_slice(&((du - u * u.dot(du)) / len).to_array());
+                    }
+                });
+            let mut d_eye = [0.0f32; 3];
+            for row in dx.chunks_exact(3) {
+                for (e, &v) in d_eye.iter_mut().zip(row) {
+                    *e -= v;
+                }
+            }
+            ViewDirsGradsPrimitive {
+                means: tensor(dx, &[n, 3]),
+                rotation: tensor(dr, &[f, 3, 3]),
+                eye: tensor(d_eye.to_vec(), &[1, 3]),
+            }
+        })
+    }
+
     fn mesh_gaussians_forward(
         posed: FloatTensor<Self>,
         faces: IntTensor<Self>,
@@ -702,6 +875,22 @@ impl<B: MeshGaussiansBackend> Backward<B, 2> for ScalesBackward {
     }
 }
 
+/// The node of the view directions: parents means, rotation, eye.
+#[derive(Debug)]
+struct ViewDirsBackward;
+
+impl<B: MeshGaussiansBackend> Backward<B, 3> for ViewDirsBackward {
+    /// Means, rotation, eye.
+    type State = [FloatTensor<B>; 3];
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let grad = grads.consume::<B>(&ops.node);
+        let [x, r, e] = ops.state;
+        let g = B::view_dirs_backward(x, r, e, grad);
+        register!(grads, ops.parents, [g.means, g.rotation, g.eye]);
+    }
+}
+
 /// One output as a node of the graph with `parents` (their gradients: [`GaussiansState`]).
 fn track<B, C, BO, const N: usize>(
     backward: BO,
@@ -721,6 +910,39 @@ where
 }
 
 impl<B: MeshGaussiansBackend, C: CheckpointStrategy> MeshGaussiansBackend for Autodiff<B, C> {
+    fn view_dirs_forward(
+        means: FloatTensor<Self>,
+        rotation: FloatTensor<Self>,
+        eye: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        record3::<B, C, _>(
+            ViewDirsBackward,
+            [means, rotation, eye],
+            |[x, r, e]| B::view_dirs_forward(x.clone(), r.clone(), e.clone()),
+            |inputs| inputs,
+        )
+    }
+
+    /// Not differentiated again (no second-order gradients): runs on the inner backend.
+    fn view_dirs_backward(
+        means: FloatTensor<Self>,
+        rotation: FloatTensor<Self>,
+        eye: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+    ) -> ViewDirsGradsPrimitive<Self> {
+        let g = B::view_dirs_backward(
+            autodiff_inner::<B, C>(means),
+            autodiff_inner::<B, C>(rotation),
+            autodiff_inner::<B, C>(eye),
+            autodiff_inner::<B, C>(grad),
+        );
+        ViewDirsGradsPrimitive {
+            means: autodiff_lift::<B, C>(g.means),
+            rotation: autodiff_lift::<B, C>(g.rotation),
+            eye: autodiff_lift::<B, C>(g.eye),
+        }
+    }
+
     /// One forward on the inner backend; each output is its own node (parents: the inputs it
     /// depends on), whose backward is the op's backward with that output's gradient alone.
     fn mesh_gaussians_forward(

@@ -8,7 +8,8 @@
 //!   backward each one node of the autodiff graph with its matrix products by `sgemm` on strided
 //!   operands.
 //! * [`gaussians`]: a mesh layer's Gaussians (means, quaternions, scales, face frames) from its
-//!   posed vertices, the GaMeS chain as one pass over the faces forward and backward.
+//!   posed vertices, the GaMeS chain as one pass over the faces forward and backward, and the
+//!   Gaussians' view directions in their faces' frames (the colour MLP's input).
 //!
 //! Why: on Burn's ndarray backend an MLP layer is ~6 graph nodes (matmul, broadcast bias add,
 //! ReLU by mask-fill) whose backward copies transposed operands element by element through
@@ -28,7 +29,7 @@ pub mod gaussians;
 pub mod rows;
 
 pub use dense::{layer_norm, linear};
-pub use gaussians::{MeshGaussianTensors, mesh_gaussians};
+pub use gaussians::{MeshGaussianTensors, canonical_view_dirs, mesh_gaussians};
 pub use rows::{gather_rows, scatter_add_rows};
 
 use burn::backend::TensorMetadata;

@@ -326,3 +326,98 @@ fn mesh_gaussians_rejects_mismatched_shapes() {
     assert!(mesh_gaussians(&posed, &index, &bad_layout, offsets(), log_scales(), FLAT).is_err());
     assert!(mesh_gaussians(&posed, &index, &layout, offsets(), log_scales(), FLAT).is_ok());
 }
+
+/// Means `[F k, 3]`, rotations `[F, 3, 3]` (any matrices: the op does not assume orthonormal
+/// ones), an eye `[1, 3]` and a probe `[F k, 3]`.
+fn view_inputs(f: usize, k: usize, rng: &mut StdRng) -> [Vec<f32>; 4] {
+    [
+        values(rng, 3 * f * k, -1.0, 1.0),
+        values(rng, 9 * f, -1.0, 1.0),
+        vec![0.3, 2.5, -0.4],
+        values(rng, 3 * f * k, -1.0, 1.0),
+    ]
+}
+
+/// The directions and the gradients of `Σ probe ⊙ d'` w.r.t. means, rotation and eye.
+fn run_view_dirs(inputs: &[Vec<f32>; 4], f: usize, device: &Device) -> [Vec<f32>; 4] {
+    let n = inputs[0].len() / 3;
+    let means = matrix(inputs[0].clone(), n, 3, device).require_grad();
+    let rotation: Tensor<3> = matrix(inputs[1].clone(), f, 9, device)
+        .reshape([f, 3, 3])
+        .require_grad();
+    let eye = matrix(inputs[2].clone(), 1, 3, device).require_grad();
+    let d = pica::ops::canonical_view_dirs(means.clone(), rotation.clone(), eye.clone()).unwrap();
+    let loss = (d.clone() * matrix(inputs[3].clone(), n, 3, device)).sum();
+    let grads = loss.backward();
+    [
+        host(d),
+        host(means.grad(&grads).unwrap()),
+        host(rotation.grad(&grads).unwrap()),
+        host(eye.grad(&grads).unwrap()),
+    ]
+}
+
+#[test]
+fn canonical_view_dirs_host_op_matches_burn_and_central_differences() {
+    let mut rng = StdRng::seed_from_u64(21);
+    let device = Device::ndarray().autodiff();
+    // One rayon task and several.
+    for (f, k) in [(7usize, 3usize), (900, 4)] {
+        let inputs = view_inputs(f, k, &mut rng);
+        let (reference, ours) = both(|| run_view_dirs(&inputs, f, &device));
+        for (name, (a, b)) in ["dirs", "∂means", "∂rotation", "∂eye"]
+            .iter()
+            .zip(ours.iter().zip(&reference))
+        {
+            let e = rel(a, b);
+            assert!(e < 1e-4, "{name} ({f} faces): rel {e:e}");
+        }
+    }
+    // The host backward against central differences of the host forward (f64 loss).
+    let (f, k) = (4, 2);
+    let inputs = view_inputs(f, k, &mut rng);
+    let old = set_ops_path(OpsPath::Auto);
+    let analytic = run_view_dirs(&inputs, f, &device);
+    let plain = Device::ndarray();
+    let loss = |x: &[Vec<f32>; 4]| -> f64 {
+        let n = f * k;
+        let d = pica::ops::canonical_view_dirs(
+            matrix(x[0].clone(), n, 3, &plain),
+            matrix(x[1].clone(), f, 9, &plain).reshape([f, 3, 3]),
+            matrix(x[2].clone(), 1, 3, &plain),
+        )
+        .unwrap();
+        host(d)
+            .iter()
+            .zip(&x[3])
+            .map(|(a, b)| *a as f64 * *b as f64)
+            .sum()
+    };
+    let h = 1e-3f32;
+    for input in 0..3 {
+        let numeric: Vec<f32> = (0..inputs[input].len())
+            .map(|i| {
+                let at = |delta: f32| {
+                    let mut x = inputs.clone();
+                    x[input][i] += delta;
+                    loss(&x)
+                };
+                ((at(h) - at(-h)) / (2.0 * h as f64)) as f32
+            })
+            .collect();
+        let e = rel(&analytic[input + 1], &numeric);
+        assert!(
+            e < 3e-3,
+            "input {input}: rel {e:e} against central differences"
+        );
+    }
+    set_ops_path(old);
+    // Shapes: an eye of the wrong width, Gaussians not a multiple of the faces.
+    let bad_eye = matrix(vec![0.0; 2], 1, 2, &plain);
+    let means = || matrix(inputs[0].clone(), f * k, 3, &plain);
+    let rotation = || matrix(inputs[1].clone(), f, 9, &plain).reshape([f, 3, 3]);
+    assert!(pica::ops::canonical_view_dirs(means(), rotation(), bad_eye).is_err());
+    let odd = means().narrow(0, 0, f * k - 1);
+    let eye = matrix(inputs[2].clone(), 1, 3, &plain);
+    assert!(pica::ops::canonical_view_dirs(odd, rotation(), eye).is_err());
+}
