@@ -17,7 +17,7 @@
 //! * mean `x_i = Σ_a b_ja p_a + δ_i n` (PICA eq. 1, `δ` the normal offsets `[N, 1]`);
 //! * quaternion `q_i = v / max(|v|, 10⁻¹²)`, Shepperd's candidate `v` of `R` with the largest
 //!   pivot (first wins a tie; see [`crate::avatar::quaternion::rotation_to_quaternion`]): the
-//!   candidates are `v = const + Σ ±R[a][b]` (table [`SHEPPERD`]), the pivots their diagonal
+//!   candidates are `v = const + Σ ±R[a][b]` (the table `SHEPPERD`), the pivots their diagonal
 //!   `1 ± R00 ± R11 ± R22`;
 //! * scales `s_i = [ε_flat, l1 e^{σ_i0}, l2 e^{σ_i1}]` (`σ` the log-scales `[N, 2]`).
 //!
