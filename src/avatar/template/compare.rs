@@ -10,10 +10,11 @@
 //! * `clothing.obj` (canonical) ↔ `garment_rest.obj`, both ways; and the posed cut ↔ the draped
 //!   garment at the frame, both ways (the garment at rest is not the garment as it hangs in the
 //!   frame, see `draped_vs_rest`, so this is the cut's error without that difference);
-//! * seen true garment vertices → posed cut: the part of the last figure that the cameras can
-//!   check. A loose garment's pleats fold cloth into valleys that no silhouette shows (a visual
-//!   hull bridges them) and that no camera sees into; measured on the A-line capture, the
-//!   drape's middle rows lie up to 9 cm inside the hull at a few segments.
+//! * seen true garment vertices → posed cut: the part of the last figure that some camera
+//!   could check. A loose garment's pleats fold cloth into valleys that no silhouette shows, so
+//!   a visual hull bridges them (on the A-line capture the drape's middle rows lie up to 9 cm
+//!   inside the hull at a few segments), yet the cameras do see into them (all of that garment
+//!   is seen): closing this gap takes the images' colours (photo-consistency), not the masks.
 
 use super::ClothedTemplate;
 use crate::avatar::clothing_cut::DepthBuffer;
