@@ -33,12 +33,13 @@ fn indices(v: &[usize], device: &Device) -> Tensor<1, Int> {
     Tensor::from_data(TensorData::new(data, [v.len()]), device)
 }
 
-fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+/// A tensor's values (shared with `ops_gaussians`).
+pub(crate) fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().try_to_vec::<f32>().unwrap()
 }
 
 /// `max |a − b| / max(max |b|, 1e-12)`.
-fn rel(a: &[f32], b: &[f32]) -> f64 {
+pub(crate) fn rel(a: &[f32], b: &[f32]) -> f64 {
     assert_eq!(a.len(), b.len());
     let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12) as f64;
     a.iter()
@@ -48,7 +49,7 @@ fn rel(a: &[f32], b: &[f32]) -> f64 {
 }
 
 /// Runs `f` on each path and returns both results (Burn's first).
-fn both<T>(mut f: impl FnMut() -> T) -> (T, T) {
+pub(crate) fn both<T>(mut f: impl FnMut() -> T) -> (T, T) {
     let old = set_ops_path(OpsPath::Burn);
     let reference = f();
     set_ops_path(OpsPath::Auto);

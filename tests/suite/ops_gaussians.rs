@@ -8,6 +8,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use glam::Vec3;
 use pica::geometry::{FaceIndex, icosphere};
 use pica::ops::{MeshGaussianTensors, OpsPath, mesh_gaussians, set_ops_path};
+
+use super::ops::{both, host, rel};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
@@ -17,30 +19,6 @@ fn values(rng: &mut StdRng, n: usize, lo: f32, hi: f32) -> Vec<f32> {
 
 fn matrix(v: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v, [rows, cols]), device)
-}
-
-fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().try_to_vec::<f32>().unwrap()
-}
-
-/// `max |a − b| / max(max |b|, 1e-12)`.
-fn rel(a: &[f32], b: &[f32]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12) as f64;
-    a.iter()
-        .zip(b)
-        .fold(0.0f32, |m, (x, y)| m.max((x - y).abs())) as f64
-        / scale
-}
-
-/// Runs `f` on each path and returns both results (Burn's first).
-fn both<T>(mut f: impl FnMut() -> T) -> (T, T) {
-    let old = set_ops_path(OpsPath::Burn);
-    let reference = f();
-    set_ops_path(OpsPath::Auto);
-    let ours = f();
-    set_ops_path(old);
-    (reference, ours)
 }
 
 /// A layer's inputs: posed vertices, faces, a `[k, 3]` layout, offsets, log-scales.
