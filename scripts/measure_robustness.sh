@@ -11,12 +11,16 @@
 # some faster than trained (speed 1.5–2): the deep squat and the wide arm swing at 1.25 put
 # the hands and thighs into the hips and each other, the self-intersections that break
 # simulators on fitted bodies. Writes OUT/summary.md; reruns keep finished animations.
+# Environment: PICA (the binary), DRIVERS (default "solver gnn lbs"), ANIMATE_ARGS (extra
+# `pica animate` arguments, e.g. "--set solver.contact_pairing=\"carried\"").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUN=$1
 OUT=$2
 FRAMES=${3:-60}
 PICA=${PICA:-target/release/pica}
+read -r -a DRIVERS <<< "${DRIVERS:-solver gnn lbs}"
+read -r -a EXTRA <<< "${ANIMATE_ARGS:-}"
 mkdir -p "$OUT"
 MOTIONS=(
   "walk 1.25 1.5" "walk 1.25 2.0" "arms 1.25 1.5" "arms 1.25 2.0" "twist 1.25 2.0"
@@ -24,11 +28,11 @@ MOTIONS=(
 )
 for m in "${MOTIONS[@]}"; do
   read -r kind amp speed <<< "$m"
-  for driver in solver gnn lbs; do
+  for driver in "${DRIVERS[@]}"; do
     d="$OUT/$kind-a$amp-s$speed-$driver"
     if [ ! -f "$d/report.json" ] && [ ! -f "$d.failed" ]; then
       if ! "$PICA" animate "$RUN" --motion "$kind" --amplitude "$amp" --speed "$speed" \
-        --frames "$FRAMES" --cloth "$driver" --no-gif --out "$d" > "$d.log" 2>&1; then
+        --frames "$FRAMES" --cloth "$driver" --no-gif --out "$d" "${EXTRA[@]}" > "$d.log" 2>&1; then
         tail -1 "$d.log" > "$d.failed"
         continue
       fi
@@ -38,13 +42,13 @@ for m in "${MOTIONS[@]}"; do
     fi
   done
 done
-python3 - "$OUT" "${MOTIONS[@]}" <<'PY'
+python3 - "$OUT" "${DRIVERS[*]}" "${MOTIONS[@]}" <<'PY'
 import json, os, sys
-out, motions = sys.argv[1], sys.argv[2:]
-rows, ok = [], {"solver": 0, "gnn": 0, "lbs": 0}
+out, drivers, motions = sys.argv[1], sys.argv[2].split(), sys.argv[3:]
+rows, ok = [], {d: 0 for d in drivers}
 for m in motions:
     kind, amp, speed = m.split()
-    for driver in ["solver", "gnn", "lbs"]:
+    for driver in drivers:
         d = os.path.join(out, f"{kind}-a{amp}-s{speed}-{driver}")
         if os.path.exists(d + ".failed"):
             why = open(d + ".failed").read().strip().replace("|", "/")

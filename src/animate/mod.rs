@@ -9,9 +9,9 @@
 //!   LBS pose of frame 0 with zero velocity. Optional `settle_frames` driver steps with the body
 //!   held at frame 0 let it hang before the motion starts; the CLI's default is none, because
 //!   the reconstruction is already draped and settling makes it sag and swing again.
-//! * **Pins**: the waistband — canonical clothing vertices within `pin_top` of the highest —
-//!   follows its LBS pose every frame (the rule `pica cloth fit --run` and the synthetic
-//!   captures use).
+//! * **Pins**: the waistband ([`crate::cloth::pins::waistband`]: the canonical clothing's top
+//!   boundary loop and the vertices within `pin_top` of it) follows its LBS pose every frame
+//!   (the rule `pica cloth fit --run` uses).
 //! * **Rest state**: the solver's is the trained canonical clothing mesh; the GNN's is the
 //!   garment as it starts (HOOD's "from any pose").
 //! * A frame the driver cannot advance stops the animation with an error naming the frame; the
@@ -24,6 +24,7 @@ use crate::body::BodyParams;
 use crate::cloth::Material;
 use crate::cloth::driver::{BodyFrame, ClothDriver, DriverReport};
 use crate::cloth::gnn::{ClothGnn, GnnDriver};
+pub use crate::cloth::pins::waistband;
 use crate::cloth::sequence::{BodyMotion, ClothSequence};
 use crate::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
 use crate::geometry::tensor_points;
@@ -179,18 +180,6 @@ fn faces_usize(faces: &[[u32; 3]]) -> Vec<[usize; 3]> {
     faces.iter().map(|f| f.map(|v| v as usize)).collect()
 }
 
-/// The pinned waistband: canonical vertices within `pin_top` of the highest (also the rule of
-/// [`crate::cloth::fit::reconstruction`]).
-pub fn waistband(canonical: &[Vec3], pin_top: f64) -> Vec<usize> {
-    let top = canonical
-        .iter()
-        .map(|p| p.y as f64)
-        .fold(f64::NEG_INFINITY, f64::max);
-    (0..canonical.len())
-        .filter(|&v| canonical[v].y as f64 >= top - pin_top)
-        .collect()
-}
-
 /// Animates `avatar` through `poses` (module doc); `on_frame(index, frame)` sees each frame as
 /// it is made (progress bars). Errors: an empty motion, a driver without a clothing layer, the
 /// GNN mode without a network, a frame the driver fails on (named).
@@ -270,7 +259,7 @@ pub fn animate(
     let cloth0 =
         cloth0.ok_or_else(|| Error::invalid("avatar", "a posed frame without its clothing"))?;
     let canonical = tensor_points(layer.vertices.val())?;
-    let pinned = waistband(&canonical, drive.pin_top);
+    let (pinned, _) = waistband(&canonical, layer.faces(), drive.pin_top);
     let pins_of = |c: &[Vec3]| -> Vec<DVec3> { pinned.iter().map(|&v| c[v].as_dvec3()).collect() };
     let mut driver: Box<dyn ClothDriver> = match drive.mode {
         ClothMode::Solver => {

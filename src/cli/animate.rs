@@ -64,8 +64,8 @@ pub struct AnimateArgs {
     /// The capture (default: the run's).
     #[arg(long)]
     pub capture: Option<PathBuf>,
-    /// Clothing vertices within this of the top of the canonical garment are pinned to their LBS
-    /// pose (the waistband), m.
+    /// The waistband pinned to its LBS pose: the canonical garment's top boundary loop and every
+    /// vertex within this distance of it, m (a closed garment: within this height of its top).
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
     /// Driver steps with the body held at the first frame before the motion. The default 0 starts

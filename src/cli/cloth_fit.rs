@@ -6,7 +6,10 @@ use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use pica::cloth::eval::EvalSequence;
-use pica::cloth::fit::{FitConfig, FitParameter, OneStepData, fit_material, reconstructed_motion};
+use pica::cloth::fit::{
+    FitConfig, FitParameter, OneStepData, ReconstructionReport, edge_strain, fit_material,
+    reconstructed_motion,
+};
 use pica::cloth::solver::{MATERIAL_PARAMETERS, SolverConfig, SolverTable};
 use pica::cloth::{MATERIAL_RANGES, Material};
 use std::path::{Path, PathBuf};
@@ -140,6 +143,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         },
         &config.start,
     )?;
+    let mut reconstruction = None;
     let (sequence, numbers, label, capture_dir) = match (&args.sequence, &args.run) {
         (Some(path), _) => (
             EvalSequence::load_npz(path)?,
@@ -155,6 +159,13 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
             let motion = reconstructed_motion(&loaded, config.fit.pin_top, reference)
                 .with_context(|| format!("--run {}", run.display()))?;
             let synth = root.join("synth.json").is_file().then_some(root);
+            let strain = edge_strain(&motion.sequence)
+                .with_context(|| format!("--run {}", run.display()))?;
+            reconstruction = Some(ReconstructionReport {
+                pinned: motion.sequence.pinned.len(),
+                pin_rule: motion.pin_rule,
+                strain,
+            });
             (
                 motion.sequence,
                 Some(motion.frame_numbers),
@@ -210,7 +221,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
     bar.set_style(ProgressStyle::with_template(
         "fit {bar:40} {pos}/{len} {elapsed}<{eta} {msg}",
     )?);
-    let report = fit_material(
+    let mut report = fit_material(
         &data,
         &config,
         sequence.material.as_ref(),
@@ -219,6 +230,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
         &bar,
     )?;
     bar.finish_and_clear();
+    report.reconstruction = reconstruction;
     report.write(&args.out)?;
     pica::config::save_resolved(&config, &args.out)?;
     print!("{}", report.summary());

@@ -80,7 +80,7 @@ pub struct EvalArgs {
     /// The cloth GNN for --cloth gnn (default the shipped assets/cloth/gnn-cpu.bpk).
     #[arg(long)]
     pub gnn: Option<PathBuf>,
-    /// Pinned waistband height for --cloth, m (as pica animate).
+    /// The pinned waistband's width for --cloth, m (as pica animate).
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
     /// Driver steps with the body held at the motion's first frame (as pica animate).

@@ -78,7 +78,7 @@ pub struct TryOnArgs {
     /// faces take the look of the nearest visible body face).
     #[arg(long)]
     pub no_inpaint: bool,
-    /// Pinned waistband height for the solver and the GNN, m (as `pica animate --pin-top`).
+    /// The pinned waistband's width for the solver and the GNN, m (as `pica animate --pin-top`).
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
     /// Also write each frame's Gaussians as a 3DGS PLY (ply/NNNN.ply).

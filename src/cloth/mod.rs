@@ -7,6 +7,7 @@ pub mod fit;
 pub mod garment;
 pub mod gnn;
 mod material;
+pub mod pins;
 
 pub use material::{MATERIAL_RANGES, Material, THICKNESS};
 pub mod scene;

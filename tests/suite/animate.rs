@@ -212,7 +212,8 @@ fn physics_drivers_start_from_the_lbs_pose_and_keep_the_waistband_on_it() {
     let canonical =
         pica::geometry::tensor_points(loaded.avatar.clothing.as_ref().unwrap().vertices.val())
             .unwrap();
-    let pins = waistband(&canonical, 0.01);
+    let faces = loaded.avatar.clothing.as_ref().unwrap().faces();
+    let (pins, _) = waistband(&canonical, faces, 0.01);
     assert!(!pins.is_empty() && pins.len() < canonical.len());
     let drive = ClothDrive {
         mode: ClothMode::Solver,

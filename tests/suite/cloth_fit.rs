@@ -511,6 +511,20 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
         report["free_vertices"].as_u64() < report["vertices"].as_u64(),
         "a pinned waistband"
     );
+    // The reconstruction's pins and strain: the pinned count is the fit's own, the strain a
+    // measurement (finite, ordered mean ≤ p95 ≤ max).
+    let rc = &report["reconstruction"];
+    assert_eq!(
+        rc["pinned"].as_u64().unwrap(),
+        report["vertices"].as_u64().unwrap() - report["free_vertices"].as_u64().unwrap()
+    );
+    assert!(rc["pin_rule"].is_string(), "{rc}");
+    let st = |k: &str| rc["strain"][k].as_f64().unwrap();
+    assert!(st("mean_abs").is_finite() && st("mean_abs") <= st("p95_abs") + 1e-12);
+    assert!(
+        st("p95_abs") <= st("max_abs") && st("samples") > 0.0,
+        "{rc}"
+    );
     // A run without a clothing layer has no garment to fit.
     let single = train("single", &["data.clothing=\"none\""]);
     let out = pica(&[
@@ -526,6 +540,40 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
     assert!(err.contains("no clothing layer"), "{err}");
     assert!(!dir.join("bad").exists());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn edge_strain_measures_stretch_against_the_rest_mesh() {
+    use pica::cloth::fit::edge_strain;
+    let scene = pinned_square(4, 0.5, 1.0);
+    let rest = scene.rest.clone();
+    let rotate = glam::DQuat::from_rotation_y(0.7);
+    let seq = |frames: Vec<Vec<DVec3>>| EvalSequence {
+        rest: rest.clone(),
+        cloth_faces: scene.faces.iter().map(|f| f.map(|v| v as u32)).collect(),
+        cloth: frames,
+        body: None,
+        material: None,
+        pinned: Vec::new(),
+    };
+    // A rigid motion strains nothing.
+    let moved: Vec<DVec3> = rest.iter().map(|p| rotate * *p + DVec3::Y).collect();
+    let s = edge_strain(&seq(vec![rest.clone(), moved])).unwrap();
+    assert!(s.max_abs < 1e-12 && s.mean.abs() < 1e-12, "{s:?}");
+    // A frame at rest and one scaled by 1.1: every edge 0 then +10 %.
+    let grown: Vec<DVec3> = rest.iter().map(|p| *p * 1.1).collect();
+    let s = edge_strain(&seq(vec![rest.clone(), grown])).unwrap();
+    assert!((s.mean - 0.05).abs() < 1e-12 && (s.mean_abs - 0.05).abs() < 1e-12);
+    assert!((s.max_abs - 0.1).abs() < 1e-12 && (s.p95_abs - 0.1).abs() < 1e-12);
+    // Compression counts in |ε| and lowers the signed mean.
+    let shrunk: Vec<DVec3> = rest.iter().map(|p| *p * 0.9).collect();
+    let s = edge_strain(&seq(vec![shrunk])).unwrap();
+    assert!((s.mean + 0.1).abs() < 1e-12 && (s.mean_abs - 0.1).abs() < 1e-12);
+    // A frame with the wrong vertex count is named.
+    let err = edge_strain(&seq(vec![rest.clone(), rest[1..].to_vec()]))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("frame 1"), "{err}");
 }
 
 #[test]

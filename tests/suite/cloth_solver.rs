@@ -708,6 +708,117 @@ mod scenes {
     }
 }
 
+/// The contact pairing (`solver.contact_pairing`): a slab that sweeps through a cloth patch
+/// farther than the cloth's distance to it within one step.
+mod pairing {
+    use glam::DVec3;
+    use pica::cloth::Material;
+    use pica::cloth::scene::pinned_square;
+    use pica::cloth::solver::{BodyStep, ClothModel, ClothSimulator, ContactPairing, SolverConfig};
+
+    /// An axis-aligned box `[lo, hi]`, outward-wound (12 triangles).
+    fn boxed(lo: DVec3, hi: DVec3) -> (Vec<DVec3>, Vec<[usize; 3]>) {
+        let v: Vec<DVec3> = (0..8)
+            .map(|i| {
+                DVec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                )
+            })
+            .collect();
+        // Each side as a quad (a, b, c, d) counter-clockwise seen from outside.
+        let quads = [
+            [0, 4, 6, 2], // −x
+            [1, 3, 7, 5], // +x
+            [0, 1, 5, 4], // −y
+            [2, 6, 7, 3], // +y
+            [0, 2, 3, 1], // −z
+            [4, 5, 7, 6], // +z
+        ];
+        let faces = quads
+            .iter()
+            .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
+            .collect();
+        (v, faces)
+    }
+
+    /// One frame of a free 0.2 m cloth patch in the plane x = 0 while a 4 cm slab in front of it
+    /// (x ∈ [−5, −1] cm) moves +4 cm to x ∈ [−1, 3] cm: the patch starts 1 cm outside the
+    /// slab's +x side and ends 1 cm inside it, nearer its −x side. Returns the patch's x after
+    /// the frame.
+    fn sweep(pairing: ContactPairing) -> Vec<f64> {
+        let square = pinned_square(4, 0.2, 0.0);
+        // (x, 0, z) → (0, x, z): the patch stands in the plane x = 0.
+        let rest: Vec<DVec3> = square
+            .rest
+            .iter()
+            .map(|p| DVec3::new(p.y, p.x, p.z))
+            .collect();
+        let model = ClothModel::new(
+            rest.clone(),
+            square.faces.clone(),
+            &Material::default(),
+            false,
+        )
+        .unwrap();
+        // The outward normal of the body's face must be known: check the box's winding.
+        let (start, faces) = boxed(DVec3::new(-0.05, -0.5, -0.5), DVec3::new(-0.01, 0.5, 0.5));
+        let (end, _) = boxed(DVec3::new(-0.01, -0.5, -0.5), DVec3::new(0.03, 0.5, 0.5));
+        let n = (start[3] - start[1]).cross(start[7] - start[1]).normalize();
+        assert!(n.x > 0.99, "the box's +x side winds outward: {n}");
+        let config = SolverConfig {
+            substeps: 1,
+            max_substeps: 1,
+            gravity: 0.0,
+            friction: 0.0,
+            contact_pairing: pairing,
+            ..SolverConfig::default()
+        };
+        let mut sim = ClothSimulator::new(model, config, Vec::new()).unwrap();
+        sim.set_state(rest, vec![DVec3::ZERO; 25]).unwrap();
+        let step = BodyStep {
+            faces: &faces,
+            start: &start,
+            end: &end,
+        };
+        sim.step(Some(step), None).unwrap();
+        sim.positions().iter().map(|p| p.x).collect()
+    }
+
+    #[test]
+    fn carried_pairing_keeps_swept_cloth_on_the_side_it_started_on() {
+        // HOOD's pairing (closest point on the end body) meets the swept patch inside the slab,
+        // nearest its far side, and pushes it through: the scene does exercise the failure.
+        let end = sweep(ContactPairing::End);
+        assert!(end.iter().all(|&x| x < -0.005), "end pairing: {end:?}");
+        // Carried from the start body, the patch stays in front of the slab's +x side (3 cm),
+        // to within a few millimetres of the collision margin.
+        let carried = sweep(ContactPairing::Carried);
+        assert!(
+            carried.iter().all(|&x| x > 0.025),
+            "carried pairing: {carried:?}"
+        );
+    }
+
+    #[test]
+    fn the_pairing_is_a_validated_solver_key() {
+        let t: pica::cloth::solver::SolverTable =
+            toml::from_str("[solver]\ncontact_pairing = \"carried\"\n").unwrap();
+        assert_eq!(t.solver.contact_pairing, ContactPairing::Carried);
+        let e = toml::from_str::<pica::cloth::solver::SolverTable>(
+            "[solver]\ncontact_pairing = \"nearest\"\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("contact_pairing") || e.contains("unknown variant"),
+            "{e}"
+        );
+        assert_eq!(SolverConfig::default().contact_pairing, ContactPairing::End);
+    }
+}
+
 mod files {
     use glam::DVec3;
     use pica::cloth::Material;

@@ -16,6 +16,7 @@ mod cloth_gnn;
 mod cloth_gnn_hood;
 mod cloth_gnn_train;
 mod cloth_gnn_wgpu;
+mod cloth_pins;
 mod cloth_solver;
 mod clothing_cut;
 mod config;

@@ -74,8 +74,8 @@ pub struct FitSettings {
     pub landscape_decades: f64,
     /// Steps scored per landscape point (spread over the fitted ones); 0 = all of them.
     pub landscape_frames: usize,
-    /// `--run`: the avatar's clothing vertices within this height of its highest canonical
-    /// vertex are pinned (the waistband; the synthetic captures pin the same band), m.
+    /// `--run`: the pinned waistband's width: the avatar's canonical clothing's top boundary
+    /// loop and every vertex within this of it are pinned ([`crate::cloth::pins`]), m.
     pub pin_top: f64,
 }
 

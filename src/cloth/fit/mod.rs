@@ -22,11 +22,12 @@ pub mod teacher;
 pub use config::{FitConfig, FitParameter, FitSettings};
 pub use landscape::Landscape;
 pub use optimise::{IterationRecord, Optimum, optimise};
-pub use reconstruction::{ReconstructedMotion, reconstructed_motion};
+pub use reconstruction::{EdgeStrain, ReconstructedMotion, edge_strain, reconstructed_motion};
 pub use teacher::{OneStepData, Prediction, StepsEvaluation};
 
 use crate::Result;
 use crate::cloth::Material;
+use crate::cloth::pins::WaistbandRule;
 use crate::cloth::solver::linalg::symmetric_eigen;
 use crate::cloth::solver::{MATERIAL_PARAMETERS, SolverConfig, TangentReport};
 use crate::train::plot::{Series, line_plot};
@@ -124,6 +125,18 @@ pub struct FitReport {
     pub solver_source: String,
     pub landscape: Option<Landscape>,
     pub seconds: f64,
+    /// `--run`: what the reconstructed motion asks of the simulator (set by the caller).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reconstruction: Option<ReconstructionReport>,
+}
+
+/// The reconstructed motion's pins and strain (`pica cloth fit --run`).
+#[derive(Debug, Clone, Serialize)]
+pub struct ReconstructionReport {
+    pub pinned: usize,
+    pub pin_rule: WaistbandRule,
+    /// The reconstruction's edge strain against the avatar's canonical (rest) clothing.
+    pub strain: EdgeStrain,
 }
 
 /// Runs the whole fit: optimise, compare with the sequence's own material when it has one,
@@ -207,6 +220,7 @@ pub fn fit_material(
         solver_source: solver_source.to_string(),
         landscape,
         seconds: clock.elapsed().as_secs_f64(),
+        reconstruction: None,
     })
 }
 
@@ -286,6 +300,17 @@ impl FitReport {
                 self.unconverged_steps,
                 self.steps.len(),
                 self.tangents.max_relative_residual
+            );
+        }
+        if let Some(rc) = &self.reconstruction {
+            s += &format!(
+                "  reconstruction: {} pinned ({:?}); edge strain against the rest mesh: mean {:+.2}%, |ε| mean {:.2}% p95 {:.2}% max {:.1}%\n",
+                rc.pinned,
+                rc.pin_rule,
+                rc.strain.mean * 100.0,
+                rc.strain.mean_abs * 100.0,
+                rc.strain.p95_abs * 100.0,
+                rc.strain.max_abs * 100.0
             );
         }
         if let Some(rf) = &self.reference {

@@ -2,15 +2,17 @@
 //! (`pica cloth fit --run`): `p^r_t` is the avatar's clothing mesh posed for training frame `t`
 //! by PICA's eq. dfm (LBS of the canonical mesh plus the non-rigid deformer), the body posed
 //! from the trained body parameters, the rest state the trained canonical clothing mesh.
-//! Pinned: the waistband, every canonical vertex within `pin_top` of the highest (the same
-//! rule the synthetic captures simulate with).
+//! Pinned: the waistband ([`crate::cloth::pins::waistband`]: the canonical mesh's top boundary
+//! loop and the vertices within `pin_top` of it, the rule `pica animate` uses).
 
 use crate::cloth::Material;
 use crate::cloth::eval::{BodySequence, EvalSequence};
+use crate::cloth::pins::{WaistbandRule, waistband};
 use crate::geometry::tensor_points;
 use crate::train::run::LoadedRun;
 use crate::{Error, Result};
 use glam::DVec3;
+use serde::Serialize;
 
 /// The avatar's clothing motion over its training frames.
 #[derive(Debug, Clone)]
@@ -19,6 +21,82 @@ pub struct ReconstructedMotion {
     /// The capture frame number of each sequence frame (steps are scored only where frames
     /// are consecutive).
     pub frame_numbers: Vec<u32>,
+    /// How the waistband was chosen ([`crate::cloth::pins::waistband`]).
+    pub pin_rule: WaistbandRule,
+}
+
+/// Edge strain of a cloth motion against its rest mesh, `ε_e = ‖x_a − x_b‖ / ‖x̄_a − x̄_b‖ − 1`
+/// over every unique edge of every frame: what a skinned reconstruction asks of a simulator
+/// that starts at rest. Cloth resists stretching hard (μ ≈ 10⁴–10⁵ Pa), so a reconstruction
+/// that stretches its edges by several per cent is far from any state the solver would reach.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EdgeStrain {
+    /// Mean of `ε_e` (positive: stretched on average).
+    pub mean: f64,
+    /// Mean, 95th percentile and maximum of `|ε_e|`.
+    pub mean_abs: f64,
+    pub p95_abs: f64,
+    pub max_abs: f64,
+    /// Edges × frames measured.
+    pub samples: usize,
+}
+
+/// [`EdgeStrain`] of `sequence`'s frames against its rest positions. Errors for an empty
+/// sequence or a frame whose vertex count differs from the rest's.
+pub fn edge_strain(sequence: &EvalSequence) -> Result<EdgeStrain> {
+    let rest = &sequence.rest;
+    let mut edges: Vec<[usize; 2]> = sequence
+        .cloth_faces
+        .iter()
+        .flat_map(|f| {
+            let f = f.map(|v| v as usize);
+            [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]].map(|[a, b]| [a.min(b), a.max(b)])
+        })
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    if edges.is_empty() || sequence.cloth.is_empty() {
+        return Err(Error::invalid(
+            "cloth sequence",
+            "it has no edges or no frames to measure the strain of",
+        ));
+    }
+    if let Some(&[a, b]) = edges.iter().find(|e| e[1] >= rest.len()) {
+        return Err(Error::invalid(
+            "cloth sequence",
+            format!(
+                "edge ({a}, {b}) indexes past its {} rest vertices",
+                rest.len()
+            ),
+        ));
+    }
+    let mut strains = Vec::with_capacity(edges.len() * sequence.cloth.len());
+    for (t, frame) in sequence.cloth.iter().enumerate() {
+        if frame.len() != rest.len() {
+            return Err(Error::invalid(
+                "cloth sequence",
+                format!(
+                    "frame {t} has {} vertices, the rest mesh {}",
+                    frame.len(),
+                    rest.len()
+                ),
+            ));
+        }
+        strains.extend(edges.iter().map(|&[a, b]| {
+            (frame[a] - frame[b]).length() / (rest[a] - rest[b]).length().max(1e-12) - 1.0
+        }));
+    }
+    let n = strains.len();
+    let mean = strains.iter().sum::<f64>() / n as f64;
+    let mut abs: Vec<f64> = strains.iter().map(|e| e.abs()).collect();
+    abs.sort_unstable_by(f64::total_cmp);
+    Ok(EdgeStrain {
+        mean,
+        mean_abs: abs.iter().sum::<f64>() / n as f64,
+        p95_abs: abs[((n - 1) as f64 * 0.95).round() as usize],
+        max_abs: abs[n - 1],
+        samples: n,
+    })
 }
 
 fn points(p: &[glam::Vec3]) -> Vec<DVec3> {
@@ -41,10 +119,8 @@ pub fn reconstructed_motion(
         )
     })?;
     let canonical = tensor_points(layer.vertices.val())?;
-    let pinned: Vec<u32> = crate::animate::waistband(&canonical, pin_top)
-        .into_iter()
-        .map(|v| v as u32)
-        .collect();
+    let (pinned, pin_rule) = waistband(&canonical, layer.faces(), pin_top);
+    let pinned: Vec<u32> = pinned.into_iter().map(|v| v as u32).collect();
     let rest = points(&canonical);
     let faces = layer.faces().to_vec();
     let mut cloth = Vec::with_capacity(avatar.frame_count());
@@ -83,5 +159,6 @@ pub fn reconstructed_motion(
             pinned,
         },
         frame_numbers,
+        pin_rule,
     })
 }

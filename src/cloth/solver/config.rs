@@ -40,6 +40,28 @@ pub struct SolverConfig {
     pub projection: Projection,
     /// Bending rest angle zero (HOOD) instead of the rest mesh's dihedral angles.
     pub flat_rest_bending: bool,
+    /// Which body point each cloth vertex's collision term pairs it with in a step:
+    /// "end" (HOOD) or "carried" ([`ContactPairing`]).
+    pub contact_pairing: ContactPairing,
+}
+
+/// How a cloth vertex is paired with the body for one step's collision term
+/// ([`super::contact`]); `x₀` is the vertex at the step's start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactPairing {
+    /// HOOD's: the closest point to `x₀` on the body at the step's *end*, with that face's
+    /// normal. When a limb moves farther than the cloth's distance to it within one step (a
+    /// thigh sweeping through a hem in a fast squat), `x₀` can end up inside the limb and
+    /// closest to its far side, so the term pushes the vertex through the limb.
+    #[default]
+    End,
+    /// The closest point to `x₀` on the body at the step's *start* — face `f`, barycentrics
+    /// `b` — carried to the step's end, `p = Σₖ bₖ y_end[fₖ]`, with `f`'s normal at the end:
+    /// the vertex keeps the surface point it was beside when the step began, so a limb that
+    /// sweeps through it pushes it along on the side it started on. A vertex with no start
+    /// point within `contact_radius` (a limb arriving from farther away) falls back to `End`.
+    Carried,
 }
 
 impl Default for SolverConfig {
@@ -61,6 +83,7 @@ impl Default for SolverConfig {
             friction_slip: 1e-4,
             projection: Projection::StressClamp,
             flat_rest_bending: false,
+            contact_pairing: ContactPairing::End,
         }
     }
 }

@@ -16,7 +16,9 @@
 //! - StVK Hessian made PSD by clamping the 2×2 stress's negative eigenvalues in the geometric
 //!   term (exact in tension); the nearest-PSD eigen projection is available (`projection`).
 //! - Collision: closest point on the body surface (not the nearest face centroid), its face
-//!   normal, matched from the start-of-step cloth positions against the end-of-step body.
+//!   normal, matched from the start-of-step cloth positions against the end-of-step body
+//!   (HOOD), or against the start-of-step body and carried with it to the step's end
+//!   (`contact_pairing = "carried"`, [`ContactPairing`]).
 //!   A second term (`body_vertex_contacts`, on by default) keeps each body vertex near the cloth
 //!   on the side of its closest cloth face it started the step on (the same cubic penalty with
 //!   barycentrics and a lagged face normal, [`contact::FaceContact`]): without it, sharp body
@@ -40,7 +42,7 @@ mod simulator;
 pub mod stvk;
 pub mod topology;
 
-pub use config::{ClothSimConfig, SolverConfig, SolverTable};
+pub use config::{ClothSimConfig, ContactPairing, SolverConfig, SolverTable};
 pub use model::{ClothModel, SolverMaterial};
 pub use potential::{EnergyTerms, StepProblem};
 pub use sensitivity::{MATERIAL_PARAMETERS, MaterialTangents, TangentReport};

@@ -2,7 +2,8 @@
 //!
 //! Each frame (Δt = 1/fps) is split into `n` implicit-Euler steps; the body and pinned targets
 //! move linearly within the frame. Per step: the contacts are found from the start-of-step cloth
-//! positions against the end-of-step body (closest point on the body surface), the body-vertex
+//! positions against the end-of-step body (closest point on the body surface; or against the
+//! start-of-step body, carried to its end, with `contact_pairing = "carried"`), the body-vertex
 //! face contacts from the end-of-step body vertices against the start-of-step cloth (closest
 //! cloth face, side from the start of the step), the lagged
 //! friction anchors from the body's motion over the step with the normal force `λ` that the
@@ -14,7 +15,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::closest::{BodySurface, face_normal};
-use super::config::SolverConfig;
+use super::config::{ContactPairing, SolverConfig};
 use super::contact::{
     Contact, FaceContact, FrictionAnchor, Penalty, projects_into_face, vertex_normals,
 };
@@ -482,7 +483,9 @@ impl ClothSimulator {
             .collect()
     }
 
-    /// Contacts (closest body point at the step's end) and lagged friction anchors.
+    /// Contacts and lagged friction anchors: each free cloth vertex's body point for the step,
+    /// by the configured [`ContactPairing`] (the closest point on the end body, or the closest
+    /// point on the start body carried to the end).
     fn find_contacts(
         &self,
         problem: &mut StepProblem<'_>,
@@ -491,35 +494,51 @@ impl ClothSimulator {
         body_start: &[DVec3],
         body_end: &[DVec3],
     ) {
-        // `step` has checked the body (faces in range, finite positions), so this succeeds.
+        // `step` has checked the body (faces in range, finite positions), so these succeed.
         let Ok(surface) = BodySurface::new(body_end, faces) else {
             return;
+        };
+        let start_surface = match self.config.contact_pairing {
+            ContactPairing::End => None,
+            ContactPairing::Carried => BodySurface::new(body_start, faces).ok(),
+        };
+        let at = |y: &[DVec3], f: [usize; 3], b: [f64; 3]| {
+            y[f[0]] * b[0] + y[f[1]] * b[1] + y[f[2]] * b[2]
         };
         for i in 0..x0.len() {
             if !self.free[i] {
                 continue;
             }
-            let Some(sp) = surface.closest(x0[i], self.config.contact_radius) else {
+            let radius = self.config.contact_radius;
+            // (face, barycentrics, end point, end normal)
+            let carried = start_surface
+                .as_ref()
+                .and_then(|s| s.closest(x0[i], radius))
+                .map(|sp| {
+                    let f = faces[sp.face];
+                    (
+                        f,
+                        sp.barycentric,
+                        at(body_end, f, sp.barycentric),
+                        face_normal(body_end, f),
+                    )
+                });
+            let Some((f, b, point, normal)) = carried.or_else(|| {
+                surface
+                    .closest(x0[i], radius)
+                    .map(|sp| (faces[sp.face], sp.barycentric, sp.point, sp.normal))
+            }) else {
                 continue;
             };
-            let f = faces[sp.face];
-            let normal = sp.normal;
             if normal == DVec3::ZERO {
                 continue;
             }
-            let contact = Contact {
-                point: sp.point,
-                normal,
-            };
-            problem.contacts[i] = Some(contact);
+            problem.contacts[i] = Some(Contact { point, normal });
             if self.config.friction > 0.0 {
                 let force = self.contact_force[i];
                 if force > 0.0 {
-                    let b = sp.barycentric;
-                    let p_start =
-                        body_start[f[0]] * b[0] + body_start[f[1]] * b[1] + body_start[f[2]] * b[2];
                     problem.friction[i] = Some(FrictionAnchor {
-                        anchor: x0[i] + (sp.point - p_start),
+                        anchor: x0[i] + (point - at(body_start, f, b)),
                         normal,
                         scale: self.config.friction * force,
                         slip: self.config.friction_slip,
