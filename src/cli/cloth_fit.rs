@@ -156,14 +156,21 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("--run {}", run.display()))?;
             let root = loaded.capture.root().to_path_buf();
             let reference = ground_truth_material(&root)?;
-            let motion = reconstructed_motion(&loaded, config.fit.pin_top, reference)
-                .with_context(|| format!("--run {}", run.display()))?;
+            let motion = reconstructed_motion(
+                &loaded,
+                config.fit.pin_top,
+                config.fit.rest,
+                config.fit.first_frame,
+                reference,
+            )
+            .with_context(|| format!("--run {}", run.display()))?;
             let synth = root.join("synth.json").is_file().then_some(root);
             let strain = edge_strain(&motion.sequence)
                 .with_context(|| format!("--run {}", run.display()))?;
             reconstruction = Some(ReconstructionReport {
                 pinned: motion.sequence.pinned.len(),
                 pin_rule: motion.pin_rule,
+                rest: config.fit.rest,
                 strain,
             });
             (

@@ -77,6 +77,23 @@ pub struct FitSettings {
     /// `--run`: the pinned waistband's width: the avatar's canonical clothing's top boundary
     /// loop and every vertex within this of it are pinned ([`crate::cloth::pins`]), m.
     pub pin_top: f64,
+    /// `--run`: the simulator's rest shape ([`RestShape`]).
+    pub rest: RestShape,
+}
+
+/// The rest (stress-free) shape of a reconstructed garment's forward model (`pica cloth fit
+/// --run`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestShape {
+    /// The avatar's trained canonical clothing mesh (PICA: the template the garment is cut
+    /// as). A skinned reconstruction strains its edges against it wherever LBS stretches the
+    /// garment (the fit's report gives the strain).
+    #[default]
+    Canonical,
+    /// The reconstruction's first scored frame as it is (HOOD's "from any pose": the garment
+    /// as it starts is stress-free), so only the motion after it strains the cloth.
+    FirstFrame,
 }
 
 impl Default for FitSettings {
@@ -94,6 +111,7 @@ impl Default for FitSettings {
             landscape_decades: 0.5,
             landscape_frames: 12,
             pin_top: 0.01,
+            rest: RestShape::Canonical,
         }
     }
 }

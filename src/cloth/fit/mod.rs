@@ -19,7 +19,7 @@ pub mod optimise;
 pub mod reconstruction;
 pub mod teacher;
 
-pub use config::{FitConfig, FitParameter, FitSettings};
+pub use config::{FitConfig, FitParameter, FitSettings, RestShape};
 pub use landscape::Landscape;
 pub use optimise::{IterationRecord, Optimum, optimise};
 pub use reconstruction::{EdgeStrain, ReconstructedMotion, edge_strain, reconstructed_motion};
@@ -135,7 +135,9 @@ pub struct FitReport {
 pub struct ReconstructionReport {
     pub pinned: usize,
     pub pin_rule: WaistbandRule,
-    /// The reconstruction's edge strain against the avatar's canonical (rest) clothing.
+    /// The rest shape of the forward model.
+    pub rest: RestShape,
+    /// The reconstruction's edge strain against that rest shape.
     pub strain: EdgeStrain,
 }
 
@@ -304,9 +306,10 @@ impl FitReport {
         }
         if let Some(rc) = &self.reconstruction {
             s += &format!(
-                "  reconstruction: {} pinned ({:?}); edge strain against the rest mesh: mean {:+.2}%, |ε| mean {:.2}% p95 {:.2}% max {:.1}%\n",
+                "  reconstruction: {} pinned ({:?}); edge strain against the {:?} rest shape: mean {:+.2}%, |ε| mean {:.2}% p95 {:.2}% max {:.1}%\n",
                 rc.pinned,
                 rc.pin_rule,
+                rc.rest,
                 rc.strain.mean * 100.0,
                 rc.strain.mean_abs * 100.0,
                 rc.strain.p95_abs * 100.0,

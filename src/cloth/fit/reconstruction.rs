@@ -1,12 +1,14 @@
 //! The reconstructed clothing motion of a trained avatar as the fit's sequence
 //! (`pica cloth fit --run`): `p^r_t` is the avatar's clothing mesh posed for training frame `t`
 //! by PICA's eq. dfm (LBS of the canonical mesh plus the non-rigid deformer), the body posed
-//! from the trained body parameters, the rest state the trained canonical clothing mesh.
+//! from the trained body parameters, the rest state the trained canonical clothing mesh (or,
+//! with `fit.rest = "first-frame"`, the reconstruction's first frame, [`RestShape`]).
 //! Pinned: the waistband ([`crate::cloth::pins::waistband`]: the canonical mesh's top boundary
 //! loop and the vertices within `pin_top` of it, the rule `pica animate` uses).
 
 use crate::cloth::Material;
 use crate::cloth::eval::{BodySequence, EvalSequence};
+use crate::cloth::fit::config::RestShape;
 use crate::cloth::pins::{WaistbandRule, waistband};
 use crate::geometry::tensor_points;
 use crate::train::run::LoadedRun;
@@ -104,11 +106,15 @@ fn points(p: &[glam::Vec3]) -> Vec<DVec3> {
 }
 
 /// Poses `run`'s avatar at every training frame. `reference` is recorded as the sequence's
-/// material (a synthetic capture's ground truth, for the comparison). Errors for a run
-/// without a clothing layer.
+/// material (a synthetic capture's ground truth, for the comparison); `rest` chooses the
+/// sequence's rest positions (the canonical mesh, or frame `first_frame − 1`, the state the
+/// first scored step starts from). Errors for a run without a clothing layer, or a first
+/// frame past the sequence.
 pub fn reconstructed_motion(
     run: &LoadedRun,
     pin_top: f64,
+    rest: RestShape,
+    first_frame: usize,
     reference: Option<Material>,
 ) -> Result<ReconstructedMotion> {
     let avatar = &run.avatar;
@@ -121,7 +127,7 @@ pub fn reconstructed_motion(
     let canonical = tensor_points(layer.vertices.val())?;
     let (pinned, pin_rule) = waistband(&canonical, layer.faces(), pin_top);
     let pinned: Vec<u32> = pinned.into_iter().map(|v| v as u32).collect();
-    let rest = points(&canonical);
+    let canonical_rest = points(&canonical);
     let faces = layer.faces().to_vec();
     let mut cloth = Vec::with_capacity(avatar.frame_count());
     let mut body = Vec::with_capacity(avatar.frame_count());
@@ -146,6 +152,21 @@ pub fn reconstructed_motion(
             ),
         ));
     }
+    let rest = match rest {
+        RestShape::Canonical => canonical_rest,
+        RestShape::FirstFrame => cloth
+            .get(first_frame.saturating_sub(1))
+            .cloned()
+            .ok_or_else(|| {
+                Error::invalid(
+                    "fit.first_frame",
+                    format!(
+                        "a frame of the run's {} training frames (rest = \"first-frame\")",
+                        cloth.len()
+                    ),
+                )
+            })?,
+    };
     Ok(ReconstructedMotion {
         sequence: EvalSequence {
             rest,
