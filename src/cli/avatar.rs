@@ -207,6 +207,17 @@ fn template(args: TemplateArgs) -> anyhow::Result<()> {
         r.cut_views,
         r.timings.total
     );
+    if let Some(refine) = &r.refine {
+        println!(
+            "photometric refinement: {} levels, {} vertices moved over 2 mm, mean |offset| {:.2}              cm, deepest {:.2} cm in, {:.2} cm out; {:.1} s",
+            refine.levels.len(),
+            refine.vertices_moved,
+            refine.mean_abs_total_offset * 100.0,
+            refine.max_inward_total * 100.0,
+            refine.max_outward_total * 100.0,
+            refine.seconds
+        );
+    }
     println!("wrote {}", args.out.display());
     Ok(())
 }

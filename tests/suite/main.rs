@@ -36,6 +36,7 @@ mod synth_motion;
 mod synth_raster;
 mod synth_shape;
 mod template;
+mod template_refine;
 mod train;
 mod train_parts;
 mod train_wgpu;

@@ -10,7 +10,9 @@
 //!    watertight by construction, and a loose garment is the case where it is accurate (a skirt
 //!    is the convex outside of the legs). Its limit is concavities no camera sees into — see
 //!    [`visual_hull`]'s doc — and touching limbs, which fuse: [`limb_contacts`] warns about them
-//!    from the body pose.
+//!    from the body pose. Optionally ([`photo_refine`], `[data.template.refine]`, off by
+//!    default) the hull's vertices then move along their normals to where the training images
+//!    agree, which puts back the valleys (a pleated skirt's) that no silhouette shows.
 //! 2. **Canonical space**: skinning weights for every template vertex from the body posed at the
 //!    frame, Gaussian-averaged ([`crate::body::smoothed_skinning_weights`], σ = `weight_sigma`) so
 //!    a skirt between the legs takes both legs' weights and does not split; then inverse LBS,
@@ -25,10 +27,12 @@
 
 pub mod compare;
 mod contacts;
+pub mod photo_refine;
 pub mod visual_hull;
 
 pub use compare::{GroundTruthComparison, SurfaceDistance, compare_with_ground_truth};
 pub use contacts::{LimbContact, limb_contacts};
+pub use photo_refine::{RefineLevel, RefineOptions, RefineReport, refine_template};
 pub use visual_hull::{HullSettings, SilhouetteView, VisualHull, occupancy};
 
 use crate::avatar::clothing_cut::{
@@ -70,6 +74,8 @@ pub struct TemplateOptions {
     pub contact_distance: f64,
     /// ... when they are at least this far apart at rest (metres).
     pub contact_rest_distance: f64,
+    /// `[data.template.refine]`: the photometric refinement of the posed hull (off by default).
+    pub refine: RefineOptions,
     /// `[data.template.cut]`: the vote on the template (its `frames` must stay empty: the
     /// template votes at its own frame; `margin` defaults to 0 here).
     pub cut: CutOptions,
@@ -88,6 +94,7 @@ impl Default for TemplateOptions {
             weight_sigma: 0.05,
             contact_distance: 0.02,
             contact_rest_distance: 0.1,
+            refine: RefineOptions::default(),
             cut: CutOptions {
                 margin: 0.0,
                 ..CutOptions::default()
@@ -112,6 +119,7 @@ impl Validate for TemplateOptions {
             0.0,
             10.0,
         )?;
+        check.nested("refine", &self.refine)?;
         check.nested("cut", &self.cut)?;
         if !self.cut.frames.is_empty() {
             return Err(check.error(
@@ -129,6 +137,8 @@ impl Validate for TemplateOptions {
 pub struct TemplateTimings {
     pub masks: f64,
     pub hull: f64,
+    /// The photometric refinement (0 when off), images read included.
+    pub refine: f64,
     pub weights: f64,
     pub cut: f64,
     pub total: f64,
@@ -158,6 +168,8 @@ pub struct TemplateReport {
     pub warnings: Vec<String>,
     pub cut_views: usize,
     pub cut_vertices_voted: usize,
+    /// The photometric refinement's figures; `null` when it is off.
+    pub refine: Option<RefineReport>,
     pub timings: TemplateTimings,
 }
 
@@ -323,10 +335,38 @@ pub fn reconstruct_template_with_progress(
     let body_inside_hull = if total > 0.0 { inside / total } else { 0.0 };
     timings.hull = clock.elapsed().as_secs_f64();
 
+    // 1b. The photometric refinement.
+    let (posed, refine) = if options.refine.enabled {
+        let clock = Instant::now();
+        progress.set_message("reading images");
+        let images = cameras
+            .iter()
+            .map(|&c| {
+                let cam = &capture.cameras()[c].camera;
+                crate::capture::image_io::read_rgb(
+                    &capture.rgb_path(c, frame),
+                    (cam.width, cam.height),
+                )
+            })
+            .collect::<Result<Vec<_>>>()?;
+        progress.set_message("photometric refinement");
+        let (refined, report) = refine_template(
+            &hull.mesh,
+            &views,
+            &images,
+            &settings,
+            &options.refine,
+            progress,
+        )?;
+        timings.refine = clock.elapsed().as_secs_f64();
+        (refined, Some(report))
+    } else {
+        (hull.mesh, None)
+    };
+
     // 2. Weights and the canonical template.
     let clock = Instant::now();
     progress.set_message("skinning weights");
-    let posed = hull.mesh;
     let weights = smoothed_skinning_weights(
         &posed_body,
         &body.weights,
@@ -420,6 +460,7 @@ pub fn reconstruct_template_with_progress(
         warnings,
         cut_views,
         cut_vertices_voted: clothing.stats.vertices_voted,
+        refine,
         timings,
     };
     Ok(ClothedTemplate {
