@@ -209,7 +209,8 @@ fn template(args: TemplateArgs) -> anyhow::Result<()> {
     );
     if let Some(refine) = &r.refine {
         println!(
-            "photometric refinement: {} levels, {} vertices moved over 2 mm, mean |offset| {:.2}              cm, deepest {:.2} cm in, {:.2} cm out; {:.1} s",
+            "photometric refinement: {} levels, {} vertices moved over 2 mm, mean |offset| {:.2} \
+             cm, deepest {:.2} cm in, {:.2} cm out; {:.1} s",
             refine.levels.len(),
             refine.vertices_moved,
             refine.mean_abs_total_offset * 100.0,

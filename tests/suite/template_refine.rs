@@ -252,7 +252,8 @@ fn photometric_refinement_digs_out_the_grooves_the_hull_bridges() {
     }
     assert!(report.min_face_cos > 0.0, "{}", report.min_face_cos);
     assert!(report.vertices_moved > 0);
-    assert!(report.levels[0].vertices_with_data > refined.vertex_count() / 2);
+    assert!(report.levels[0].vertices_seen > refined.vertex_count() / 2);
+    assert!(report.levels[0].vertices_matched > refined.vertex_count() / 2);
 }
 
 #[test]

@@ -25,20 +25,26 @@
 //! **Score.** The candidate point `q = p + d_k n` carries a `(2r+1)²` patch `q + s (i t₁ + j t₂)`,
 //! `|i|, |j| ≤ r` (`r` = `patch_radius`, `t₁, t₂ ⟂ n`), of spacing `s` = `patch_step` × the pixel
 //! footprint at `v` (the mean over its views of `z_c / f_c`). In view `c` it reads the bilinear
-//! colours `P_c ∈ ℝ^{3(2r+1)²}`, centred per channel and normalised,
+//! colours `P_c ∈ ℝ^{3(2r+1)²}` (a view whose patch leaves its silhouette is dropped for that
+//! candidate: the background's edge, the occluding contour, moves with the viewpoint), centred per channel and normalised,
 //! `P̂_c = (P_c − P̄_c) / √(|P_c − P̄_c|² + 3(2r+1)² ε)` (`ε` = `ncc_floor`: a textureless patch
 //! correlates with nothing). The pairwise normalised cross-correlations `ρ_ce = P̂_c · P̂_e` of the
 //! views are sorted and the best fraction `keep_pairs` of them averaged:
 //! `C_v(d) = 1 − mean_best(ρ)`. Keeping the best pairs makes the score robust to a view or two
 //! that disagree (an occluding fold, a specular view). A vertex with fewer than `min_views`
-//! views has `C_v ≡ 1`: no data, only the regulariser moves it.
+//! views, or whose best candidate scores above `max_cost` (no match: skin at a few millimetres
+//! a pixel correlates with nothing, and the minimum of a flat, noisy curve is anywhere), has
+//! `C_v ≡ 1`: no data, only the regulariser moves it.
 //!
 //! **Regularisation.** The offsets of a level minimise
-//! `E(d) = Σ_v C_v(d_v) + β Σ_v ((d_v − d̄_v) / e_v)²`, with `d̄_v` the mean offset of `v`'s
+//! `E(d) = Σ_v [C_v(d_v) + α |D_v + d_v| / ℓ₀] + β Σ_v ((d_v − d̄_v) / e_v)²`, with `D_v` the
+//! vertex's displacement from the hull by the previous levels, `ℓ₀` = 1 cm and `α` =
+//! `hull_prior` (a textured valley pays it back many times; the broad, noisy minimum of a weakly
+//! textured patch — skin — does not, and stays on the hull), `d̄_v` the mean offset of `v`'s
 //! one-ring, `e_v` its mean edge length and `β` = `smoothness` (a penalty on the slope of the
 //! offset field). It is a labelling over the candidates, solved by `sweeps` Jacobi sweeps of
-//! iterated conditional modes, `k_v ← argmin_k C_v(d_k) + β ((d_k − d̄_v) / e_v)²`, from the data
-//! term's own minimum (ties broken towards the current surface). A parabola through the chosen
+//! iterated conditional modes, `k_v ← argmin_k C_v(d_k) + α |D_v + d_k| / ℓ₀ + β ((d_k − d̄_v) /
+//! e_v)²`, from the data terms' own minimum (ties broken towards the current surface). A parabola through the chosen
 //! candidate's energy and its two neighbours' gives the sub-step offset.
 //!
 //! **Validity.** The move `p ← p + d n` may turn no face by more than `max_face_turn_deg` from
@@ -47,7 +53,7 @@
 //! level's valid mesh). Flipped faces are therefore impossible for `max_face_turn_deg < 90`.
 
 use super::visual_hull::{HULL_LEVEL, HullSettings, SilhouetteView, occupancy};
-use crate::avatar::clothing_cut::DepthBuffer;
+use crate::avatar::clothing_cut::{DepthBuffer, sample_mask};
 use crate::config::{Checker, ConfigError, Validate};
 use crate::geometry::{Csr, Mesh, face_cross, vertex_normals, vertex_vertex_adjacency};
 use crate::{Error, Result};
@@ -90,8 +96,12 @@ pub struct RefineOptions {
     pub ncc_floor: f64,
     /// Fraction of the pairwise correlations (the best) averaged in the score.
     pub keep_pairs: f64,
+    /// A vertex whose best candidate scores above this has no match: no data term.
+    pub max_cost: f64,
     /// `β`: weight of the offset field's slope.
     pub smoothness: f64,
+    /// `α`: cost of each centimetre of displacement from the hull.
+    pub hull_prior: f64,
     /// Jacobi sweeps of iterated conditional modes per level.
     pub sweeps: usize,
     /// One-ring averaging passes over the vertex normals.
@@ -115,11 +125,13 @@ impl Default for RefineOptions {
             patch_step: 1.0,
             max_views: 8,
             min_views: 3,
-            min_cos: 0.3,
+            min_cos: 0.5,
             depth_tolerance: 0.01,
             ncc_floor: 1e-4,
             keep_pairs: 0.5,
+            max_cost: 0.5,
             smoothness: 0.3,
+            hull_prior: 0.02,
             sweeps: 10,
             normal_smoothing: 3,
             thickness_fraction: 0.45,
@@ -150,7 +162,9 @@ impl Validate for RefineOptions {
         check.range("depth_tolerance", self.depth_tolerance, 0.0, 1.0)?;
         check.range("ncc_floor", self.ncc_floor, 0.0, 1.0)?;
         check.range("keep_pairs", self.keep_pairs, 0.01, 1.0)?;
+        check.range("max_cost", self.max_cost, 0.0, 2.0)?;
         check.range("smoothness", self.smoothness, 0.0, 1000.0)?;
+        check.range("hull_prior", self.hull_prior, 0.0, 10.0)?;
         check.range("sweeps", self.sweeps, 0, 1000)?;
         check.range("normal_smoothing", self.normal_smoothing, 0, 100)?;
         check.range("thickness_fraction", self.thickness_fraction, 0.0, 1.0)?;
@@ -166,8 +180,10 @@ pub struct RefineLevel {
     pub inward_range: f64,
     pub outward_range: f64,
     pub step: f64,
-    /// Vertices seen by at least `min_views` views (with a data term).
-    pub vertices_with_data: usize,
+    /// Vertices seen by at least `min_views` views.
+    pub vertices_seen: usize,
+    /// ... of which some candidate scored at most `max_cost` (with a data term).
+    pub vertices_matched: usize,
     /// Mean number of views of those vertices.
     pub mean_views: f64,
     /// Mean |offset| over all vertices, and the extremes.
@@ -196,6 +212,12 @@ pub struct RefineReport {
     pub min_face_cos: f64,
     pub seconds: f64,
 }
+
+/// A patch sample is on the subject where the view's mask is at least this.
+const MASK_INSIDE: f32 = 0.5;
+
+/// `ℓ₀` of the hull prior (metres): `hull_prior` is its cost per centimetre.
+const PRIOR_LENGTH: f32 = 0.01;
 
 /// An image's pixels, row-major RGB, for bilinear lookups.
 #[derive(Clone, Copy)]
@@ -341,6 +363,8 @@ struct VertexCost {
     cost: Vec<f32>,
     /// Views that saw the vertex (0 when fewer than `min_views`).
     views: usize,
+    /// Whether some candidate scored at most `max_cost` (else `cost` is flat).
+    matched: bool,
 }
 
 /// Scratch of [`vertex_cost`].
@@ -361,12 +385,13 @@ fn vertex_cost(
     min_offset: f32,
     options: &RefineOptions,
 ) -> VertexCost {
-    let no_data = || VertexCost {
+    let no_data = |views: usize| VertexCost {
         cost: offsets
             .iter()
             .map(|&d| if d < min_offset { f32::INFINITY } else { 1.0 })
             .collect(),
-        views: 0,
+        views,
+        matched: false,
     };
     let mut seen: Vec<(f32, usize, f32)> = Vec::new();
     for (c, sv) in views.iter().enumerate() {
@@ -389,7 +414,7 @@ fn vertex_cost(
         seen.push((cos, c, z / camera.fx));
     }
     if seen.len() < options.min_views {
-        return no_data();
+        return no_data(0);
     }
     seen.sort_by(|a, b| b.0.total_cmp(&a.0));
     seen.truncate(options.max_views);
@@ -405,7 +430,7 @@ fn vertex_cost(
         valid: vec![false; seen.len()],
         pairs: Vec::with_capacity(seen.len() * seen.len() / 2),
     };
-    let cost = offsets
+    let cost: Vec<f32> = offsets
         .iter()
         .map(|&d| {
             if d < min_offset {
@@ -444,14 +469,23 @@ fn vertex_cost(
             1.0 - scratch.pairs[..keep].iter().sum::<f32>() / keep as f32
         })
         .collect();
+    let best = cost.iter().copied().fold(f32::INFINITY, f32::min);
+    if best > options.max_cost as f32 {
+        return VertexCost {
+            matched: false,
+            ..no_data(seen.len())
+        };
+    }
     VertexCost {
         cost,
         views: seen.len(),
+        matched: true,
     }
 }
 
 /// Reads the patch around `q` (steps `u`, `v`, radius `r`) in one view into `out`, centred per
-/// channel and normalised with the variance floor `floor`; false when a sample leaves the image.
+/// channel and normalised with the variance floor `floor`; false when a sample leaves the image
+/// or the view's silhouette (mask below [`MASK_INSIDE`]).
 fn read_patch(
     sv: &SearchView,
     q: Vec3,
@@ -467,7 +501,15 @@ fn read_patch(
     for j in -r..=r {
         for i in -r..=r {
             let x = q + i as f32 * u + j as f32 * v;
-            let Some(colour) = camera.project(x).and_then(|s| sv.image.sample(s)) else {
+            let Some(s) = camera.project(x) else {
+                return false;
+            };
+            // Off the silhouette the patch would read the background: the occluding contour
+            // moves with the viewpoint, so it is no texture of the surface.
+            if sample_mask(&sv.view.mask, s) < MASK_INSIDE {
+                return false;
+            }
+            let Some(colour) = sv.image.sample(s) else {
                 return false;
             };
             out[k..k + 3].copy_from_slice(&colour);
@@ -495,6 +537,7 @@ fn read_patch(
 fn regularised_offsets(
     costs: &[VertexCost],
     offsets: &[f32],
+    totals: &[f32],
     adjacency: &Csr,
     edge_lengths: &[f32],
     options: &RefineOptions,
@@ -503,16 +546,18 @@ fn regularised_offsets(
     let span = (offsets[offsets.len() - 1] - offsets[0]).max(1e-9);
     // Ties go to the candidate nearest the current surface.
     let tie = |k: usize| 1e-4 * offsets[k].abs() / span;
+    let alpha = options.hull_prior as f32 / PRIOR_LENGTH;
+    let data = |v: usize, k: usize| costs[v].cost[k] + alpha * (totals[v] + offsets[k]).abs();
     let energy = |v: usize, k: usize, mean: f32| {
         let slope = (offsets[k] - mean) / edge_lengths[v];
-        costs[v].cost[k] + beta * slope * slope
+        data(v, k) + beta * slope * slope
     };
     let argmin = |v: usize, mean: Option<f32>| {
         (0..offsets.len())
             .map(|k| {
                 let e = match mean {
                     Some(m) => energy(v, k, m),
-                    None => costs[v].cost[k],
+                    None => data(v, k),
                 };
                 (k, e + tie(k))
             })
@@ -697,7 +742,8 @@ pub fn refine_template(
                 )
             })
             .collect();
-        let proposed = regularised_offsets(&costs, &offsets, &adjacency, &edge_lengths, options);
+        let proposed =
+            regularised_offsets(&costs, &offsets, &total, &adjacency, &edge_lengths, options);
         // Stay within the thickness cap after the parabola's sub-step.
         let proposed: Vec<f32> = proposed
             .iter()
@@ -722,7 +768,8 @@ pub fn refine_template(
             inward_range: a,
             outward_range: b,
             step,
-            vertices_with_data: with_data.len(),
+            vertices_seen: with_data.len(),
+            vertices_matched: costs.iter().filter(|c| c.matched).count(),
             mean_views: with_data.iter().map(|c| c.views as f64).sum::<f64>()
                 / with_data.len().max(1) as f64,
             mean_abs_offset: mean_abs(&offset),
