@@ -9,9 +9,10 @@
 //!   LBS pose of frame 0 with zero velocity. Optional `settle_frames` driver steps with the body
 //!   held at frame 0 let it hang before the motion starts; the CLI's default is none, because
 //!   the reconstruction is already draped and settling makes it sag and swing again.
-//! * **Pins**: the waistband ([`crate::cloth::pins::waistband`]: the canonical clothing's top
-//!   boundary loop and the vertices within `pin_top` of it) follows its LBS pose every frame
-//!   (the rule `pica cloth fit --run` uses).
+//! * **Pins**: the waistband follows its LBS pose every frame: the canonical clothing vertices
+//!   within `pin_top` of the highest ([`PinRule::HeightBand`], the default), or its top boundary
+//!   loop and the vertices within `pin_top` of it ([`PinRule::TopLoop`],
+//!   [`crate::cloth::pins::waistband`]); `pica cloth fit --run` has the same choice.
 //! * **Rest state**: the solver's is the trained canonical clothing mesh; the GNN's is the
 //!   garment as it starts (HOOD's "from any pose").
 //! * A frame the driver cannot advance stops the animation with an error naming the frame; the
@@ -24,7 +25,7 @@ use crate::body::BodyParams;
 use crate::cloth::Material;
 use crate::cloth::driver::{BodyFrame, ClothDriver, DriverReport};
 use crate::cloth::gnn::{ClothGnn, GnnDriver};
-pub use crate::cloth::pins::waistband;
+pub use crate::cloth::pins::{PinRule, pinned_vertices, waistband};
 use crate::cloth::sequence::{BodyMotion, ClothSequence};
 use crate::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
 use crate::geometry::tensor_points;
@@ -99,8 +100,10 @@ pub struct ClothDrive {
     pub solver: SolverConfig,
     /// The network, for [`ClothMode::Gnn`].
     pub gnn: Option<ClothGnn>,
-    /// Pinned waistband height, m.
+    /// Pinned waistband height (or width, for [`PinRule::TopLoop`]), m.
     pub pin_top: f64,
+    /// Which vertices are pinned.
+    pub pin_rule: PinRule,
     /// Driver steps with the body held at frame 0 before the motion.
     pub settle_frames: usize,
 }
@@ -114,6 +117,7 @@ impl ClothDrive {
             solver: SolverConfig::default(),
             gnn: None,
             pin_top: 0.01,
+            pin_rule: PinRule::HeightBand,
             settle_frames: 0,
         }
     }
@@ -259,7 +263,7 @@ pub fn animate(
     let cloth0 =
         cloth0.ok_or_else(|| Error::invalid("avatar", "a posed frame without its clothing"))?;
     let canonical = tensor_points(layer.vertices.val())?;
-    let (pinned, _) = waistband(&canonical, layer.faces(), drive.pin_top);
+    let (pinned, _) = pinned_vertices(&canonical, layer.faces(), drive.pin_top, drive.pin_rule);
     let pins_of = |c: &[Vec3]| -> Vec<DVec3> { pinned.iter().map(|&v| c[v].as_dvec3()).collect() };
     let mut driver: Box<dyn ClothDriver> = match drive.mode {
         ClothMode::Solver => {

@@ -64,10 +64,15 @@ pub struct AnimateArgs {
     /// The capture (default: the run's).
     #[arg(long)]
     pub capture: Option<PathBuf>,
-    /// The waistband pinned to its LBS pose: the canonical garment's top boundary loop and every
-    /// vertex within this distance of it, m (a closed garment: within this height of its top).
+    /// The waistband pinned to its LBS pose: the canonical garment's vertices within this height
+    /// of its highest, or with --pin-rule top-loop within this distance of its top boundary
+    /// loop, m.
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
+    /// Which vertices are pinned: "height-band" (within --pin-top of the garment's highest) or
+    /// "top-loop" (its top boundary loop and the vertices within --pin-top of it).
+    #[arg(long, default_value = "height-band")]
+    pub pin_rule: pica::cloth::pins::PinRule,
     /// Driver steps with the body held at the first frame before the motion. The default 0 starts
     /// the motion from the reconstruction itself (PICA's G_0); settling lets the already-draped
     /// reconstruction sag again and swing (on the A-line skirt 10 steps doubled the distance to
@@ -248,10 +253,11 @@ pub(super) fn cloth_drive(
     material: Material,
     gnn: Option<&Path>,
     fps: f64,
-    pin_top: f64,
+    pins: (f64, pica::cloth::pins::PinRule),
     settle_frames: usize,
     overrides: &[String],
 ) -> anyhow::Result<ClothDrive> {
+    let (pin_top, pin_rule) = pins;
     if let Some(o) = overrides
         .iter()
         .find(|o| !o.trim_start().starts_with("solver."))
@@ -280,6 +286,7 @@ pub(super) fn cloth_drive(
         solver: SolverConfig { fps, ..solver },
         gnn,
         pin_top,
+        pin_rule,
         settle_frames: if mode == ClothMode::Lbs {
             0
         } else {
@@ -333,7 +340,7 @@ pub fn run(args: AnimateArgs) -> anyhow::Result<()> {
         material,
         args.gnn.as_deref(),
         fps,
-        args.pin_top,
+        (args.pin_top, args.pin_rule),
         args.settle_frames,
         &args.overrides,
     )?;

@@ -159,6 +159,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
             let motion = reconstructed_motion(
                 &loaded,
                 config.fit.pin_top,
+                config.fit.pin_rule,
                 config.fit.rest,
                 config.fit.first_frame,
                 reference,

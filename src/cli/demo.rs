@@ -110,7 +110,15 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let drivers = [ClothMode::Solver, ClothMode::Gnn]
         .into_iter()
         .map(|mode| {
-            super::animate::cloth_drive(mode, Material::default(), None, 30.0, 0.01, 0, &[])
+            super::animate::cloth_drive(
+                mode,
+                Material::default(),
+                None,
+                30.0,
+                (0.01, pica::cloth::pins::PinRule::HeightBand),
+                0,
+                &[],
+            )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     let options = EvalOptions {

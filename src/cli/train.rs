@@ -83,6 +83,9 @@ pub struct EvalArgs {
     /// The pinned waistband's width for --cloth, m (as pica animate).
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
+    /// Which vertices are pinned for --cloth (as pica animate --pin-rule).
+    #[arg(long, default_value = "height-band")]
+    pub pin_rule: pica::cloth::pins::PinRule,
     /// Driver steps with the body held at the motion's first frame (as pica animate).
     #[arg(long, default_value_t = 0)]
     pub settle_frames: usize,
@@ -145,6 +148,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             material: "default".into(),
             gnn: None,
             pin_top: 0.01,
+            pin_rule: pica::cloth::pins::PinRule::HeightBand,
             settle_frames: 0,
             overrides: Vec::new(),
             motion_outputs: false,
@@ -169,7 +173,7 @@ fn eval_drivers(args: &EvalArgs) -> anyhow::Result<Vec<pica::animate::ClothDrive
                 material,
                 args.gnn.as_deref(),
                 30.0,
-                args.pin_top,
+                (args.pin_top, args.pin_rule),
                 args.settle_frames,
                 &args.overrides,
             )

@@ -81,6 +81,9 @@ pub struct TryOnArgs {
     /// The pinned waistband's width for the solver and the GNN, m (as `pica animate --pin-top`).
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
+    /// Which vertices are pinned (as `pica animate --pin-rule`).
+    #[arg(long, default_value = "height-band")]
+    pub pin_rule: pica::cloth::pins::PinRule,
     /// Also write each frame's Gaussians as a 3DGS PLY (ply/NNNN.ply).
     #[arg(long)]
     pub ply: bool,
@@ -223,7 +226,7 @@ pub fn run(args: TryOnArgs) -> anyhow::Result<()> {
         material,
         args.gnn.as_deref(),
         fps,
-        args.pin_top,
+        (args.pin_top, args.pin_rule),
         0,
         &args.overrides,
     )?;

@@ -16,6 +16,12 @@
 //! highest vertex's height is pinned ([`highest_band`], the rule the synthetic captures
 //! simulate their procedural garments with, whose tops are one row at one height).
 //!
+//! Which rule a driver uses is [`PinRule`]; the default is still the height band. The top loop
+//! holds a skirt by its whole waist, which helps walks and the GNN and lets more of the
+//! reconstruction fit's steps converge, but it holds a top by its whole neckline on the
+//! shoulders' LBS, where the solver then fails to converge in half the frames of a try-on, and
+//! it stops a skirt's waist from sliding in deep squats (README, "Robustness").
+//!
 //! Why not the height band alone: a garment cut from a template or from the body surface has a
 //! jagged top edge, centimetres up and down, so the vertices within 1 cm of its single highest
 //! vertex are one or two of its waist's dozens (1 of 1,080 vertices on the A-line's template
@@ -23,31 +29,57 @@
 
 use crate::geometry::{Mesh, boundary_loops};
 use glam::Vec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Fraction of the longest boundary loop's perimeter below which a loop is a hole, not an
 /// opening.
 pub const OPENING_FRACTION: f32 = 0.1;
 
-/// How [`waistband`] chose its vertices.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum WaistbandRule {
-    /// The top boundary loop and the vertices within the band of it.
+/// Which vertices a physics driver pins (`--pin-rule`, `fit.pin_rule`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PinRule {
+    /// The vertices within the band of the highest vertex's height ([`highest_band`]).
+    #[default]
+    HeightBand,
+    /// The top boundary loop and the vertices within the band of it ([`waistband`]; a closed
+    /// mesh falls back to the height band).
     TopLoop,
-    /// A closed mesh: the vertices within the band of the highest vertex's height.
-    HighestBand,
+}
+
+impl std::str::FromStr for PinRule {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> crate::Result<Self> {
+        match s {
+            "height-band" => Ok(Self::HeightBand),
+            "top-loop" => Ok(Self::TopLoop),
+            _ => Err(crate::Error::invalid(
+                "pin rule",
+                format!("\"height-band\" or \"top-loop\", got {s:?}"),
+            )),
+        }
+    }
+}
+
+/// The pinned vertices under `rule`, and the rule that applied (a closed mesh has no top loop).
+pub fn pinned_vertices(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    band: f64,
+    rule: PinRule,
+) -> (Vec<usize>, PinRule) {
+    match rule {
+        PinRule::HeightBand => (highest_band(positions, band), PinRule::HeightBand),
+        PinRule::TopLoop => waistband(positions, faces, band),
+    }
 }
 
 /// The pinned waistband of a garment (module doc): sorted vertex indices, and the rule used.
 /// `band` is in the positions' unit (metres); a negative or non-finite band pins the loop only.
-pub fn waistband(positions: &[Vec3], faces: &[[u32; 3]], band: f64) -> (Vec<usize>, WaistbandRule) {
+pub fn waistband(positions: &[Vec3], faces: &[[u32; 3]], band: f64) -> (Vec<usize>, PinRule) {
     let band = if band.is_finite() { band.max(0.0) } else { 0.0 } as f32;
     let Some(waist) = top_opening(positions, faces) else {
-        return (
-            highest_band(positions, band as f64),
-            WaistbandRule::HighestBand,
-        );
+        return (highest_band(positions, band as f64), PinRule::HeightBand);
     };
     let ring: Vec<Vec3> = waist.iter().map(|&v| positions[v as usize]).collect();
     let mut on_ring = vec![false; positions.len()];
@@ -62,7 +94,7 @@ pub fn waistband(positions: &[Vec3], faces: &[[u32; 3]], band: f64) -> (Vec<usiz
                     .any(|r| (positions[v] - *r).length_squared() <= band * band)
         })
         .collect();
-    (pinned, WaistbandRule::TopLoop)
+    (pinned, PinRule::TopLoop)
 }
 
 /// Vertices within `band` of the highest vertex's height (`y ≥ max y − band`).

@@ -5,7 +5,7 @@
 
 use image::AnimationDecoder;
 use pica::animate::output::{orbit_camera, write_gif};
-use pica::animate::{ClothDrive, ClothMode, animate, waistband};
+use pica::animate::{ClothDrive, ClothMode, PinRule, animate, waistband};
 use pica::cloth::sequence::ClothSequence;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -215,9 +215,11 @@ fn physics_drivers_start_from_the_lbs_pose_and_keep_the_waistband_on_it() {
     let faces = loaded.avatar.clothing.as_ref().unwrap().faces();
     let (pins, _) = waistband(&canonical, faces, 0.01);
     assert!(!pins.is_empty() && pins.len() < canonical.len());
+    // The top-loop rule (the default height band is the same driver path with other pins).
     let drive = ClothDrive {
         mode: ClothMode::Solver,
         settle_frames: 0,
+        pin_rule: PinRule::TopLoop,
         ..ClothDrive::lbs()
     };
     let mut seen = Vec::new();

@@ -525,6 +525,48 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
         st("p95_abs") <= st("max_abs") && st("samples") > 0.0,
         "{rc}"
     );
+    assert_eq!(rc["rest"], "canonical");
+    assert_eq!(rc["pin_rule"], "height-band");
+    use pica::cloth::fit::{RestShape, reconstructed_motion};
+    use pica::cloth::pins::PinRule;
+    let loaded = pica::train::run::load_run(&run, None).unwrap();
+    let motion = |rule, rest, first| reconstructed_motion(&loaded, 0.01, rule, rest, first, None);
+    // The first-frame rest shape: the sequence's rest is that frame, exactly; the frames are the
+    // canonical-rest sequence's.
+    let first = motion(PinRule::HeightBand, RestShape::FirstFrame, 2).unwrap();
+    assert_eq!(first.sequence.rest, first.sequence.cloth[1]);
+    let canonical = motion(PinRule::HeightBand, RestShape::Canonical, 2).unwrap();
+    assert_ne!(canonical.sequence.rest, first.sequence.rest);
+    assert_eq!(canonical.sequence.cloth, first.sequence.cloth);
+    // The top-loop rule pins the cut's top boundary loop: at least as many vertices as the
+    // height band on a mask cut's jagged top, and the rule is recorded.
+    let loop_pins = motion(PinRule::TopLoop, RestShape::Canonical, 2).unwrap();
+    assert_eq!(loop_pins.pin_rule, PinRule::TopLoop);
+    assert!(loop_pins.sequence.pinned.len() >= canonical.sequence.pinned.len());
+    let report = fit_report(
+        &[
+            "--run",
+            &s(&run),
+            "--set",
+            "fit.max_frames=2",
+            "--set",
+            "fit.iterations=1",
+            "--set",
+            "fit.landscape_size=0",
+            "--set",
+            "fit.rest=\"first-frame\"",
+            "--set",
+            "fit.pin_rule=\"top-loop\"",
+        ],
+        &dir.join("fit-first"),
+    );
+    assert_eq!(report["reconstruction"]["rest"], "first-frame");
+    assert_eq!(report["reconstruction"]["pin_rule"], "top-loop");
+    // A first frame past the sequence is named.
+    let err = motion(PinRule::HeightBand, RestShape::FirstFrame, 10_000)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("fit.first_frame"), "{err}");
     // A run without a clothing layer has no garment to fit.
     let single = train("single", &["data.clothing=\"none\""]);
     let out = pica(&[

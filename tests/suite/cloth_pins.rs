@@ -3,7 +3,7 @@
 //! islands too small to be openings ignored; closed meshes by the height band.
 
 use glam::Vec3;
-use pica::cloth::pins::{WaistbandRule, highest_band, waistband};
+use pica::cloth::pins::{PinRule, highest_band, waistband};
 
 const ROWS: usize = 13;
 const SEGMENTS: usize = 48;
@@ -49,7 +49,7 @@ fn top_row() -> Vec<usize> {
 fn a_jagged_waist_is_pinned_whole_where_the_height_band_pins_a_point() {
     let (p, f) = skirt(0.03);
     let (pins, rule) = waistband(&p, &f, 0.01);
-    assert_eq!(rule, WaistbandRule::TopLoop);
+    assert_eq!(rule, PinRule::TopLoop);
     // Rows are 5 cm apart and the waist is jagged by 3 cm: the 1 cm band holds the waist only.
     assert_eq!(pins, top_row());
     // The height rule on the same garment: a few waist vertices, the garment hangs from them.
@@ -96,7 +96,7 @@ fn a_small_island_above_the_waist_is_not_an_opening() {
     f.push([base, base + 2, base + 1]);
     f.push([base, base + 3, base + 2]);
     let (pins, rule) = waistband(&p, &f, 0.01);
-    assert_eq!(rule, WaistbandRule::TopLoop);
+    assert_eq!(rule, PinRule::TopLoop);
     assert_eq!(pins, top_row());
 }
 
@@ -104,11 +104,11 @@ fn a_small_island_above_the_waist_is_not_an_opening() {
 fn a_closed_garment_falls_back_to_the_height_band() {
     let sphere = pica::geometry::icosphere(2, 0.3);
     let (pins, rule) = waistband(&sphere.positions, &sphere.faces, 0.05);
-    assert_eq!(rule, WaistbandRule::HighestBand);
+    assert_eq!(rule, PinRule::HeightBand);
     assert_eq!(pins, highest_band(&sphere.positions, 0.05));
     assert!(!pins.is_empty() && pins.len() < sphere.positions.len() / 4);
     // Faces that index past the vertices: no loop is read, the height band still answers.
     let (pins, rule) = waistband(&sphere.positions, &[[0, 1, 100_000]], 0.05);
-    assert_eq!(rule, WaistbandRule::HighestBand);
+    assert_eq!(rule, PinRule::HeightBand);
     assert_eq!(pins, highest_band(&sphere.positions, 0.05));
 }

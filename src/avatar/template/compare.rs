@@ -14,7 +14,8 @@
 //!   could check. A loose garment's pleats fold cloth into valleys that no silhouette shows, so
 //!   a visual hull bridges them (on the A-line capture the drape's middle rows lie up to 9 cm
 //!   inside the hull at a few segments), yet the cameras do see into them (all of that garment
-//!   is seen): closing this gap takes the images' colours (photo-consistency), not the masks.
+//!   is seen): closing this gap takes the images' colours, not the masks — the photometric
+//!   refinement ([`super::photo_refine`], `[data.template.refine]`) digs the valleys out.
 
 use super::ClothedTemplate;
 use crate::avatar::clothing_cut::DepthBuffer;

@@ -3,6 +3,7 @@
 //! `[start]` (the material the fit starts from).
 
 use crate::cloth::Material;
+use crate::cloth::pins::PinRule;
 use crate::cloth::solver::{MATERIAL_PARAMETERS, SolverConfig};
 use crate::config::{Checker, ConfigError, Validate};
 use serde::{Deserialize, Serialize};
@@ -74,9 +75,11 @@ pub struct FitSettings {
     pub landscape_decades: f64,
     /// Steps scored per landscape point (spread over the fitted ones); 0 = all of them.
     pub landscape_frames: usize,
-    /// `--run`: the pinned waistband's width: the avatar's canonical clothing's top boundary
-    /// loop and every vertex within this of it are pinned ([`crate::cloth::pins`]), m.
+    /// `--run`: the pinned waistband's width (the vertices within this of the canonical
+    /// clothing's highest, or of its top boundary loop: `pin_rule`), m.
     pub pin_top: f64,
+    /// `--run`: which vertices are pinned ([`PinRule`]: "height-band" or "top-loop").
+    pub pin_rule: PinRule,
     /// `--run`: the simulator's rest shape ([`RestShape`]).
     pub rest: RestShape,
 }
@@ -111,6 +114,7 @@ impl Default for FitSettings {
             landscape_decades: 0.5,
             landscape_frames: 12,
             pin_top: 0.01,
+            pin_rule: PinRule::HeightBand,
             rest: RestShape::Canonical,
         }
     }

@@ -27,7 +27,7 @@ pub use teacher::{OneStepData, Prediction, StepsEvaluation};
 
 use crate::Result;
 use crate::cloth::Material;
-use crate::cloth::pins::WaistbandRule;
+use crate::cloth::pins::PinRule;
 use crate::cloth::solver::linalg::symmetric_eigen;
 use crate::cloth::solver::{MATERIAL_PARAMETERS, SolverConfig, TangentReport};
 use crate::train::plot::{Series, line_plot};
@@ -134,7 +134,7 @@ pub struct FitReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct ReconstructionReport {
     pub pinned: usize,
-    pub pin_rule: WaistbandRule,
+    pub pin_rule: PinRule,
     /// The rest shape of the forward model.
     pub rest: RestShape,
     /// The reconstruction's edge strain against that rest shape.

@@ -3,13 +3,14 @@
 //! by PICA's eq. dfm (LBS of the canonical mesh plus the non-rigid deformer), the body posed
 //! from the trained body parameters, the rest state the trained canonical clothing mesh (or,
 //! with `fit.rest = "first-frame"`, the reconstruction's first frame, [`RestShape`]).
-//! Pinned: the waistband ([`crate::cloth::pins::waistband`]: the canonical mesh's top boundary
-//! loop and the vertices within `pin_top` of it, the rule `pica animate` uses).
+//! Pinned: by `fit.pin_rule` ([`crate::cloth::pins::PinRule`]), the canonical vertices within
+//! `pin_top` of its highest (default) or its top boundary loop and the vertices within
+//! `pin_top` of it, as `pica animate --pin-rule`.
 
 use crate::cloth::Material;
 use crate::cloth::eval::{BodySequence, EvalSequence};
 use crate::cloth::fit::config::RestShape;
-use crate::cloth::pins::{WaistbandRule, waistband};
+use crate::cloth::pins::{PinRule, pinned_vertices};
 use crate::geometry::tensor_points;
 use crate::train::run::LoadedRun;
 use crate::{Error, Result};
@@ -23,8 +24,8 @@ pub struct ReconstructedMotion {
     /// The capture frame number of each sequence frame (steps are scored only where frames
     /// are consecutive).
     pub frame_numbers: Vec<u32>,
-    /// How the waistband was chosen ([`crate::cloth::pins::waistband`]).
-    pub pin_rule: WaistbandRule,
+    /// The rule that chose the pins ([`crate::cloth::pins::pinned_vertices`]).
+    pub pin_rule: PinRule,
 }
 
 /// Edge strain of a cloth motion against its rest mesh, `ε_e = ‖x_a − x_b‖ / ‖x̄_a − x̄_b‖ − 1`
@@ -113,6 +114,7 @@ fn points(p: &[glam::Vec3]) -> Vec<DVec3> {
 pub fn reconstructed_motion(
     run: &LoadedRun,
     pin_top: f64,
+    pin_rule: PinRule,
     rest: RestShape,
     first_frame: usize,
     reference: Option<Material>,
@@ -125,7 +127,7 @@ pub fn reconstructed_motion(
         )
     })?;
     let canonical = tensor_points(layer.vertices.val())?;
-    let (pinned, pin_rule) = waistband(&canonical, layer.faces(), pin_top);
+    let (pinned, pin_rule) = pinned_vertices(&canonical, layer.faces(), pin_top, pin_rule);
     let pinned: Vec<u32> = pinned.into_iter().map(|v| v as u32).collect();
     let canonical_rest = points(&canonical);
     let faces = layer.faces().to_vec();
