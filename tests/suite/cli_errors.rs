@@ -825,6 +825,25 @@ fn bad_inputs_fail_with_one_line_naming_the_file_and_field() {
         Some(&o),
     ));
 
+    let o = out("anim-pin-rule");
+    let mut c = case(
+        "animate: an unknown pin rule",
+        &[
+            "animate",
+            s(&missing),
+            "--motion",
+            "walk",
+            "--pin-rule",
+            "nearest",
+            "--out",
+            s(&o),
+        ],
+        &["--pin-rule", "height-band", "top-loop", "nearest"],
+        Some(&o),
+    );
+    c.usage_error = true;
+    cases.push(c);
+
     assert!(cases.len() >= 30, "{} cases", cases.len());
     eprintln!("{} bad inputs", cases.len());
     let mut failures = Vec::new();
