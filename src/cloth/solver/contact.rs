@@ -6,6 +6,8 @@
 //! unit normal `n`; within the step the penalty is `E = w max(ε − d, 0)³`, `d = (x − p)·n`.
 //! Gradient `−3w(ε−d)² n`, Hessian `6w(ε−d) n nᵀ` (PSD). Fixing `(p, n)` for the step is HOOD's
 //! lagged correspondence, and keeps the energy smooth inside Newton.
+//! (`solver.contact_pairing = "carried"` finds `p` on the body at the step's start instead and
+//! carries it, by its face and barycentrics, to the step's end: [`super::ContactPairing`].)
 //!
 //! **Friction** (replaces HOOD's `friction_energy.py`; its quirks — squared-distance radius,
 //! fixed z "floor" normal, body frames offset by one — are deliberately not reproduced, see
