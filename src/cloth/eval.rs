@@ -44,6 +44,21 @@ pub const PENETRATION_EPS: f64 = 1e-3;
 /// (the solver's default `contact_radius`).
 pub const BODY_CONTACT_RADIUS: f64 = 0.05;
 
+/// The cloth's unique edges `[a, b]`, `a ≤ b`, sorted, as the edge-strain figures count them
+/// (every face's three edges, a repeated index included).
+pub fn cloth_edges(faces: &[[u32; 3]]) -> Vec<[usize; 2]> {
+    let mut edges: Vec<[usize; 2]> = faces
+        .iter()
+        .flat_map(|f| {
+            let f = f.map(|v| v as usize);
+            [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]].map(|[a, b]| [a.min(b), a.max(b)])
+        })
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    edges
+}
+
 /// A cloth sequence on an optional body sequence.
 #[derive(Debug, Clone)]
 pub struct EvalSequence {
@@ -413,16 +428,7 @@ pub fn evaluate(
         None => Vec::new(),
     };
     // Unique mesh edges and their rest lengths (for the edge strain).
-    let mut edges: Vec<[usize; 2]> = seq
-        .cloth_faces
-        .iter()
-        .flat_map(|f| {
-            let f = f.map(|v| v as usize);
-            [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]].map(|[a, b]| [a.min(b), a.max(b)])
-        })
-        .collect();
-    edges.sort_unstable();
-    edges.dedup();
+    let edges = cloth_edges(&seq.cloth_faces);
     let rest_lengths: Vec<f64> = edges
         .iter()
         .map(|[a, b]| (seq.rest[*a] - seq.rest[*b]).length().max(1e-12))

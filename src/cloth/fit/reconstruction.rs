@@ -8,7 +8,7 @@
 //! `pin_top` of it, as `pica animate --pin-rule`.
 
 use crate::cloth::Material;
-use crate::cloth::eval::{BodySequence, EvalSequence};
+use crate::cloth::eval::{BodySequence, EvalSequence, cloth_edges};
 use crate::cloth::fit::config::RestShape;
 use crate::cloth::pins::{PinRule, pinned_vertices};
 use crate::geometry::tensor_points;
@@ -48,16 +48,7 @@ pub struct EdgeStrain {
 /// sequence or a frame whose vertex count differs from the rest's.
 pub fn edge_strain(sequence: &EvalSequence) -> Result<EdgeStrain> {
     let rest = &sequence.rest;
-    let mut edges: Vec<[usize; 2]> = sequence
-        .cloth_faces
-        .iter()
-        .flat_map(|f| {
-            let f = f.map(|v| v as usize);
-            [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]].map(|[a, b]| [a.min(b), a.max(b)])
-        })
-        .collect();
-    edges.sort_unstable();
-    edges.dedup();
+    let edges = cloth_edges(&sequence.cloth_faces);
     if edges.is_empty() || sequence.cloth.is_empty() {
         return Err(Error::invalid(
             "cloth sequence",

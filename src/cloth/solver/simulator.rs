@@ -505,11 +505,11 @@ impl ClothSimulator {
         let at = |y: &[DVec3], f: [usize; 3], b: [f64; 3]| {
             y[f[0]] * b[0] + y[f[1]] * b[1] + y[f[2]] * b[2]
         };
+        let radius = self.config.contact_radius;
         for i in 0..x0.len() {
             if !self.free[i] {
                 continue;
             }
-            let radius = self.config.contact_radius;
             // (face, barycentrics, end point, end normal)
             let carried = start_surface
                 .as_ref()
