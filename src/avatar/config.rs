@@ -1,6 +1,6 @@
 //! `[avatar]`: the double-layer avatar's representation, deformation and appearance settings.
 
-use super::regularizers::{CollisionGradient, CollisionPairing};
+use super::regularizers::{CollisionGradient, CollisionPairing, StrainRest};
 use super::skinning::SkinningConfig;
 use crate::config::{Checker, ConfigError, Validate};
 use crate::splat::CpuSimd;
@@ -82,6 +82,9 @@ pub struct AvatarConfig {
     /// Which layers the collision penalty moves: `"both"` (PICA's equation) or `"clothing"`
     /// (the body held fixed in the term).
     pub collision_gradient: CollisionGradient,
+    /// The rest lengths of the clothing's edge-strain term (`loss.strain`): `"first-frame"`
+    /// (the initial clothing posed at the first training frame) or `"canonical"`.
+    pub strain_rest: StrainRest,
     /// Seed of the random initialisation (MLP weights, features, latents).
     pub init_seed: u64,
     /// SIMD lane groups in the CPU rasterizer: `"auto"` (8-wide AVX2 where the CPU has it) or
@@ -115,6 +118,7 @@ impl Default for AvatarConfig {
             collision_pairing: CollisionPairing::NearestVertex,
             collision_power: 3,
             collision_gradient: CollisionGradient::Both,
+            strain_rest: StrainRest::FirstFrame,
             init_seed: 0,
             cpu_simd: CpuSimd::Auto,
         }

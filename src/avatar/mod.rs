@@ -9,7 +9,7 @@
 //! * [`ClothSkinning`] — clothing weights as a softmax of logits.
 //! * [`ColorNet`], [`PoseProjection`] — appearance (eq. color) with Animatable Gaussians' PCA
 //!   pose code.
-//! * [`regularizers`] — Laplacian, normal consistency, collision, distance.
+//! * [`regularizers`] — Laplacian, normal consistency, collision, distance, edge strain.
 //! * [`file`](mod@file) — portable avatar files (one `.npz`: `pica avatar export`, `pica tryon --garment FILE`).
 //! * [`Avatar`] — ties them together: `render`, `render_pose`, `regularizers`,
 //!   `grouped_grads`, `posed_meshes`, checkpoints.

@@ -23,7 +23,8 @@ use super::mesh_gaussians::{GaussianInit, Layer, LayerGaussians, MeshGaussians};
 use super::mlp::{part_rng, uniform};
 use super::pose_code::PoseProjection;
 use super::regularizers::{
-    CollisionGradient, HingePairs, LaplacianOperator, Regularizers, VertexNormals, collision_loss,
+    CollisionGradient, EdgeStrain, HingePairs, LaplacianOperator, Regularizers, StrainRest,
+    VertexNormals, collision_loss,
 };
 use super::skinning::ClothSkinning;
 use crate::body::{BodyModel, BodyParams, BodySequence, BodyTensors, PoseBatch, lbs};
@@ -144,6 +145,7 @@ pub fn param_ids<M: Module>(module: &M) -> Vec<ParamId> {
 struct LayerGeometry {
     laplacian: LaplacianOperator,
     hinges: HingePairs,
+    edges: EdgeStrain,
 }
 
 impl LayerGeometry {
@@ -154,6 +156,7 @@ impl LayerGeometry {
                 LaplacianKind::Cotangent => LaplacianOperator::cotangent(mesh, device)?,
             },
             hinges: HingePairs::new(mesh, device),
+            edges: EdgeStrain::new(mesh, device),
         })
     }
 }
@@ -404,6 +407,29 @@ impl Avatar {
             clothing_geometry,
             garment_appearance: None,
         })
+        .and_then(Self::with_strain_rest)
+    }
+
+    /// Rebuilds the clothing's edge-strain term on the rest shape `config.strain_rest` names:
+    /// for [`StrainRest::FirstFrame`] the initial clothing posed at training frame 0 (the
+    /// deformers output exactly zero at initialisation, so this is the canonical clothing under
+    /// the frame's LBS).
+    fn with_strain_rest(mut self) -> Result<Self> {
+        if self.config.strain_rest != StrainRest::FirstFrame || self.clothing.is_none() {
+            return Ok(self);
+        }
+        let posed = self.pose_layers(&self.frames.batch(0)?, self.latent(0))?;
+        let (Some(cloth), Some(layer), Some(geo)) = (
+            posed.clothing,
+            self.clothing.as_ref(),
+            self.clothing_geometry.as_mut(),
+        ) else {
+            return Ok(self);
+        };
+        let device = cloth.device();
+        let rest = Mesh::new(tensor_points(cloth.detach())?, layer.faces().to_vec())?;
+        geo.edges = EdgeStrain::new(&rest, &device);
+        Ok(self)
     }
 
     /// Virtual try-on (PICA §4 "Applications"): this avatar's body layer wearing `garment`'s
@@ -945,6 +971,7 @@ impl Avatar {
             .normal_consistency(&posed.body_canonical, self.body.face_index())?;
         let device = posed.body.device();
         let mut collision = Tensor::zeros([1], &device);
+        let mut strain = Tensor::zeros([1], &device);
         if let (Some(layer), Some(geo), Some(canon), Some(cloth)) = (
             &self.clothing,
             &self.clothing_geometry,
@@ -956,6 +983,7 @@ impl Avatar {
                     .laplacian
                     .loss(canon.clone() - layer.initial_vertices.clone())?;
             normal = normal + geo.hinges.normal_consistency(canon, layer.face_index())?;
+            strain = geo.edges.loss(cloth.clone())?;
             let body = match self.config.collision_gradient {
                 CollisionGradient::Both => posed.body.clone(),
                 CollisionGradient::Clothing => posed.body.clone().detach(),
@@ -979,6 +1007,7 @@ impl Avatar {
             normal,
             collision,
             distance,
+            strain,
         })
     }
 

@@ -12,6 +12,13 @@
 //!   face's unit normal (the distance `pica eval`'s inside fraction counts).
 //! * Distance: `mean ‖p_body − p⁰_body‖²` plus the body-parameter drift
 //!   ([`super::FrameParams::distance`]).
+//! * Edge strain (pica's addition, not in PICA): `mean_e ε_e²` over the clothing mesh's edges
+//!   of the engineering strain `ε_e = ‖x_a − x_b‖ / L_e − 1` of the posed clothing against
+//!   fixed rest lengths `L_e` ([`StrainRest`]; an as-rigid-as-possible edge term; cloth
+//!   stretches a few per cent at most). The skinned reconstruction otherwise stretches and
+//!   compresses its edges by 10–30%, which no cloth simulator reproduces (issue #14); the term
+//!   keeps the trained motion cloth-like so that the material fit and the physics start from a
+//!   state the simulator can explain.
 
 use crate::geometry::{
     CsrMatrix, FaceIndex, Mesh, PointTree, TriangleBvh, cotangent_laplacian, normalize_rows,
@@ -27,6 +34,8 @@ pub struct Regularizers {
     pub normal: Tensor<1>,
     pub collision: Tensor<1>,
     pub distance: Tensor<1>,
+    /// The clothing's edge strain (0 without a clothing layer).
+    pub strain: Tensor<1>,
 }
 
 fn int_tensor(v: &[u32], device: &Device) -> Tensor<1, Int> {
@@ -143,6 +152,100 @@ impl HingePairs {
         let n = crate::geometry::face_normals_tensor(positions, index)?;
         let cos = (n.clone().select(0, self.a.clone()) * n.select(0, self.b.clone())).sum_dim(1);
         Ok(cos.neg().add_scalar(1.0).mean())
+    }
+}
+
+/// Which shape gives the clothing's edge-strain term its rest lengths (`avatar.strain_rest`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StrainRest {
+    /// The initial canonical clothing mesh. For a cut from a clothed template this is the
+    /// template unposed by inverse LBS, which already strains its edges against the garment
+    /// (a skirt's front and back pulled apart between the legs).
+    Canonical,
+    /// The initial clothing posed at the first training frame (the clothed template's own frame
+    /// by default, where the posed clothing is the reconstructed garment itself).
+    #[default]
+    FirstFrame,
+}
+
+/// The edge-strain term of a fixed-topology mesh: its unique edges as index tensors and their
+/// rest lengths, those of the mesh it is built from (fixed, so the rest does not drift with the
+/// trained vertices).
+#[derive(Debug, Clone)]
+pub struct EdgeStrain {
+    a: Tensor<1, Int>,
+    b: Tensor<1, Int>,
+    /// `[E, 1]`, each at least [`Self::MIN_REST`].
+    rest: Tensor<2>,
+    count: usize,
+    vertices: usize,
+}
+
+impl EdgeStrain {
+    /// The shortest rest length an edge counts with (m): a degenerate edge of the template
+    /// would otherwise divide by zero.
+    pub const MIN_REST: f32 = 1e-6;
+
+    pub fn new(mesh: &Mesh, device: &Device) -> Self {
+        let edges = crate::geometry::unique_edges(mesh);
+        let a: Vec<u32> = edges.iter().map(|e| e[0]).collect();
+        let b: Vec<u32> = edges.iter().map(|e| e[1]).collect();
+        let rest: Vec<f32> = edges
+            .iter()
+            .map(|&[i, j]| {
+                (mesh.positions[i as usize] - mesh.positions[j as usize])
+                    .length()
+                    .max(Self::MIN_REST)
+            })
+            .collect();
+        Self {
+            a: int_tensor(&a, device),
+            b: int_tensor(&b, device),
+            rest: Tensor::from_data(TensorData::new(rest, [edges.len(), 1]), device),
+            count: edges.len(),
+            vertices: mesh.vertex_count(),
+        }
+    }
+
+    /// The number of edges.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// `mean_e ε_e²` with the engineering strain `ε_e = ‖x_a − x_b‖ / L_e − 1` of
+    /// `positions [V, 3]` against the rest lengths `L_e`, `[1]` (0 without edges). Quadratic in
+    /// the stretch both ways (a Green strain would penalise stretch quartically and
+    /// compression hardly at all, and a few edges torn between the legs would set the whole
+    /// gradient); `‖·‖` is floored at 10⁻¹⁰ so a collapsed edge keeps a finite gradient.
+    pub fn loss(&self, positions: Tensor<2>) -> Result<Tensor<1>> {
+        if positions.dims() != [self.vertices, 3] {
+            return Err(Error::invalid(
+                "edge strain positions",
+                format!(
+                    "expected [{}, 3], got {:?}",
+                    self.vertices,
+                    positions.dims()
+                ),
+            ));
+        }
+        if self.count == 0 {
+            return Ok(Tensor::zeros([1], &positions.device()));
+        }
+        let length = (positions.clone().select(0, self.a.clone())
+            - positions.select(0, self.b.clone()))
+        .powi_scalar(2)
+        .sum_dim(1)
+        .add_scalar(1e-20)
+        .sqrt();
+        Ok((length / self.rest.clone())
+            .sub_scalar(1.0)
+            .powi_scalar(2)
+            .mean())
     }
 }
 

@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use pica::cloth::eval::EvalSequence;
 use pica::cloth::fit::{
     FitConfig, FitParameter, OneStepData, ReconstructionReport, edge_strain, fit_material,
-    reconstructed_motion,
+    motion_scale, reconstructed_motion,
 };
 use pica::cloth::solver::{MATERIAL_PARAMETERS, SolverConfig, SolverTable};
 use pica::cloth::{MATERIAL_RANGES, Material};
@@ -163,16 +163,38 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
                 config.fit.rest,
                 config.fit.first_frame,
                 reference,
+                config.fit.smooth,
             )
             .with_context(|| format!("--run {}", run.display()))?;
+            let truth = root.join("ground_truth").join("cloth.npz");
             let synth = root.join("synth.json").is_file().then_some(root);
             let strain = edge_strain(&motion.sequence)
                 .with_context(|| format!("--run {}", run.display()))?;
+            let motion_here = motion_scale(&motion.sequence.cloth, Some(&motion.frame_numbers))
+                .with_context(|| format!("--run {}", run.display()))?;
+            let ground_truth_motion = if truth.is_file() {
+                let gt = EvalSequence::load_npz(&truth)?;
+                // The ground truth holds every capture frame; measure the run's frames.
+                let frames: Vec<Vec<glam::DVec3>> = motion
+                    .frame_numbers
+                    .iter()
+                    .filter_map(|&n| gt.cloth.get(n as usize).cloned())
+                    .collect();
+                (frames.len() == motion.frame_numbers.len())
+                    .then(|| motion_scale(&frames, Some(&motion.frame_numbers)))
+                    .transpose()
+                    .with_context(|| truth.display().to_string())?
+            } else {
+                None
+            };
             reconstruction = Some(ReconstructionReport {
                 pinned: motion.sequence.pinned.len(),
                 pin_rule: motion.pin_rule,
                 rest: config.fit.rest,
+                smooth: config.fit.smooth,
                 strain,
+                motion: motion_here,
+                ground_truth_motion,
             });
             (
                 motion.sequence,

@@ -135,6 +135,9 @@ pub struct LossWeights {
     pub normal: f64,
     pub collision: f64,
     pub distance: f64,
+    /// λ on the clothing's edge strain against its canonical rest lengths (pica's addition,
+    /// [`crate::avatar::regularizers`]); 0 (off) by default.
+    pub strain: f64,
 }
 
 impl Default for LossWeights {
@@ -152,6 +155,7 @@ impl Default for LossWeights {
             normal: 0.01,
             collision: 1000.0,
             distance: 1.0,
+            strain: 0.0,
         }
     }
 }
@@ -318,6 +322,7 @@ impl Validate for LossWeights {
             ("normal", self.normal),
             ("collision", self.collision),
             ("distance", self.distance),
+            ("strain", self.strain),
         ] {
             check.range(k, v, 0.0, 1e9)?;
         }

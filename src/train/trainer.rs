@@ -234,7 +234,7 @@ impl Trainer {
         let w = self.config.loss.clone();
         let progress = it as f32 / iterations.max(1) as f32;
         let t_load = start.elapsed().as_secs_f64();
-        let wants_regularizers = w.laplacian + w.normal + w.collision + w.distance > 0.0;
+        let wants_regularizers = w.laplacian + w.normal + w.collision + w.distance + w.strain > 0.0;
         let (r, reg, rt) = if wants_regularizers {
             let (r, reg, rt) = self.avatar.render_with_regularizers(
                 s.frame,
@@ -291,6 +291,7 @@ impl Trainer {
                 ("normal", w.normal, reg.normal),
                 ("collision", w.collision, reg.collision),
                 ("distance", w.distance, reg.distance),
+                ("strain", w.strain, reg.strain),
             ] {
                 if weight > 0.0 {
                     terms.push((name, weight, t));

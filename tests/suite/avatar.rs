@@ -11,8 +11,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use glam::{Mat3, Quat, Vec3};
 use ndarray::{Array2, Array3};
 use pica::avatar::regularizers::{
-    CollisionGradient, CollisionPairing, HingePairs, LaplacianOperator, VertexNormals,
-    collision_loss,
+    CollisionGradient, CollisionPairing, EdgeStrain, HingePairs, LaplacianOperator, StrainRest,
+    VertexNormals, collision_loss,
 };
 use pica::avatar::{
     Avatar, AvatarConfig, AvatarInit, ColorMode, GaussianInit, Layer, MeshGaussians, ParamGroup,
@@ -795,6 +795,125 @@ fn laplacian_loss_vanishes_for_translations_and_matches_a_closed_form() {
     assert!(host(cot.loss(Tensor::<2>::ones([v, 3], &d)).unwrap())[0].abs() < 1e-10);
 }
 
+/// The edge-strain term against a reference computed in f64 on the host from the edge list
+/// built here: zero under a rigid motion, `(s − 1)²` under a uniform scaling by `s` (stretch
+/// and compression alike), the mean squared engineering strain of an arbitrary deformation, and
+/// its gradient by central differences.
+#[test]
+fn edge_strain_is_the_mean_squared_edge_strain_and_its_gradient_matches_finite_differences() {
+    let d = device();
+    let mesh = icosphere(1, 0.5);
+    let op = EdgeStrain::new(&mesh, &d);
+    let mut edges = std::collections::BTreeSet::new();
+    for f in &mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            edges.insert((a.min(b), a.max(b)));
+        }
+    }
+    assert_eq!(op.len(), edges.len());
+    let reference = |x: &[Vec3]| -> f64 {
+        edges
+            .iter()
+            .map(|&(a, b)| {
+                let l = |p: &[Vec3]| (p[a as usize] - p[b as usize]).as_dvec3().length();
+                (l(x) / l(&mesh.positions) - 1.0).powi(2)
+            })
+            .sum::<f64>()
+            / edges.len() as f64
+    };
+    let eval = |x: &[Vec3]| -> f64 { f64::from(host(op.loss(points_tensor(x, &d)).unwrap())[0]) };
+    let rot = Quat::from_axis_angle(Vec3::new(1.0, 2.0, -0.5).normalize(), 0.9);
+    let rigid: Vec<Vec3> = mesh
+        .positions
+        .iter()
+        .map(|&p| rot * p + Vec3::new(0.3, -1.0, 2.0))
+        .collect();
+    assert!(eval(&rigid).abs() < 1e-10, "rigid: {}", eval(&rigid));
+    for s in [1.1f32, 0.9] {
+        let scaled: Vec<Vec3> = mesh.positions.iter().map(|&p| p * s).collect();
+        let want = (f64::from(s) - 1.0).powi(2);
+        assert!(
+            (eval(&scaled) - want).abs() < 1e-4 * want,
+            "×{s}: {} vs {want}",
+            eval(&scaled)
+        );
+    }
+    // An arbitrary deformation: stretch along x, shear, a bump on a few vertices.
+    let deformed: Vec<Vec3> = mesh
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| {
+            Vec3::new(1.2 * p.x + 0.1 * p.y, 0.9 * p.y, p.z) + Vec3::Z * 0.03 * (i % 4) as f32
+        })
+        .collect();
+    let (got, want) = (eval(&deformed), reference(&deformed));
+    assert!(
+        want > 1e-3 && (got - want).abs() < 1e-5 * want,
+        "{got} vs {want}"
+    );
+    let x = points_tensor(&deformed, &d).require_grad();
+    let g = host(x.grad(&op.loss(x.clone()).unwrap().backward()).unwrap());
+    let scale = g.iter().fold(0f32, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0);
+    let h = 1e-3f32;
+    for (k, &a) in g.iter().enumerate() {
+        let mut p = deformed.clone();
+        p[k / 3][k % 3] += h;
+        let plus = reference(&p);
+        p[k / 3][k % 3] -= 2.0 * h;
+        let fd = (plus - reference(&p)) / (2.0 * f64::from(h));
+        assert!(
+            (fd - f64::from(a)).abs() < 1e-3 * f64::from(scale),
+            "[{k}]: autodiff {a} vs finite difference {fd}"
+        );
+    }
+    // A collapsed edge keeps the value and gradient finite; shape errors name the input.
+    let mut collapsed = mesh.positions.clone();
+    let &(a, b) = edges.iter().next().unwrap();
+    collapsed[b as usize] = collapsed[a as usize];
+    let x = points_tensor(&collapsed, &d).require_grad();
+    let l = op.loss(x.clone()).unwrap();
+    assert!(host(l.clone())[0].is_finite());
+    assert!(
+        host(x.grad(&l.backward()).unwrap())
+            .iter()
+            .all(|v| v.is_finite())
+    );
+    let e = op.loss(Tensor::<2>::zeros([3, 3], &d)).unwrap_err();
+    assert!(e.to_string().contains("edge strain positions"), "{e}");
+}
+
+/// `avatar.strain_rest`: with `"first-frame"` the initial clothing is unstrained at training
+/// frame 0 and strained at the other frames; with `"canonical"` frame 0's LBS already strains
+/// it (the fixture's frame 0 bends both joints).
+#[test]
+fn the_first_frame_strain_rest_is_unstrained_at_frame_zero() {
+    let strain = |rest: StrainRest, t: usize| {
+        let config = AvatarConfig {
+            strain_rest: rest,
+            ..small_config()
+        };
+        let av = Avatar::new(&init(true), &config, &device()).unwrap();
+        f64::from(host(av.regularizers(t).unwrap().strain)[0])
+    };
+    let (first0, first1) = (
+        strain(StrainRest::FirstFrame, 0),
+        strain(StrainRest::FirstFrame, 1),
+    );
+    let canonical0 = strain(StrainRest::Canonical, 0);
+    assert!(first0 < 1e-10, "frame 0 against itself: {first0}");
+    assert!(first1 > 1e-6, "frame 1 against frame 0: {first1}");
+    assert!(
+        canonical0 > 1e-6,
+        "frame 0 against the canonical mesh: {canonical0}"
+    );
+    // A single-layer avatar has no strain term.
+    let av = Avatar::new(&init(false), &small_config(), &device()).unwrap();
+    assert_eq!(host(av.regularizers(1).unwrap().strain)[0], 0.0);
+}
+
 #[test]
 fn avatar_regularisers_start_at_zero_and_measure_drift() {
     let mut av = Avatar::new(&init(true), &small_config(), &device()).unwrap();
@@ -913,6 +1032,7 @@ fn render_with_regularizers_matches_the_two_calls() {
             + reg.normal.clone()
             + reg.collision.clone().mul_scalar(1e3)
             + reg.distance.clone()
+            + reg.strain.clone()
     };
     let r1 = av.render(1, &cam, [0.0; 3], 0.5).unwrap();
     let g1 = av.regularizers(1).unwrap();
@@ -922,10 +1042,15 @@ fn render_with_regularizers_matches_the_two_calls() {
         ("normal", &g1.normal, &g2.normal),
         ("collision", &g1.collision, &g2.collision),
         ("distance", &g1.distance, &g2.distance),
+        ("strain", &g1.strain, &g2.strain),
     ] {
         assert_eq!(host(a.clone()), host(b.clone()), "{what}");
     }
     assert!(host(g2.laplacian.clone())[0] > 0.0 && host(g2.distance.clone())[0] > 0.0);
+    assert!(
+        host(g2.strain.clone())[0] > 0.0,
+        "posed clothing is strained against its rest"
+    );
     assert_eq!(host(r1.rgb.clone()), host(r2.rgb.clone()), "image");
     let (grads1, grads2) = (loss_of(&r1, &g1).backward(), loss_of(&r2, &g2).backward());
     let cloth = av.clothing.as_ref().unwrap();

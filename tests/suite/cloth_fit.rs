@@ -530,7 +530,8 @@ fn cli_fits_the_reconstructed_clothing_of_a_trained_run() {
     use pica::cloth::fit::{RestShape, reconstructed_motion};
     use pica::cloth::pins::PinRule;
     let loaded = pica::train::run::load_run(&run, None).unwrap();
-    let motion = |rule, rest, first| reconstructed_motion(&loaded, 0.01, rule, rest, first, None);
+    let motion =
+        |rule, rest, first| reconstructed_motion(&loaded, 0.01, rule, rest, first, None, 0.0);
     // The first-frame rest shape: the sequence's rest is that frame, exactly; the frames are the
     // canonical-rest sequence's.
     let first = motion(PinRule::HeightBand, RestShape::FirstFrame, 2).unwrap();
@@ -616,6 +617,93 @@ fn edge_strain_measures_stretch_against_the_rest_mesh() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("frame 1"), "{err}");
+}
+
+/// The reconstruction's motion scale: a constant velocity has no second difference; a
+/// ±a jitter about a fixed point has steps of 2a and second differences of 4a; a gap in the
+/// frame numbers breaks the pairs and triples that span it.
+#[test]
+fn motion_scale_separates_steady_motion_from_jitter() {
+    use pica::cloth::fit::motion_scale;
+    let points = [DVec3::ZERO, DVec3::X, DVec3::new(0.0, 2.0, 1.0)];
+    let v = DVec3::new(0.003, -0.004, 0.0); // 5 mm per frame
+    let steady: Vec<Vec<DVec3>> = (0..6)
+        .map(|t| points.iter().map(|p| *p + v * t as f64).collect())
+        .collect();
+    let m = motion_scale(&steady, None).unwrap();
+    assert!(
+        (m.step_rms - 0.005).abs() < 1e-12 && m.second_difference_rms < 1e-12,
+        "{m:?}"
+    );
+    assert_eq!((m.steps, m.triples), (5, 4));
+    let a = 0.002;
+    let jitter: Vec<Vec<DVec3>> = (0..6)
+        .map(|t| {
+            let s = if t % 2 == 0 { a } else { -a };
+            points.iter().map(|p| *p + DVec3::Z * s).collect()
+        })
+        .collect();
+    let m = motion_scale(&jitter, None).unwrap();
+    assert!((m.step_rms - 2.0 * a).abs() < 1e-12, "{m:?}");
+    assert!((m.second_difference_rms - 4.0 * a).abs() < 1e-12, "{m:?}");
+    // Frames 0 1 2 | 10 11 12: two pairs and one triple on each side of the gap.
+    let m = motion_scale(&jitter, Some(&[0, 1, 2, 10, 11, 12])).unwrap();
+    assert_eq!((m.steps, m.triples), (4, 2));
+    // Errors: one frame, mismatched numbers, a frame of another size.
+    assert!(motion_scale(&steady[..1], None).is_err());
+    assert!(motion_scale(&steady, Some(&[0, 1])).is_err());
+    let mut bad = steady.clone();
+    bad[3].pop();
+    let e = motion_scale(&bad, None).unwrap_err().to_string();
+    assert!(e.contains("frame 3"), "{e}");
+}
+
+/// Temporal smoothing: a linear motion is kept (the Gaussian is symmetric and renormalised,
+/// so only the runs' ends move, towards their inside), an alternating jitter shrinks by the
+/// kernel's alternating sum, and a gap in the frame numbers keeps the runs apart.
+#[test]
+fn smooth_motion_removes_jitter_and_keeps_steady_motion() {
+    use pica::cloth::fit::{motion_scale, smooth_motion};
+    let v = DVec3::new(0.003, 0.0, 0.001);
+    let steady: Vec<Vec<DVec3>> = (0..12).map(|t| vec![v * t as f64, DVec3::X]).collect();
+    let numbers: Vec<u32> = (0..12).collect();
+    let mut s = steady.clone();
+    smooth_motion(&mut s, &numbers, 1.0).unwrap();
+    for t in 3..9 {
+        assert!((s[t][0] - steady[t][0]).length() < 1e-12, "frame {t}");
+    }
+    assert!((s[0][1] - DVec3::X).length() < 1e-12);
+    let jitter: Vec<Vec<DVec3>> = (0..12)
+        .map(|t| vec![DVec3::Z * if t % 2 == 0 { 0.002 } else { -0.002 }])
+        .collect();
+    let before = motion_scale(&jitter, None).unwrap().second_difference_rms;
+    let mut s = jitter.clone();
+    smooth_motion(&mut s, &numbers, 1.0).unwrap();
+    // Interior frames: the jitter times Σ_d (−1)^d w_d / Σ_d w_d for the σ = 1 kernel.
+    let w: Vec<f64> = (-3i32..=3)
+        .map(|d| (-0.5 * f64::from(d * d)).exp())
+        .collect();
+    let alt = (-3i32..=3)
+        .zip(&w)
+        .map(|(d, w)| if d % 2 == 0 { *w } else { -*w })
+        .sum::<f64>()
+        / w.iter().sum::<f64>();
+    assert!(
+        (s[6][0].z - 0.002 * alt).abs() < 1e-12,
+        "{} vs {}",
+        s[6][0].z,
+        0.002 * alt
+    );
+    assert!(motion_scale(&s, None).unwrap().second_difference_rms < 0.2 * before);
+    // Two runs: 0..6 and 20..26. The first run's last frame sees nothing of the second.
+    let gap: Vec<u32> = (0..6).chain(20..26).collect();
+    let mut two: Vec<Vec<DVec3>> = (0..12)
+        .map(|t| vec![DVec3::X * if t < 6 { 0.0 } else { 1.0 }])
+        .collect();
+    smooth_motion(&mut two, &gap, 2.0).unwrap();
+    assert!(two[5][0].length() < 1e-12 && (two[6][0].x - 1.0).abs() < 1e-12);
+    assert!(smooth_motion(&mut two, &gap, -1.0).is_err());
+    assert!(smooth_motion(&mut two, &gap[1..], 1.0).is_err());
 }
 
 #[test]

@@ -100,6 +100,51 @@ fn training_lowers_the_loss_and_raises_psnr() {
     let _ = std::fs::remove_dir_all(&run);
 }
 
+/// `loss.strain` pulls the posed clothing's edges towards their canonical rest lengths: with a
+/// negligible weight (1e-9, so the term is logged but moves nothing) against a strong one, from
+/// the same seed and so the same samples, the strong run ends with less than half the strain.
+#[test]
+fn the_strain_term_keeps_the_posed_clothing_at_its_rest_lengths() {
+    let strain_of = |weight: &str| -> Vec<f64> {
+        let run = tmp(&format!("strain-{weight}"));
+        let cfg = config(&[
+            "train.iterations=40",
+            "train.checkpoint_every=0",
+            // Learning rates at which 40 steps can move the clothing by centimetres.
+            "lr.deformer=1e-2",
+            "lr.skinning=1e-2",
+            &format!("loss.strain={weight}"),
+        ]);
+        let mut t = Trainer::new(cfg, capture(), &run, false).unwrap();
+        let values: Vec<f64> = (0..40)
+            .map(|_| {
+                let s = t.step().unwrap();
+                s.terms
+                    .iter()
+                    .find(|(k, _)| *k == "strain")
+                    .expect("strain term")
+                    .1
+            })
+            .collect();
+        let _ = std::fs::remove_dir_all(&run);
+        values
+    };
+    let (free, held) = (strain_of("1e-9"), strain_of("300.0"));
+    assert!(free[0] > 0.0 && (free[0] - held[0]).abs() <= 1e-9 * free[0].max(1e-12));
+    let tail = |v: &[f64]| v[30..].iter().sum::<f64>() / 10.0;
+    eprintln!(
+        "strain, last 10 steps: {:.3e} held, {:.3e} free",
+        tail(&held),
+        tail(&free)
+    );
+    assert!(
+        tail(&held) < 0.5 * tail(&free),
+        "strain over the last 10 steps: {:.3e} with the term against {:.3e} without",
+        tail(&held),
+        tail(&free)
+    );
+}
+
 #[test]
 fn resume_continues_exactly() {
     let straight = tmp("straight");

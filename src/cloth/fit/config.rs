@@ -82,6 +82,9 @@ pub struct FitSettings {
     pub pin_rule: PinRule,
     /// `--run`: the simulator's rest shape ([`RestShape`]).
     pub rest: RestShape,
+    /// `--run`: σ in frames of a Gaussian smoothing of the reconstructed motion in time before
+    /// the fit ([`crate::cloth::fit::smooth_motion`]); 0 = none.
+    pub smooth: f64,
 }
 
 /// The rest (stress-free) shape of a reconstructed garment's forward model (`pica cloth fit
@@ -116,6 +119,7 @@ impl Default for FitSettings {
             pin_top: 0.01,
             pin_rule: PinRule::HeightBand,
             rest: RestShape::Canonical,
+            smooth: 0.0,
         }
     }
 }
@@ -164,6 +168,7 @@ impl Validate for FitSettings {
         }
         check.positive("landscape_decades", self.landscape_decades)?;
         check.range("pin_top", self.pin_top, 0.0, 1.0)?;
+        check.range("smooth", self.smooth, 0.0, 100.0)?;
         Ok(())
     }
 }

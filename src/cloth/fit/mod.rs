@@ -22,7 +22,10 @@ pub mod teacher;
 pub use config::{FitConfig, FitParameter, FitSettings, RestShape};
 pub use landscape::Landscape;
 pub use optimise::{IterationRecord, Optimum, optimise};
-pub use reconstruction::{EdgeStrain, ReconstructedMotion, edge_strain, reconstructed_motion};
+pub use reconstruction::{
+    EdgeStrain, MotionScale, ReconstructedMotion, edge_strain, motion_scale, reconstructed_motion,
+    smooth_motion,
+};
 pub use teacher::{OneStepData, Prediction, StepsEvaluation};
 
 use crate::Result;
@@ -137,8 +140,15 @@ pub struct ReconstructionReport {
     pub pin_rule: PinRule,
     /// The rest shape of the forward model.
     pub rest: RestShape,
+    /// σ of the temporal smoothing applied (frames; 0 = none).
+    pub smooth: f64,
     /// The reconstruction's edge strain against that rest shape.
     pub strain: EdgeStrain,
+    /// The reconstruction's motion per frame, and the ground-truth garment's over the same
+    /// frames when the capture has one (`ground_truth/cloth.npz`).
+    pub motion: MotionScale,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ground_truth_motion: Option<MotionScale>,
 }
 
 /// Runs the whole fit: optimise, compare with the sequence's own material when it has one,
@@ -315,6 +325,19 @@ impl FitReport {
                 rc.strain.p95_abs * 100.0,
                 rc.strain.max_abs * 100.0
             );
+            s += &format!(
+                "  reconstruction motion per frame: step RMS {:.1} mm, second difference RMS {:.1} mm",
+                rc.motion.step_rms * 1e3,
+                rc.motion.second_difference_rms * 1e3
+            );
+            if let Some(gt) = &rc.ground_truth_motion {
+                s += &format!(
+                    " (ground-truth garment: {:.1} mm, {:.1} mm)",
+                    gt.step_rms * 1e3,
+                    gt.second_difference_rms * 1e3
+                );
+            }
+            s += "\n";
         }
         if let Some(rf) = &self.reference {
             s += "  against the sequence's own material:";

@@ -93,6 +93,132 @@ pub fn edge_strain(sequence: &EvalSequence) -> Result<EdgeStrain> {
     })
 }
 
+/// How far and how unevenly a cloth motion moves per frame: the RMS over vertices and frames of
+/// the step `x_{t+1} − x_t` and of the second difference `x_{t+1} − 2x_t + x_{t−1}` (the
+/// acceleration times Δt², what the one-step forward model must produce), over consecutive
+/// frames only. A reconstruction whose second difference is many times the true garment's
+/// jitters from frame to frame, which no choice of ρ explains.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MotionScale {
+    /// RMS of `‖x_{t+1} − x_t‖`, m.
+    pub step_rms: f64,
+    /// RMS of `‖x_{t+1} − 2x_t + x_{t−1}‖`, m.
+    pub second_difference_rms: f64,
+    /// Consecutive frame pairs and triples measured.
+    pub steps: usize,
+    pub triples: usize,
+}
+
+/// [`MotionScale`] of `frames[t][v]`; `numbers` (capture frame numbers, one per frame) limits
+/// it to consecutive frames (`None`: every frame follows the one before). Errors when frames
+/// differ in vertex count or there are no two consecutive frames.
+pub fn motion_scale(frames: &[Vec<DVec3>], numbers: Option<&[u32]>) -> Result<MotionScale> {
+    if let Some(n) = numbers
+        && n.len() != frames.len()
+    {
+        return Err(Error::invalid(
+            "cloth motion",
+            format!("{} frame numbers for {} frames", n.len(), frames.len()),
+        ));
+    }
+    let follows = |t: usize| numbers.is_none_or(|n| n[t] == n[t - 1] + 1);
+    let (mut step, mut second, mut steps, mut triples) = (0.0, 0.0, 0usize, 0usize);
+    let mut count = (0usize, 0usize);
+    for t in 1..frames.len() {
+        if frames[t].len() != frames[0].len() {
+            return Err(Error::invalid(
+                "cloth motion",
+                format!(
+                    "frame {t} has {} vertices, frame 0 {}",
+                    frames[t].len(),
+                    frames[0].len()
+                ),
+            ));
+        }
+        if !follows(t) {
+            continue;
+        }
+        steps += 1;
+        for (a, b) in frames[t].iter().zip(&frames[t - 1]) {
+            step += (*a - *b).length_squared();
+        }
+        count.0 += frames[t].len();
+        if t >= 2 && follows(t - 1) {
+            triples += 1;
+            for ((a, b), c) in frames[t].iter().zip(&frames[t - 1]).zip(&frames[t - 2]) {
+                second += (*a - 2.0 * *b + *c).length_squared();
+            }
+            count.1 += frames[t].len();
+        }
+    }
+    if steps == 0 || count.0 == 0 {
+        return Err(Error::invalid(
+            "cloth motion",
+            "two consecutive frames with vertices (none to measure the motion of)",
+        ));
+    }
+    Ok(MotionScale {
+        step_rms: (step / count.0 as f64).sqrt(),
+        second_difference_rms: if count.1 > 0 {
+            (second / count.1 as f64).sqrt()
+        } else {
+            0.0
+        },
+        steps,
+        triples,
+    })
+}
+
+/// Smooths `frames[t][v]` in time with a Gaussian of `sigma` frames (truncated at 3σ and
+/// renormalised, so a run's ends are not pulled towards zero), within each run of consecutive
+/// frame `numbers` (a gap starts a new run). A per-frame reconstruction jitters (each training
+/// frame has its own latent code and body parameters); the one-step forward model must then
+/// explain noise as acceleration. Errors for mismatched lengths or a negative or non-finite
+/// `sigma`.
+pub fn smooth_motion(frames: &mut [Vec<DVec3>], numbers: &[u32], sigma: f64) -> Result<()> {
+    if !(sigma >= 0.0 && sigma.is_finite()) {
+        return Err(Error::invalid(
+            "fit.smooth",
+            format!("a finite non-negative number of frames, got {sigma}"),
+        ));
+    }
+    if numbers.len() != frames.len() {
+        return Err(Error::invalid(
+            "cloth motion",
+            format!(
+                "{} frame numbers for {} frames",
+                numbers.len(),
+                frames.len()
+            ),
+        ));
+    }
+    if sigma == 0.0 || frames.is_empty() {
+        return Ok(());
+    }
+    let reach = (3.0 * sigma).ceil() as usize;
+    let weight = |d: usize| (-0.5 * (d as f64 / sigma).powi(2)).exp();
+    let mut start = 0;
+    while start < frames.len() {
+        let mut end = start + 1;
+        while end < frames.len() && numbers[end] == numbers[end - 1] + 1 {
+            end += 1;
+        }
+        let run: Vec<Vec<DVec3>> = frames[start..end].to_vec();
+        for (i, out) in frames[start..end].iter_mut().enumerate() {
+            let (lo, hi) = (i.saturating_sub(reach), (i + reach).min(run.len() - 1));
+            let total: f64 = (lo..=hi).map(|j| weight(i.abs_diff(j))).sum();
+            for (v, p) in out.iter_mut().enumerate() {
+                *p = (lo..=hi)
+                    .map(|j| run[j][v] * weight(i.abs_diff(j)))
+                    .fold(DVec3::ZERO, |a, b| a + b)
+                    / total;
+            }
+        }
+        start = end;
+    }
+    Ok(())
+}
+
 fn points(p: &[glam::Vec3]) -> Vec<DVec3> {
     p.iter().map(|v| v.as_dvec3()).collect()
 }
@@ -109,6 +235,7 @@ pub fn reconstructed_motion(
     rest: RestShape,
     first_frame: usize,
     reference: Option<Material>,
+    smooth: f64,
 ) -> Result<ReconstructedMotion> {
     let avatar = &run.avatar;
     let layer = avatar.clothing.as_ref().ok_or_else(|| {
@@ -144,6 +271,10 @@ pub fn reconstructed_motion(
                 frame_numbers.len()
             ),
         ));
+    }
+    if smooth > 0.0 {
+        smooth_motion(&mut cloth, &frame_numbers, smooth)?;
+        smooth_motion(&mut body, &frame_numbers, smooth)?;
     }
     let rest = match rest {
         RestShape::Canonical => canonical_rest,
