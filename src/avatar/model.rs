@@ -145,18 +145,19 @@ pub fn param_ids<M: Module>(module: &M) -> Vec<ParamId> {
 struct LayerGeometry {
     laplacian: LaplacianOperator,
     hinges: HingePairs,
-    edges: EdgeStrain,
+    /// The edge-strain term (the clothing layer only).
+    edges: Option<EdgeStrain>,
 }
 
 impl LayerGeometry {
-    fn new(mesh: &Mesh, kind: LaplacianKind, device: &Device) -> Result<Self> {
+    fn new(mesh: &Mesh, kind: LaplacianKind, strain: bool, device: &Device) -> Result<Self> {
         Ok(Self {
             laplacian: match kind {
                 LaplacianKind::Uniform => LaplacianOperator::uniform(mesh, device)?,
                 LaplacianKind::Cotangent => LaplacianOperator::cotangent(mesh, device)?,
             },
             hinges: HingePairs::new(mesh, device),
-            edges: EdgeStrain::new(mesh, device),
+            edges: strain.then(|| EdgeStrain::new(mesh, device)),
         })
     }
 }
@@ -387,9 +388,9 @@ impl Avatar {
                 device,
             ))
         });
-        let body_geometry = LayerGeometry::new(&template, config.laplacian, device)?;
+        let body_geometry = LayerGeometry::new(&template, config.laplacian, false, device)?;
         let clothing_geometry = clothing_mesh
-            .map(|m| LayerGeometry::new(m, config.laplacian, device))
+            .map(|m| LayerGeometry::new(m, config.laplacian, true, device))
             .transpose()?;
         Ok(Self {
             body_normals: VertexNormals::new(&template.faces, device),
@@ -428,7 +429,7 @@ impl Avatar {
         };
         let device = cloth.device();
         let rest = Mesh::new(tensor_points(cloth.detach())?, layer.faces().to_vec())?;
-        geo.edges = EdgeStrain::new(&rest, &device);
+        geo.edges = Some(EdgeStrain::new(&rest, &device));
         Ok(self)
     }
 
@@ -983,7 +984,9 @@ impl Avatar {
                     .laplacian
                     .loss(canon.clone() - layer.initial_vertices.clone())?;
             normal = normal + geo.hinges.normal_consistency(canon, layer.face_index())?;
-            strain = geo.edges.loss(cloth.clone())?;
+            if let Some(edges) = &geo.edges {
+                strain = edges.loss(cloth.clone())?;
+            }
             let body = match self.config.collision_gradient {
                 CollisionGradient::Both => posed.body.clone(),
                 CollisionGradient::Clothing => posed.body.clone().detach(),
