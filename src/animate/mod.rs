@@ -25,7 +25,7 @@ use crate::body::BodyParams;
 use crate::cloth::Material;
 use crate::cloth::driver::{BodyFrame, ClothDriver, DriverReport};
 use crate::cloth::gnn::{ClothGnn, GnnDriver};
-pub use crate::cloth::pins::{PinRule, pinned_vertices, waistband};
+pub use crate::cloth::pins::{PinRule, pinned_vertices, pinned_vertices_skinned, waistband};
 use crate::cloth::sequence::{BodyMotion, ClothSequence};
 use crate::cloth::solver::{BodyStep, ClothModel, ClothSimulator, SolverConfig};
 use crate::geometry::tensor_points;
@@ -263,7 +263,14 @@ pub fn animate(
     let cloth0 =
         cloth0.ok_or_else(|| Error::invalid("avatar", "a posed frame without its clothing"))?;
     let canonical = tensor_points(layer.vertices.val())?;
-    let (pinned, _) = pinned_vertices(&canonical, layer.faces(), drive.pin_top, drive.pin_rule);
+    let depth = avatar.clothing_skinning_depth()?;
+    let (pinned, _) = pinned_vertices_skinned(
+        &canonical,
+        layer.faces(),
+        drive.pin_top,
+        drive.pin_rule,
+        depth.as_deref(),
+    );
     let pins_of = |c: &[Vec3]| -> Vec<DVec3> { pinned.iter().map(|&v| c[v].as_dvec3()).collect() };
     let mut driver: Box<dyn ClothDriver> = match drive.mode {
         ClothMode::Solver => {

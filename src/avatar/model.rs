@@ -1100,6 +1100,39 @@ impl Avatar {
         Self::from_record_bytes(init, config, device, bytes, path)
     }
 
+    /// Each clothing vertex's skinning depth `Σ_j w_vj depth(j)`: its skinning weights averaged
+    /// over the joints' depths in the body's kinematic tree (the root 0, its children 1, …), the
+    /// measure [`crate::cloth::pins::PinRule::Waist`] tells a waist from a neckline by. `None`
+    /// without a clothing layer.
+    pub fn clothing_skinning_depth(&self) -> Result<Option<Vec<f32>>> {
+        let Some(skinning) = &self.skinning else {
+            return Ok(None);
+        };
+        let parents = self.body_model.parents();
+        // Walk up to the root (bounded, in case a file's tree has a cycle).
+        let depth: Vec<f32> = (0..parents.len())
+            .map(|j| {
+                let (mut d, mut k) = (0usize, j);
+                while parents[k] >= 0 && d <= parents.len() {
+                    k = parents[k] as usize;
+                    d += 1;
+                }
+                d as f32
+            })
+            .collect();
+        let w = skinning.weights();
+        let [v, jn] = w.dims();
+        let w = w
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| Error::invalid("clothing skinning weights", format!("{e:?}")))?;
+        Ok(Some(
+            (0..v)
+                .map(|i| (0..jn).map(|j| w[i * jn + j] * depth[j]).sum())
+                .collect(),
+        ))
+    }
+
     /// Posed body and clothing meshes of training frame `t`.
     pub fn posed_meshes(&self, t: usize) -> Result<PosedMeshes> {
         self.check_frame(t)?;

@@ -69,8 +69,10 @@ pub struct AnimateArgs {
     /// loop, m.
     #[arg(long, default_value_t = 0.01)]
     pub pin_top: f64,
-    /// Which vertices are pinned: "height-band" (within --pin-top of the garment's highest) or
-    /// "top-loop" (its top boundary loop and the vertices within --pin-top of it).
+    /// Which vertices are pinned: "height-band" (within --pin-top of the garment's highest),
+    /// "top-loop" (its top boundary loop and the vertices within --pin-top of it) or "waist"
+    /// (the top loop when it is skinned to the pelvis, as a skirt's waist is; else the height
+    /// band, as for a top's neckline).
     #[arg(long, default_value = "height-band")]
     pub pin_rule: pica::cloth::pins::PinRule,
     /// Driver steps with the body held at the first frame before the motion. The default 0 starts

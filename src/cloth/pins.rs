@@ -16,7 +16,9 @@
 //! highest vertex's height is pinned ([`highest_band`], the rule the synthetic captures
 //! simulate their procedural garments with, whose tops are one row at one height).
 //!
-//! Which rule a driver uses is [`PinRule`]; the default is still the height band. The top loop
+//! Which rule a driver uses is [`PinRule`]; the default is still the height band.
+//! [`PinRule::Waist`] takes the top loop only where the garment's top opening is skinned to
+//! the pelvis (a waist), so a top keeps the height band. The top loop
 //! holds a skirt by its whole waist, which helps walks and the GNN and lets more of the
 //! reconstruction fit's steps converge, but it holds a top by its whole neckline on the
 //! shoulders' LBS, where the solver then fails to converge in half the frames of a try-on, and
@@ -45,7 +47,21 @@ pub enum PinRule {
     /// The top boundary loop and the vertices within the band of it ([`waistband`]; a closed
     /// mesh falls back to the height band).
     TopLoop,
+    /// The top loop when it is a waist, else the height band: the top opening's vertices are
+    /// skinned, on average, to joints at most [`WAIST_DEPTH`] levels below the root of the
+    /// body's kinematic tree (pelvis, hips, lower back: a skirt's or trousers' waist), not to
+    /// the upper spine, neck and collars (a top's neckline, which the top loop would hold on
+    /// the shoulders' LBS). Needs the garment's skinning depth; without it, the height band.
+    Waist,
 }
+
+/// The largest mean skinning depth ([`crate::avatar::Avatar::clothing_skinning_depth`]) of a
+/// top opening that [`PinRule::Waist`] takes for a waist. Joint depths: SMPL pelvis 0, hips and
+/// spine1 1, spine2 2, spine3 3, neck and collars 4; the CMU-named CC0 rig Hips 0, hip joints
+/// and LowerBack 1, UpLegs and Spine 2, Spine1 3, Neck and shoulders 4. Measured on trained
+/// avatars (CC0 rig, smoothed garment weights): the demo skirt's and the A-line's waists 0.86
+/// and 0.87, the top's neckline 2.15; the threshold sits between them.
+pub const WAIST_DEPTH: f32 = 1.5;
 
 impl std::str::FromStr for PinRule {
     type Err = crate::Error;
@@ -53,24 +69,54 @@ impl std::str::FromStr for PinRule {
         match s {
             "height-band" => Ok(Self::HeightBand),
             "top-loop" => Ok(Self::TopLoop),
+            "waist" => Ok(Self::Waist),
             _ => Err(crate::Error::invalid(
                 "pin rule",
-                format!("\"height-band\" or \"top-loop\", got {s:?}"),
+                format!("\"height-band\", \"top-loop\" or \"waist\", got {s:?}"),
             )),
         }
     }
 }
 
-/// The pinned vertices under `rule`, and the rule that applied (a closed mesh has no top loop).
+/// The pinned vertices under `rule`, and the rule that applied (a closed mesh has no top loop;
+/// [`PinRule::Waist`] applies as the top loop or the height band). Without a skinning depth
+/// [`PinRule::Waist`] is the height band; see [`pinned_vertices_skinned`].
 pub fn pinned_vertices(
     positions: &[Vec3],
     faces: &[[u32; 3]],
     band: f64,
     rule: PinRule,
 ) -> (Vec<usize>, PinRule) {
+    pinned_vertices_skinned(positions, faces, band, rule, None)
+}
+
+/// [`pinned_vertices`] with each vertex's skinning depth (one per position; a wrong length
+/// counts as none), which [`PinRule::Waist`] needs.
+pub fn pinned_vertices_skinned(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    band: f64,
+    rule: PinRule,
+    depth: Option<&[f32]>,
+) -> (Vec<usize>, PinRule) {
     match rule {
         PinRule::HeightBand => (highest_band(positions, band), PinRule::HeightBand),
         PinRule::TopLoop => waistband(positions, faces, band),
+        PinRule::Waist => {
+            let opening_depth = depth.filter(|d| d.len() == positions.len()).and_then(|d| {
+                top_opening(positions, faces)
+                    .map(|l| l.iter().map(|&v| d[v as usize]).sum::<f32>() / l.len() as f32)
+            });
+            tracing::debug!(
+                "pin rule waist: the top opening's mean skinning depth is {opening_depth:?} (a waist at most {WAIST_DEPTH})"
+            );
+            let is_waist = opening_depth.is_some_and(|d| d <= WAIST_DEPTH);
+            if is_waist {
+                waistband(positions, faces, band)
+            } else {
+                (highest_band(positions, band), PinRule::HeightBand)
+            }
+        }
     }
 }
 

@@ -914,6 +914,30 @@ fn the_first_frame_strain_rest_is_unstrained_at_frame_zero() {
     assert_eq!(host(av.regularizers(1).unwrap().strain)[0], 0.0);
 }
 
+/// The clothing's skinning depth is its weights averaged over the joints' tree depths: the
+/// fixture's root (depth 0) has two children (depth 1).
+#[test]
+fn clothing_skinning_depth_averages_the_joint_depths() {
+    let av = Avatar::new(&init(true), &small_config(), &device()).unwrap();
+    let depth = av
+        .clothing_skinning_depth()
+        .unwrap()
+        .expect("a clothing layer");
+    let w = host(av.skinning.as_ref().unwrap().weights());
+    let j = 3;
+    assert_eq!(depth.len() * j, w.len());
+    for (v, d) in depth.iter().enumerate() {
+        let want = w[v * j + 1] + w[v * j + 2];
+        assert!((d - want).abs() < 1e-6, "vertex {v}: {d} vs {want}");
+    }
+    assert!(
+        depth.iter().any(|d| *d > 0.5),
+        "the fixture's clothing is skinned off the root"
+    );
+    let single = Avatar::new(&init(false), &small_config(), &device()).unwrap();
+    assert!(single.clothing_skinning_depth().unwrap().is_none());
+}
+
 #[test]
 fn avatar_regularisers_start_at_zero_and_measure_drift() {
     let mut av = Avatar::new(&init(true), &small_config(), &device()).unwrap();

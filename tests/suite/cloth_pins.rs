@@ -112,3 +112,29 @@ fn a_closed_garment_falls_back_to_the_height_band() {
     assert_eq!(rule, PinRule::HeightBand);
     assert_eq!(pins, highest_band(&sphere.positions, 0.05));
 }
+
+/// `waist`: the top loop where the top opening is skinned near the root of the kinematic tree
+/// (a skirt's waist at depth ≈ 1), the height band where it is skinned high in it (a neckline
+/// at depth ≈ 4) and where no depth is given or its length is wrong. Only the top opening's
+/// depth counts: a deep hem does not change the verdict.
+#[test]
+fn the_waist_rule_pins_a_waist_by_its_loop_and_a_neckline_by_the_height_band() {
+    use pica::cloth::pins::{WAIST_DEPTH, pinned_vertices_skinned};
+    let (p, f) = skirt(0.03);
+    let band = highest_band(&p, 0.01);
+    let rows = |top: f32, rest: f32| -> Vec<f32> {
+        (0..p.len())
+            .map(|v| if v < SEGMENTS { top } else { rest })
+            .collect()
+    };
+    let pins = |depth: Option<&[f32]>| pinned_vertices_skinned(&p, &f, 0.01, PinRule::Waist, depth);
+    let waist = rows(1.0, 3.0);
+    assert_eq!(pins(Some(&waist)), (top_row(), PinRule::TopLoop));
+    let at_limit = rows(WAIST_DEPTH, 6.0);
+    assert_eq!(pins(Some(&at_limit)).1, PinRule::TopLoop);
+    let neckline = rows(4.0, 0.0);
+    assert_eq!(pins(Some(&neckline)), (band.clone(), PinRule::HeightBand));
+    assert_eq!(pins(None), (band.clone(), PinRule::HeightBand));
+    assert_eq!(pins(Some(&waist[1..])), (band, PinRule::HeightBand));
+    assert_eq!("waist".parse::<PinRule>().unwrap(), PinRule::Waist);
+}

@@ -78,7 +78,7 @@ pub struct FitSettings {
     /// `--run`: the pinned waistband's width (the vertices within this of the canonical
     /// clothing's highest, or of its top boundary loop: `pin_rule`), m.
     pub pin_top: f64,
-    /// `--run`: which vertices are pinned ([`PinRule`]: "height-band" or "top-loop").
+    /// `--run`: which vertices are pinned ([`PinRule`]: "height-band", "top-loop" or "waist").
     pub pin_rule: PinRule,
     /// `--run`: the simulator's rest shape ([`RestShape`]).
     pub rest: RestShape,

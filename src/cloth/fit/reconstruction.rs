@@ -10,7 +10,7 @@
 use crate::cloth::Material;
 use crate::cloth::eval::{BodySequence, EvalSequence, cloth_edges};
 use crate::cloth::fit::config::RestShape;
-use crate::cloth::pins::{PinRule, pinned_vertices};
+use crate::cloth::pins::{PinRule, pinned_vertices_skinned};
 use crate::geometry::tensor_points;
 use crate::train::run::LoadedRun;
 use crate::{Error, Result};
@@ -245,7 +245,14 @@ pub fn reconstructed_motion(
         )
     })?;
     let canonical = tensor_points(layer.vertices.val())?;
-    let (pinned, pin_rule) = pinned_vertices(&canonical, layer.faces(), pin_top, pin_rule);
+    let depth = avatar.clothing_skinning_depth()?;
+    let (pinned, pin_rule) = pinned_vertices_skinned(
+        &canonical,
+        layer.faces(),
+        pin_top,
+        pin_rule,
+        depth.as_deref(),
+    );
     let pinned: Vec<u32> = pinned.into_iter().map(|v| v as u32).collect();
     let canonical_rest = points(&canonical);
     let faces = layer.faces().to_vec();
