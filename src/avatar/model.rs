@@ -1108,18 +1108,7 @@ impl Avatar {
         let Some(skinning) = &self.skinning else {
             return Ok(None);
         };
-        let parents = self.body_model.parents();
-        // Walk up to the root (bounded, in case a file's tree has a cycle).
-        let depth: Vec<f32> = (0..parents.len())
-            .map(|j| {
-                let (mut d, mut k) = (0usize, j);
-                while parents[k] >= 0 && d <= parents.len() {
-                    k = parents[k] as usize;
-                    d += 1;
-                }
-                d as f32
-            })
-            .collect();
+        let depth = crate::body::joint_depths(self.body_model.parents());
         let w = skinning.weights();
         let [v, jn] = w.dims();
         let w = w
@@ -1128,7 +1117,7 @@ impl Avatar {
             .map_err(|e| Error::invalid("clothing skinning weights", format!("{e:?}")))?;
         Ok(Some(
             (0..v)
-                .map(|i| (0..jn).map(|j| w[i * jn + j] * depth[j]).sum())
+                .map(|i| (0..jn).map(|j| w[i * jn + j] * depth[j] as f32).sum())
                 .collect(),
         ))
     }

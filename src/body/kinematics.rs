@@ -47,16 +47,23 @@ fn index_tensor(idx: &[usize], device: &burn::tensor::Device) -> Tensor<1, burn:
     Tensor::from_data(burn::tensor::TensorData::new(v, [idx.len()]), device)
 }
 
+/// Each joint's depth in the kinematic tree (the root 0, its children 1, …), for `parents` with
+/// `parents[k] < k` (as [`crate::body::BodyModel`] validates them).
+pub fn joint_depths(parents: &[i32]) -> Vec<usize> {
+    let mut depth = vec![0usize; parents.len()];
+    for k in 1..parents.len() {
+        depth[k] = depth[parents[k] as usize] + 1;
+    }
+    depth
+}
+
 /// `G_k = G_parent(k) · L_k` for all joints (`local` (B, J, 4, 4), `parents[k] < k`), evaluated one tree depth at a time: every joint
 /// of depth d gets its parent's transform (depth d − 1) in one batched matmul, so the graph has
 /// one step per level (about 10 for SMPL-X) instead of one per joint (55).
 pub fn world_transforms_by_depth(local: Tensor<4>, parents: &[i32]) -> Tensor<4> {
     let device = &local.device();
     let j = parents.len();
-    let mut depth = vec![0usize; j];
-    for k in 1..j {
-        depth[k] = depth[parents[k] as usize] + 1;
-    }
+    let depth = joint_depths(parents);
     let max_depth = depth.iter().copied().max().unwrap_or(0);
     let mut levels: Vec<Vec<usize>> = vec![Vec::new(); max_depth + 1];
     let mut slot = vec![0usize; j]; // position of joint k inside its level

@@ -24,7 +24,7 @@ pub mod skinning_transfer;
 pub mod smpl_params;
 
 pub use amass::{AmassMotion, TARGET_FPS};
-pub use kinematics::{JointTransforms, rigid_transforms, world_transforms_by_depth};
+pub use kinematics::{JointTransforms, joint_depths, rigid_transforms, world_transforms_by_depth};
 pub use lbs::{BodyTensors, LbsOutput, PoseBatch, lbs, posed_mesh};
 pub use model::BodyModel;
 pub use motion::Resampling;

@@ -166,7 +166,7 @@ pub fn run(args: FitArgs) -> anyhow::Result<()> {
                 config.fit.smooth,
             )
             .with_context(|| format!("--run {}", run.display()))?;
-            let truth = root.join("ground_truth").join("cloth.npz");
+            let truth = root.join(pica::avatar::template::compare::GROUND_TRUTH_CLOTH);
             let synth = root.join("synth.json").is_file().then_some(root);
             let strain = edge_strain(&motion.sequence)
                 .with_context(|| format!("--run {}", run.display()))?;

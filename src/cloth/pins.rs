@@ -103,18 +103,19 @@ pub fn pinned_vertices_skinned(
         PinRule::HeightBand => (highest_band(positions, band), PinRule::HeightBand),
         PinRule::TopLoop => waistband(positions, faces, band),
         PinRule::Waist => {
-            let opening_depth = depth.filter(|d| d.len() == positions.len()).and_then(|d| {
-                top_opening(positions, faces)
-                    .map(|l| l.iter().map(|&v| d[v as usize]).sum::<f32>() / l.len() as f32)
-            });
-            tracing::debug!(
-                "pin rule waist: the top opening's mean skinning depth is {opening_depth:?} (a waist at most {WAIST_DEPTH})"
-            );
-            let is_waist = opening_depth.is_some_and(|d| d <= WAIST_DEPTH);
-            if is_waist {
-                waistband(positions, faces, band)
-            } else {
-                (highest_band(positions, band), PinRule::HeightBand)
+            let waist = depth
+                .filter(|d| d.len() == positions.len())
+                .zip(top_opening(positions, faces))
+                .filter(|(d, l)| {
+                    let mean = l.iter().map(|&v| d[v as usize]).sum::<f32>() / l.len() as f32;
+                    tracing::debug!(
+                        "pin rule waist: the top opening's mean skinning depth is {mean} (a waist at most {WAIST_DEPTH})"
+                    );
+                    mean <= WAIST_DEPTH
+                });
+            match waist {
+                Some((_, l)) => (pin_loop(positions, &l, band), PinRule::TopLoop),
+                None => (highest_band(positions, band), PinRule::HeightBand),
             }
         }
     }
@@ -123,24 +124,34 @@ pub fn pinned_vertices_skinned(
 /// The pinned waistband of a garment (module doc): sorted vertex indices, and the rule used.
 /// `band` is in the positions' unit (metres); a negative or non-finite band pins the loop only.
 pub fn waistband(positions: &[Vec3], faces: &[[u32; 3]], band: f64) -> (Vec<usize>, PinRule) {
-    let band = if band.is_finite() { band.max(0.0) } else { 0.0 } as f32;
-    let Some(waist) = top_opening(positions, faces) else {
-        return (highest_band(positions, band as f64), PinRule::HeightBand);
-    };
-    let ring: Vec<Vec3> = waist.iter().map(|&v| positions[v as usize]).collect();
+    match top_opening(positions, faces) {
+        Some(waist) => (pin_loop(positions, &waist, band), PinRule::TopLoop),
+        None => (highest_band(positions, clamped(band)), PinRule::HeightBand),
+    }
+}
+
+/// A band of at least 0 (0 for a non-finite one).
+fn clamped(band: f64) -> f64 {
+    if band.is_finite() { band.max(0.0) } else { 0.0 }
+}
+
+/// The vertices of `ring` (a boundary loop) and every vertex within `band` of one of them;
+/// a negative or non-finite band pins the loop only.
+fn pin_loop(positions: &[Vec3], ring: &[u32], band: f64) -> Vec<usize> {
+    let band = clamped(band) as f32;
+    let points: Vec<Vec3> = ring.iter().map(|&v| positions[v as usize]).collect();
     let mut on_ring = vec![false; positions.len()];
-    for &v in &waist {
+    for &v in ring {
         on_ring[v as usize] = true;
     }
-    let pinned = (0..positions.len())
+    (0..positions.len())
         .filter(|&v| {
             on_ring[v]
-                || ring
+                || points
                     .iter()
                     .any(|r| (positions[v] - *r).length_squared() <= band * band)
         })
-        .collect();
-    (pinned, PinRule::TopLoop)
+        .collect()
 }
 
 /// Vertices within `band` of the highest vertex's height (`y ≥ max y − band`).

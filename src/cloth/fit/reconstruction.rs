@@ -109,17 +109,23 @@ pub struct MotionScale {
     pub triples: usize,
 }
 
+/// One capture frame number per frame of a motion.
+fn check_frame_numbers(numbers: &[u32], frames: usize) -> Result<()> {
+    if numbers.len() == frames {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        "cloth motion",
+        format!("{} frame numbers for {frames} frames", numbers.len()),
+    ))
+}
+
 /// [`MotionScale`] of `frames[t][v]`; `numbers` (capture frame numbers, one per frame) limits
 /// it to consecutive frames (`None`: every frame follows the one before). Errors when frames
 /// differ in vertex count or there are no two consecutive frames.
 pub fn motion_scale(frames: &[Vec<DVec3>], numbers: Option<&[u32]>) -> Result<MotionScale> {
-    if let Some(n) = numbers
-        && n.len() != frames.len()
-    {
-        return Err(Error::invalid(
-            "cloth motion",
-            format!("{} frame numbers for {} frames", n.len(), frames.len()),
-        ));
+    if let Some(n) = numbers {
+        check_frame_numbers(n, frames.len())?;
     }
     let follows = |t: usize| numbers.is_none_or(|n| n[t] == n[t - 1] + 1);
     let (mut step, mut second, mut steps, mut triples) = (0.0, 0.0, 0usize, 0usize);
@@ -182,16 +188,7 @@ pub fn smooth_motion(frames: &mut [Vec<DVec3>], numbers: &[u32], sigma: f64) -> 
             format!("a finite non-negative number of frames, got {sigma}"),
         ));
     }
-    if numbers.len() != frames.len() {
-        return Err(Error::invalid(
-            "cloth motion",
-            format!(
-                "{} frame numbers for {} frames",
-                numbers.len(),
-                frames.len()
-            ),
-        ));
-    }
+    check_frame_numbers(numbers, frames.len())?;
     if sigma == 0.0 || frames.is_empty() {
         return Ok(());
     }
